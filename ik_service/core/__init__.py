@@ -1,0 +1,23 @@
+"""The ROS-free core: robot model, kinematics backends and pose errors (numpy and Pinocchio only)."""
+
+from ik_service.core.errors import (
+    IKError,
+    InvalidInputError,
+    NoMovableJointError,
+    UnknownFrameError,
+    UnknownJointError,
+    UnknownMethodError,
+    URDFError,
+)
+from ik_service.core.model import RobotModel
+
+__all__ = [
+    'IKError',
+    'InvalidInputError',
+    'NoMovableJointError',
+    'RobotModel',
+    'UnknownFrameError',
+    'UnknownJointError',
+    'UnknownMethodError',
+    'URDFError',
+]

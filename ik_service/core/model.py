@@ -1,0 +1,324 @@
+"""The robot model: a URDF reduced to the joints that move the chosen tip frames.
+
+A `RobotModel` owns the reduced Pinocchio model and the mapping between the public
+joint vector ``theta`` (one value per active joint, as sensor_msgs/JointState has it:
+an angle [rad] for revolute and continuous joints, a displacement [m] for prismatic
+ones) and Pinocchio's configuration ``q`` (a continuous joint is (cos, sin) there:
+nq = 2, nv = 1).
+
+Active joints are the union of the chains from the base frame to every tip frame.
+Every other joint (joints above the base, side branches such as Panda's fingers or a
+humanoid's other limbs) is locked at a reference value: 0 clamped to its limits unless
+`reference` says otherwise. Multi-DOF joints (floating, planar) off the chains are locked
+at their neutral placement.
+
+Mimic joints: a mimic joint on a base->tip chain is rejected with a `URDFError`, since the
+solver treats every active joint as independent; mimic joints off the chains are locked
+like any other off-chain joint.
+"""
+
+import xml.etree.ElementTree as ElementTree
+
+import numpy as np
+import pinocchio as pin
+
+from ik_service.core.errors import (
+    InvalidInputError,
+    NoMovableJointError,
+    UnknownFrameError,
+    UnknownJointError,
+    URDFError,
+)
+
+_JOINT_TYPES = {
+    'JointModelRX': 'revolute',
+    'JointModelRY': 'revolute',
+    'JointModelRZ': 'revolute',
+    'JointModelRevoluteUnaligned': 'revolute',
+    'JointModelRUBX': 'continuous',
+    'JointModelRUBY': 'continuous',
+    'JointModelRUBZ': 'continuous',
+    'JointModelRevoluteUnboundedUnaligned': 'continuous',
+    'JointModelPX': 'prismatic',
+    'JointModelPY': 'prismatic',
+    'JointModelPZ': 'prismatic',
+    'JointModelPrismaticUnaligned': 'prismatic',
+}
+
+
+def _parse_xml(urdf_xml):
+    """Parse the URDF text with the standard library, for a clear error before Pinocchio sees it."""
+    if not isinstance(urdf_xml, str) or not urdf_xml.strip():
+        raise URDFError('the URDF is empty')
+    try:
+        root = ElementTree.fromstring(urdf_xml)
+    except ElementTree.ParseError as exc:
+        raise URDFError(f'the URDF is not well-formed XML: {exc}') from None
+    if root.tag != 'robot':
+        raise URDFError(f"the URDF's root element is <{root.tag}>, not <robot>")
+    return root
+
+
+def _root_link(robot_xml):
+    """Return the name of the URDF's root link (the one link that is nobody's child)."""
+    links = [link.get('name') for link in robot_xml.findall('link')]
+    children = {child.get('link') for joint in robot_xml.findall('joint')
+                for child in joint.findall('child')}
+    roots = [name for name in links if name not in children]
+    if len(roots) != 1:
+        raise URDFError(f'the URDF must have exactly one root link, it has {roots}')
+    return roots[0]
+
+
+def _for_pinocchio(robot_xml, urdf_xml):
+    """Return URDF text Pinocchio can reduce: fixed joints named like a link are renamed.
+
+    Pinocchio gives both a frame; a frame name shared by a joint and a link breaks
+    buildReducedModel (Unitree's Z1 has one). Fixed joints never reach the joint vector,
+    so renaming them changes nothing a caller sees.
+    """
+    links = {link.get('name') for link in robot_xml.findall('link')}
+    clashes = [joint for joint in robot_xml.findall('joint')
+               if joint.get('type') == 'fixed' and joint.get('name') in links]
+    if not clashes:
+        return urdf_xml
+    for joint in clashes:
+        joint.set('name', joint.get('name') + '__fixed_joint')
+    return ElementTree.tostring(robot_xml, encoding='unicode')
+
+
+class RobotModel:
+    """A URDF reduced to the active joints between a base frame and one or more tip frames."""
+
+    def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None):
+        """Build the model from URDF text; see `from_urdf_string`."""
+        robot_xml = _parse_xml(urdf_xml)
+        try:
+            full = pin.buildModelFromXML(_for_pinocchio(robot_xml, urdf_xml))
+        except (RuntimeError, ValueError) as exc:
+            raise URDFError(f'Pinocchio cannot build the URDF: {exc}') from None
+        self.urdf_xml = urdf_xml
+        self.frame_names = tuple(f.name for f in full.frames if f.type == pin.BODY)
+        self.base_frame = base_frame or _root_link(robot_xml)
+        base_joint = full.frames[self._body_id(full, self.base_frame)].parentJoint
+        if tip_frames is None or len(tip_frames) == 0:
+            tip_frames = (self._longest_chain_end(full, base_joint),)
+        elif isinstance(tip_frames, str):
+            tip_frames = (tip_frames,)
+        self.tip_frames = tuple(tip_frames)
+        if len(set(self.tip_frames)) != len(self.tip_frames):
+            raise InvalidInputError(f'tip frames repeat: {list(self.tip_frames)}')
+
+        above_base = set(full.supports[base_joint])
+        chains = []
+        for tip in self.tip_frames:
+            supports = list(full.supports[full.frames[self._body_id(full, tip)].parentJoint])
+            if base_joint not in supports:
+                raise NoMovableJointError(
+                    f"tip frame '{tip}' is not below base frame '{self.base_frame}'")
+            chain = [j for j in supports if j not in above_base]
+            if not chain:
+                raise NoMovableJointError(
+                    f"no movable joint between base frame '{self.base_frame}' "
+                    f"and tip frame '{tip}'")
+            chains.append(chain)
+        active = sorted(set().union(*chains))
+
+        mimic = {joint.get('name') for joint in robot_xml.findall('joint')
+                 if joint.find('mimic') is not None}
+        types = []
+        for j in active:
+            name = full.names[j]
+            if name in mimic:
+                raise URDFError(
+                    f"mimic joint '{name}' lies between base frame '{self.base_frame}' and a "
+                    'tip frame; mimic joints are not supported on the solved chain '
+                    '(choose a tip above it)')
+            shortname = full.joints[j].shortname()
+            if shortname not in _JOINT_TYPES:
+                raise URDFError(
+                    f"joint '{name}' ({shortname}) lies on the solved chain; only revolute, "
+                    'continuous and prismatic joints are supported there')
+            types.append(_JOINT_TYPES[shortname])
+
+        q_reference, self.locked_joints = self._reference_configuration(
+            full, set(active), reference or {})
+        locked_ids = [j for j in range(1, full.njoints) if j not in set(active)]
+        self.pinocchio_model = pin.buildReducedModel(full, locked_ids, q_reference)
+        self.joint_names = tuple(full.names[j] for j in active)
+        self.joint_types = tuple(types)
+        self.m = len(active)
+        self.nq = self.pinocchio_model.nq
+        self.nv = self.pinocchio_model.nv
+        self.tip_supports = tuple(
+            np.array([j in set(chain) for j in active]) for chain in chains)
+        self._index_maps(full, active)
+
+    @classmethod
+    def from_urdf_string(cls, urdf_xml, base_frame=None, tip_frames=None, reference=None):
+        """Build a model from URDF XML text (the robot_description case).
+
+        base_frame: a link name; None = the URDF's root link.
+        tip_frames: a link name or a sequence of them; None = the link at the end of the
+            longest chain below the base (most movable joints, then most links).
+        reference: {joint name: value} for locked joints [rad] or [m]; others lock at 0
+            clamped to their limits.
+        """
+        return cls(urdf_xml, base_frame, tip_frames, reference)
+
+    @classmethod
+    def from_urdf_file(cls, path, base_frame=None, tip_frames=None, reference=None):
+        """Build a model from a URDF file; arguments as in `from_urdf_string`."""
+        try:
+            with open(path, encoding='utf-8') as stream:
+                urdf_xml = stream.read()
+        except OSError as exc:
+            raise URDFError(f"cannot read URDF file '{path}': {exc.strerror}") from None
+        return cls(urdf_xml, base_frame, tip_frames, reference)
+
+    def _body_id(self, full, frame):
+        """Return the Pinocchio frame id of link `frame`, or raise UnknownFrameError."""
+        if frame not in self.frame_names:
+            raise UnknownFrameError(frame, self.frame_names)
+        return full.getFrameId(frame, pin.BODY)
+
+    def _longest_chain_end(self, full, base_joint):
+        """Return the link below the base with the most movable joints, then the most links."""
+        above_base = len(full.supports[base_joint])
+
+        def depth(frame_id):
+            count = 0
+            while frame_id != 0:
+                frame_id = full.frames[frame_id].parentFrame
+                count += 1
+            return count
+
+        best, best_key = None, (0, 0)
+        for frame_id, frame in enumerate(full.frames):
+            if frame.type != pin.BODY or base_joint not in full.supports[frame.parentJoint]:
+                continue
+            key = (len(full.supports[frame.parentJoint]) - above_base, depth(frame_id))
+            if key > best_key:
+                best, best_key = frame.name, key
+        if best is None:
+            raise NoMovableJointError(
+                f"no movable joint below base frame '{self.base_frame}'")
+        return best
+
+    @staticmethod
+    def _reference_configuration(full, active, reference):
+        """Return Pinocchio's q for the full model and {locked joint: value}."""
+        names = list(full.names)
+        for name in reference:
+            if name not in names[1:]:
+                raise UnknownJointError(name, names[1:])
+        q = pin.neutral(full)
+        locked = {}
+        for j in range(1, full.njoints):
+            if j in active:
+                continue
+            joint, name = full.joints[j], names[j]
+            kind = _JOINT_TYPES.get(joint.shortname())
+            if kind is None:
+                locked[name] = 0.0
+                continue
+            value = float(reference.get(name, 0.0))
+            if not np.isfinite(value):
+                raise InvalidInputError(f"reference value of joint '{name}' is not finite")
+            if kind == 'continuous':
+                q[joint.idx_q:joint.idx_q + 2] = np.cos(value), np.sin(value)
+            else:
+                value = float(np.clip(value, full.lowerPositionLimit[joint.idx_q],
+                                      full.upperPositionLimit[joint.idx_q]))
+                q[joint.idx_q] = value
+            locked[name] = value
+        return q, locked
+
+    def _index_maps(self, full, active):
+        """Precompute the index arrays between theta and Pinocchio's q, and the limits."""
+        reduced = self.pinocchio_model
+        lower, upper = np.empty(self.m), np.empty(self.m)
+        scalar_theta, scalar_q, cont_theta, cont_q = [], [], [], []
+        for i, name in enumerate(self.joint_names):
+            joint = reduced.joints[reduced.getJointId(name)]
+            if self.joint_types[i] == 'continuous':
+                cont_theta.append(i)
+                cont_q.append(joint.idx_q)
+                lower[i], upper[i] = -np.inf, np.inf
+            else:
+                scalar_theta.append(i)
+                scalar_q.append(joint.idx_q)
+                lower[i] = reduced.lowerPositionLimit[joint.idx_q]
+                upper[i] = reduced.upperPositionLimit[joint.idx_q]
+        self.lower, self.upper = lower, upper
+        self.lower.flags.writeable = False
+        self.upper.flags.writeable = False
+        self._scalar_theta = np.array(scalar_theta, dtype=int)
+        self._scalar_q = np.array(scalar_q, dtype=int)
+        self._cont_theta = np.array(cont_theta, dtype=int)
+        self._cont_q = np.array(cont_q, dtype=int)
+        self._bounded = np.isfinite(lower) & np.isfinite(upper)
+
+    def check_joint_vector(self, theta):
+        """Return theta as a fresh (m,) float64 array; raise InvalidInputError if malformed."""
+        try:
+            array = np.array(theta, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidInputError('the joint vector is not a sequence of numbers') from None
+        if array.shape != (self.m,):
+            raise InvalidInputError(
+                f'the joint vector has {array.size} values; the model has {self.m} joints: '
+                f'{list(self.joint_names)}')
+        if not np.all(np.isfinite(array)):
+            bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(array))]
+            raise InvalidInputError(f'the joint vector is not finite at joints {bad}')
+        return array
+
+    def to_pinocchio_q(self, theta):
+        """Map theta (m,) [rad | m] to Pinocchio's q (nq,); theta is not validated here."""
+        q = np.empty(self.nq)
+        q[self._scalar_q] = theta[self._scalar_theta]
+        angles = theta[self._cont_theta]
+        q[self._cont_q] = np.cos(angles)
+        q[self._cont_q + 1] = np.sin(angles)
+        return q
+
+    def from_pinocchio_q(self, q):
+        """Map Pinocchio's q (nq,) to theta (m,); continuous angles in (-pi, pi]."""
+        q = np.asarray(q, dtype=np.float64)
+        theta = np.empty(self.m)
+        theta[self._scalar_theta] = q[self._scalar_q]
+        theta[self._cont_theta] = np.arctan2(q[self._cont_q + 1], q[self._cont_q])
+        return theta
+
+    def mid_configuration(self):
+        """Return the midpoint of the limits (m,); 0 for unbounded joints."""
+        mid = np.zeros(self.m)
+        mid[self._bounded] = 0.5 * (self.lower[self._bounded] + self.upper[self._bounded])
+        return mid
+
+    def random_configuration(self, rng):
+        """Return a configuration (m,) uniform within the limits; unbounded joints in [-pi, pi].
+
+        rng: a numpy.random.Generator.
+        """
+        low = np.where(self._bounded, self.lower, -np.pi)
+        high = np.where(self._bounded, self.upper, np.pi)
+        return rng.uniform(low, high)
+
+    def clamp(self, theta):
+        """Return theta (m,) clipped to the limits; unbounded joints are left as they are."""
+        return np.clip(theta, self.lower, self.upper)
+
+    def within_limits(self, theta, tolerance=0.0):
+        """Return whether every joint of theta (m,) is within its limits (+- tolerance)."""
+        theta = np.asarray(theta)
+        return bool(np.all(theta >= self.lower - tolerance)
+                    and np.all(theta <= self.upper + tolerance))
+
+    def joint_index(self, name):
+        """Return the position of joint `name` in theta, or raise UnknownJointError."""
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise UnknownJointError(name, self.joint_names) from None

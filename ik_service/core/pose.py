@@ -1,0 +1,69 @@
+"""Pose errors on SO(3) x R^3 through the SO(3) log map, and quaternion conversions.
+
+Convention: for a tip pose (p, R) and a target (p_t, R_t), both in base axes,
+    e = [p - p_t ; log3(R R_t^T)]    (6,), position [m], rotation [rad]
+The rotation error is the rotation vector that takes the target orientation to the tip's,
+expressed in base axes. Under a geometric Jacobian J = [J_v; J_w] (base axes, see
+`KinematicsBackend`), R moves as dR = [J_w dtheta]x R, so
+    de/dtheta = [J_v ; Jlog3(R R_t^T)^T J_w]    (6, m)
+where Jlog3 is Pinocchio's right Jacobian of log3 and its transpose the left one.
+"""
+
+import numpy as np
+import pinocchio as pin
+
+from ik_service.core.errors import InvalidInputError
+
+
+def quaternion_to_matrix(x, y, z, w):
+    """Return the (3, 3) rotation of quaternion (x, y, z, w); a non-unit one is normalised.
+
+    Raises InvalidInputError for a zero or non-finite quaternion.
+    """
+    quaternion = np.array([x, y, z, w], dtype=np.float64)
+    if not np.all(np.isfinite(quaternion)):
+        raise InvalidInputError(f'the quaternion {quaternion.tolist()} is not finite')
+    norm = np.linalg.norm(quaternion)
+    if norm < 1e-9:
+        raise InvalidInputError('the quaternion is zero; it has no orientation')
+    x, y, z, w = quaternion / norm
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(rotation):
+    """Return (x, y, z, w) of a (3, 3) rotation matrix, with w >= 0."""
+    x, y, z, w = pin.Quaternion(np.asarray(rotation, dtype=np.float64)).coeffs()
+    sign = -1.0 if w < 0 else 1.0
+    return sign * x, sign * y, sign * z, sign * w
+
+
+def pose_matrix(position, quaternion):
+    """Return the (4, 4) pose of a position (3,) [m] and a quaternion (x, y, z, w).
+
+    Raises InvalidInputError for a non-finite position or a bad quaternion.
+    """
+    position = np.array(position, dtype=np.float64).reshape(-1)
+    if position.shape != (3,) or not np.all(np.isfinite(position)):
+        raise InvalidInputError(f'the position {position.tolist()} is not 3 finite numbers')
+    pose = np.eye(4)
+    pose[:3, :3] = quaternion_to_matrix(*quaternion)
+    pose[:3, 3] = position
+    return pose
+
+
+def pose_error(tip_in_base, target_in_base):
+    """Return e (6,) = [p - p_t [m]; log3(R R_t^T) [rad]] of two (4, 4) poses in base axes."""
+    error = np.empty(6)
+    error[:3] = tip_in_base[:3, 3] - target_in_base[:3, 3]
+    error[3:] = pin.log3(tip_in_base[:3, :3] @ target_in_base[:3, :3].T)
+    return error
+
+
+def pose_error_jacobian(tip_in_base, target_in_base, jacobian):
+    """Return de/dtheta (6, m) of `pose_error` from the tip's geometric Jacobian (6, m)."""
+    left_jlog = pin.Jlog3(tip_in_base[:3, :3] @ target_in_base[:3, :3].T).T
+    return np.vstack((jacobian[:3], left_jlog @ jacobian[3:]))
