@@ -1,4 +1,4 @@
-"""The ROS-free core: robot model, kinematics backends and pose errors (numpy and Pinocchio only)."""
+"""The ROS-free core: robot model, kinematics backends, pose errors (numpy and Pinocchio)."""
 
 from ik_service.core.errors import (
     IKError,

@@ -6,7 +6,8 @@ import numpy as np
 
 
 class KinematicsBackend(abc.ABC):
-    """Forward kinematics and geometric Jacobians of a `RobotModel`'s tip frames.
+    """
+    Forward kinematics and geometric Jacobians of a `RobotModel`'s tip frames.
 
     Conventions, for every backend:
     - poses are homogeneous (4, 4) matrices `tip_in_base`, positions in [m];
@@ -38,7 +39,8 @@ class KinematicsBackend(abc.ABC):
         return self.tip_poses(theta), self.tip_jacobians(theta)
 
     def tip_jacobian_derivatives(self, theta):
-        """Return dJ (k, 6, m, m), dJ[t, :, j, l] = d(column j of tip t's Jacobian) / d theta_l.
+        """
+        Return dJ (k, 6, m, m), dJ[t, :, j, l] = d(column j of tip t's Jacobian) / d theta_l.
 
         From the Jacobian alone, with v_j, w_j the linear and angular parts of column j
         (w = 0 for a prismatic joint) and chain order = column order:

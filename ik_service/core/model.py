@@ -1,4 +1,5 @@
-"""The robot model: a URDF reduced to the joints that move the chosen tip frames.
+"""
+The robot model: a URDF reduced to the joints that move the chosen tip frames.
 
 A `RobotModel` owns the reduced Pinocchio model and the mapping between the public
 joint vector ``theta`` (one value per active joint, as sensor_msgs/JointState has it:
@@ -19,9 +20,6 @@ like any other off-chain joint.
 
 import xml.etree.ElementTree as ElementTree
 
-import numpy as np
-import pinocchio as pin
-
 from ik_service.core.errors import (
     InvalidInputError,
     NoMovableJointError,
@@ -29,6 +27,8 @@ from ik_service.core.errors import (
     UnknownJointError,
     URDFError,
 )
+import numpy as np
+import pinocchio as pin
 
 _JOINT_TYPES = {
     'JointModelRX': 'revolute',
@@ -47,7 +47,7 @@ _JOINT_TYPES = {
 
 
 def _parse_xml(urdf_xml):
-    """Parse the URDF text with the standard library, for a clear error before Pinocchio sees it."""
+    """Parse the URDF text with the standard library, to fail clearly before Pinocchio does."""
     if not isinstance(urdf_xml, str) or not urdf_xml.strip():
         raise URDFError('the URDF is empty')
     try:
@@ -71,7 +71,8 @@ def _root_link(robot_xml):
 
 
 def _for_pinocchio(robot_xml, urdf_xml):
-    """Return URDF text Pinocchio can reduce: fixed joints named like a link are renamed.
+    """
+    Return URDF text Pinocchio can reduce: fixed joints named like a link are renamed.
 
     Pinocchio gives both a frame; a frame name shared by a joint and a link breaks
     buildReducedModel (Unitree's Z1 has one). Fixed joints never reach the joint vector,
@@ -93,13 +94,14 @@ class RobotModel:
     def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None):
         """Build the model from URDF text; see `from_urdf_string`."""
         robot_xml = _parse_xml(urdf_xml)
+        root_link = _root_link(robot_xml)
         try:
             full = pin.buildModelFromXML(_for_pinocchio(robot_xml, urdf_xml))
         except (RuntimeError, ValueError) as exc:
             raise URDFError(f'Pinocchio cannot build the URDF: {exc}') from None
         self.urdf_xml = urdf_xml
         self.frame_names = tuple(f.name for f in full.frames if f.type == pin.BODY)
-        self.base_frame = base_frame or _root_link(robot_xml)
+        self.base_frame = base_frame or root_link
         base_joint = full.frames[self._body_id(full, self.base_frame)].parentJoint
         if tip_frames is None or len(tip_frames) == 0:
             tip_frames = (self._longest_chain_end(full, base_joint),)
@@ -156,7 +158,8 @@ class RobotModel:
 
     @classmethod
     def from_urdf_string(cls, urdf_xml, base_frame=None, tip_frames=None, reference=None):
-        """Build a model from URDF XML text (the robot_description case).
+        """
+        Build a model from URDF XML text (the robot_description case).
 
         base_frame: a link name; None = the URDF's root link.
         tip_frames: a link name or a sequence of them; None = the link at the end of the
@@ -298,7 +301,8 @@ class RobotModel:
         return mid
 
     def random_configuration(self, rng):
-        """Return a configuration (m,) uniform within the limits; unbounded joints in [-pi, pi].
+        """
+        Return a configuration (m,) uniform within the limits; unbounded joints in [-pi, pi].
 
         rng: a numpy.random.Generator.
         """

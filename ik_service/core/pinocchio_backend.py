@@ -1,10 +1,9 @@
 """Forward kinematics and Jacobians through Pinocchio, on the model's reduced Pinocchio model."""
 
-import numpy as np
-import pinocchio as pin
-
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import UnknownFrameError
+import numpy as np
+import pinocchio as pin
 
 
 class PinocchioBackend(KinematicsBackend):

@@ -1,4 +1,5 @@
-"""Pose errors on SO(3) x R^3 through the SO(3) log map, and quaternion conversions.
+"""
+Pose errors on SO(3) x R^3 through the SO(3) log map, and quaternion conversions.
 
 Convention: for a tip pose (p, R) and a target (p_t, R_t), both in base axes,
     e = [p - p_t ; log3(R R_t^T)]    (6,), position [m], rotation [rad]
@@ -9,14 +10,14 @@ expressed in base axes. Under a geometric Jacobian J = [J_v; J_w] (base axes, se
 where Jlog3 is Pinocchio's right Jacobian of log3 and its transpose the left one.
 """
 
+from ik_service.core.errors import InvalidInputError
 import numpy as np
 import pinocchio as pin
 
-from ik_service.core.errors import InvalidInputError
-
 
 def quaternion_to_matrix(x, y, z, w):
-    """Return the (3, 3) rotation of quaternion (x, y, z, w); a non-unit one is normalised.
+    """
+    Return the (3, 3) rotation of quaternion (x, y, z, w); a non-unit one is normalised.
 
     Raises InvalidInputError for a zero or non-finite quaternion.
     """
@@ -42,7 +43,8 @@ def matrix_to_quaternion(rotation):
 
 
 def pose_matrix(position, quaternion):
-    """Return the (4, 4) pose of a position (3,) [m] and a quaternion (x, y, z, w).
+    """
+    Return the (4, 4) pose of a position (3,) [m] and a quaternion (x, y, z, w).
 
     Raises InvalidInputError for a non-finite position or a bad quaternion.
     """

@@ -1,4 +1,5 @@
-"""Robots of the installed example-robot-data package, for tests and benchmarks.
+"""
+Robots of the installed example-robot-data package, for tests and benchmarks.
 
 The URDFs are found through the installed distribution, never by an absolute path.
 example-robot-data is a test and benchmark dependency: the node itself never needs it.
