@@ -137,8 +137,9 @@ def test_mimic_joint_on_the_chain_is_rejected_and_off_chain_is_locked():
     model = RobotModel.from_urdf_string(mimic, tip_frames='b')
     assert model.joint_names == ('j1', 'j2')
     assert 'j3' in model.locked_joints
-    panda = load_example_robot('panda')
-    assert 'panda_finger_joint2' in panda.locked_joints
+    panda = load_example_robot('panda', reference={'panda_finger_joint1': 0.03})
+    assert panda.locked_joints['panda_finger_joint1'] == 0.03
+    assert panda.locked_joints['panda_finger_joint2'] == 0.03, 'the mimic follows its leader'
 
 
 @pytest.mark.parametrize('theta, message', [

@@ -15,7 +15,7 @@ at their neutral placement.
 
 Mimic joints: a mimic joint on a base->tip chain is rejected with a `URDFError`, since the
 solver treats every active joint as independent; mimic joints off the chains are locked
-like any other off-chain joint.
+at multiplier * leader + offset from their leader's locked value.
 """
 
 import xml.etree.ElementTree as ElementTree
@@ -88,6 +88,23 @@ def _for_pinocchio(robot_xml, urdf_xml):
     return ElementTree.tostring(robot_xml, encoding='unicode')
 
 
+def _mimic_joints(robot_xml):
+    """Return {mimic joint: (leader joint, multiplier, offset)} of the URDF."""
+    mimics = {}
+    for joint in robot_xml.findall('joint'):
+        element = joint.find('mimic')
+        if element is None:
+            continue
+        try:
+            mimics[joint.get('name')] = (element.get('joint'),
+                                         float(element.get('multiplier', 1.0)),
+                                         float(element.get('offset', 0.0)))
+        except ValueError:
+            raise URDFError(f"mimic of joint '{joint.get('name')}' has a non-numeric "
+                            'multiplier or offset') from None
+    return mimics
+
+
 class RobotModel:
     """A URDF reduced to the active joints between a base frame and one or more tip frames."""
 
@@ -126,8 +143,7 @@ class RobotModel:
             chains.append(chain)
         active = sorted(set().union(*chains))
 
-        mimic = {joint.get('name') for joint in robot_xml.findall('joint')
-                 if joint.find('mimic') is not None}
+        mimic = _mimic_joints(robot_xml)
         types = []
         for j in active:
             name = full.names[j]
@@ -144,7 +160,7 @@ class RobotModel:
             types.append(_JOINT_TYPES[shortname])
 
         q_reference, self.locked_joints = self._reference_configuration(
-            full, set(active), reference or {})
+            full, set(active), reference or {}, mimic)
         locked_ids = [j for j in range(1, full.njoints) if j not in set(active)]
         self.pinocchio_model = pin.buildReducedModel(full, locked_ids, q_reference)
         self.joint_names = tuple(full.names[j] for j in active)
@@ -209,15 +225,23 @@ class RobotModel:
         return best
 
     @staticmethod
-    def _reference_configuration(full, active, reference):
-        """Return Pinocchio's q for the full model and {locked joint: value}."""
+    def _reference_configuration(full, active, reference, mimics):
+        """
+        Return Pinocchio's q for the full model and {locked joint: value}.
+
+        A locked mimic joint takes multiplier * leader + offset from its leader's locked
+        (or reference) value, unless `reference` names it; multi-DOF joints lock at neutral.
+        """
         names = list(full.names)
         for name in reference:
             if name not in names[1:]:
                 raise UnknownJointError(name, names[1:])
         q = pin.neutral(full)
         locked = {}
-        for j in range(1, full.njoints):
+        followers = [j for j in range(1, full.njoints)
+                     if names[j] in mimics and names[j] not in reference]
+        leaders_first = [j for j in range(1, full.njoints) if j not in followers] + followers
+        for j in leaders_first:
             if j in active:
                 continue
             joint, name = full.joints[j], names[j]
@@ -225,7 +249,11 @@ class RobotModel:
             if kind is None:
                 locked[name] = 0.0
                 continue
-            value = float(reference.get(name, 0.0))
+            if j in followers:
+                leader, multiplier, offset = mimics[name]
+                value = multiplier * float(locked.get(leader, reference.get(leader, 0.0))) + offset
+            else:
+                value = float(reference.get(name, 0.0))
             if not np.isfinite(value):
                 raise InvalidInputError(f"reference value of joint '{name}' is not finite")
             if kind == 'continuous':
