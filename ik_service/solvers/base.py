@@ -1,0 +1,242 @@
+"""
+The loop shared by every method: attempts, restarts, limits, stopping rules, verification.
+
+A solve runs attempts: the first from the seed, then up to `max_restarts` from random
+configurations (uniform within the limits, continuous joints in [-pi, pi], as
+`RobotModel.random_configuration` draws them, from an RNG seeded with `random_seed`, so the
+same inputs give the same output as long as the timeout does not cut the solve short).
+Each attempt iterates on the energy
+    E(theta) = 1/2 e^T e + 1/2 r |theta - rest|^2      (e: the weighted residual of `Problem`)
+where the rest term is present only while `rest_weight` r > 0 and is dropped (the attempt
+goes on from where it is) once the attempt stalls with it. One iteration = one trial
+evaluation (one kinematics pass): the method proposes a trial theta from the current state,
+projected onto the joint limits, and accepts or rejects it. An attempt stops when the loop's
+own error meets the tolerances, after `max_iterations` trials, when it stalls (the method
+gives up, or the energy fell by less than `stall_ratio` over `stall_window` iterations), or
+at the timeout. A candidate solution is unwrapped (continuous joints toward the seed) and
+verified by `ik_service.solvers.result.verify` with a fresh FK before it is returned as a
+success; the best effort (smallest task energy) is returned otherwise.
+"""
+
+import math
+import time
+
+from ik_service.solvers.result import CONVERGED, IKResult, TIMED_OUT, UNREACHABLE, verify
+import numpy as np
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+class State:
+    """One evaluated configuration: theta (m,), raw (6k,), e (n',), J (n', m), energy E."""
+
+    __slots__ = ('theta', 'raw', 'e', 'J', 'energy', 'task_energy')
+
+    def __init__(self, theta, raw, e, J, energy, task_energy):
+        """Keep the arrays as given (no copies)."""
+        self.theta = theta
+        self.raw = raw
+        self.e = e
+        self.J = J
+        self.energy = energy
+        self.task_energy = task_energy
+
+
+class IKMethod:
+    """
+    Base class of the methods: the shared loop; subclasses implement the step.
+
+    A subclass sets `name` and implements `reset(state)` (start of an attempt),
+    `propose(state)` (a trial theta (m,) within the limits, or None to give up) and
+    `accept(state, trial)` (whether the trial replaces the state; the method adapts its
+    step or damping here). `stall_window` and `stall_ratio` tune the stall rule.
+    """
+
+    name = None
+    stall_window = 10
+    stall_ratio = 0.99
+
+    def __init__(self, problem, options):
+        """Prepare solves of `problem` (a `Problem`) with `options`; `start` sets the seed."""
+        self.problem = problem
+        self.options = options
+        self.damping = options.damping
+        self.model = problem.model
+        self.seed = None
+        self._lower = self.model.lower
+        self._upper = self.model.upper
+        self._bounded = bool(np.all(np.isfinite(self._lower)) and np.all(
+            np.isfinite(self._upper)))
+        self._continuous = np.array([kind == 'continuous' for kind in self.model.joint_types])
+        bounded = np.isfinite(self._lower) & np.isfinite(self._upper)
+        self._sample_low = np.where(bounded, self._lower, -_PI)
+        self._sample_high = np.where(bounded, self._upper, _PI)
+        self._rest_weight = options.rest_weight
+        self._rest_active = False
+        if options.rest_weight > 0:
+            self._rest_sqrt = math.sqrt(options.rest_weight)
+            self._rest_rows = self._rest_sqrt * np.eye(self.model.m)
+        self._prepare_criterion()
+
+    def start(self, seed):
+        """Set the seed (m,) within the limits of the next `solve`, and the rest posture."""
+        self.seed = seed
+        if self._rest_weight > 0:
+            posture = self.options.rest_posture
+            self._rest_posture = seed if posture is None else np.array(posture)
+
+    def _prepare_criterion(self):
+        """Precompute the loop's convergence test from the targets' weights and tolerances."""
+        problem, options = self.problem, self.options
+        constrained = problem.weights > 0
+        self._simple = (problem.k == 1 and problem.targets[0].tolerances is None
+                        and bool(np.all(constrained)))
+        self._position_tolerance2 = options.position_tolerance ** 2
+        self._orientation_tolerance2 = options.orientation_tolerance ** 2
+        norm_tolerance2 = np.full((problem.k, 2), np.inf)
+        axis_tolerance = np.full((problem.k, 6), np.inf)
+        for t, target in enumerate(problem.targets):
+            if target.tolerances is None:
+                norm_tolerance2[t] = (self._position_tolerance2, self._orientation_tolerance2)
+            else:
+                axis_tolerance[t] = target.tolerances
+        self._mask = constrained.reshape(-1).astype(float)
+        self._norm_tolerance2 = norm_tolerance2
+        self._axis_tolerance = np.where(constrained, axis_tolerance, np.inf).reshape(-1)
+
+    def converged(self, raw):
+        """Return whether the raw stacked error (6k,) meets every target's tolerances."""
+        if self._simple:
+            return (float(raw[:3] @ raw[:3]) <= self._position_tolerance2
+                    and float(raw[3:] @ raw[3:]) <= self._orientation_tolerance2)
+        masked = raw * self._mask
+        squares = (masked * masked).reshape(-1, 2, 3).sum(axis=2)
+        return bool(np.all(squares <= self._norm_tolerance2)
+                    and np.all(np.abs(masked) <= self._axis_tolerance))
+
+    def project(self, theta):
+        """Return theta (m,) clamped to the joint limits, in place (continuous untouched)."""
+        np.minimum(theta, self._upper, out=theta)
+        return np.maximum(theta, self._lower, out=theta)
+
+    def evaluate(self, theta):
+        """Return the `State` at theta (m,), with the rest term while it is active."""
+        raw, e, jacobian = self.problem.evaluate(theta)
+        task_energy = 0.5 * float(e @ e)
+        if not self._rest_active:
+            return State(theta, raw, e, jacobian, task_energy, task_energy)
+        pull = self._rest_sqrt * (theta - self._rest_posture)
+        return State(theta, raw, np.concatenate((e, pull)),
+                     np.vstack((jacobian, self._rest_rows)),
+                     task_energy + 0.5 * float(pull @ pull), task_energy)
+
+    def reset(self, state):
+        """Start an attempt at `state`; subclasses reset their damping or step here."""
+
+    def propose(self, state):
+        """Return a trial theta (m,) within the limits, or None when the method gives up."""
+        raise NotImplementedError
+
+    def accept(self, state, trial):
+        """Return whether `trial` (a State) replaces `state`; adapt the step here."""
+        raise NotImplementedError
+
+    def _attempt(self, theta, deadline):
+        """Iterate from theta (m,); return (state, converged, iterations, timed_out)."""
+        self._rest_active = self._rest_weight > 0
+        state = self.evaluate(theta)
+        self.reset(state)
+        max_iterations = self.options.max_iterations
+        window, ratio = self.stall_window, self.stall_ratio
+        iterations = 0
+        window_energy = state.energy
+        clock = time.perf_counter
+        while True:
+            if self.converged(state.raw):
+                return state, True, iterations, False
+            if iterations >= max_iterations:
+                return state, False, iterations, False
+            if clock() >= deadline:
+                return state, False, iterations, True
+            trial_theta = self.propose(state)
+            stalled = trial_theta is None
+            if not stalled:
+                iterations += 1
+                trial = self.evaluate(trial_theta)
+                if trial.energy < math.inf and self.accept(state, trial):
+                    state = trial
+                if iterations % window == 0:
+                    stalled = state.energy > ratio * window_energy
+                    window_energy = state.energy
+            if stalled:
+                if not self._rest_active:
+                    return state, False, iterations, False
+                self._rest_active = False
+                state = self.evaluate(state.theta)
+                self.reset(state)
+                window_energy = state.energy
+
+    def unwrap(self, theta):
+        """Return theta (m,) with continuous joints within pi of the seed."""
+        if self._continuous.any():
+            theta = theta.copy()
+            c = self._continuous
+            theta[c] = self.seed[c] + np.mod(theta[c] - self.seed[c] + _PI, _TWO_PI) - _PI
+        return theta
+
+    def solve(self, start_time):
+        """Run the attempts and return the verified `IKResult` (time from start_time [s])."""
+        options, problem = self.options, self.problem
+        deadline = start_time + options.timeout
+        closest = options.solution_choice == 'closest'
+        best = None
+        solution, solution_distance = None, math.inf
+        iterations = restarts = 0
+        timed_out = False
+        rng = None
+        theta = self.seed.copy()
+        for attempt in range(options.max_restarts + 1):
+            if attempt > 0:
+                if time.perf_counter() >= deadline:
+                    timed_out = True
+                    break
+                if rng is None:
+                    rng = np.random.default_rng(options.random_seed)
+                theta = rng.uniform(self._sample_low, self._sample_high)
+                restarts += 1
+            state, converged, attempt_iterations, timed_out = self._attempt(theta, deadline)
+            iterations += attempt_iterations
+            if best is None or state.task_energy < best.task_energy:
+                best = state
+            if converged:
+                candidate = self.unwrap(state.theta)
+                checked = verify(problem.backend, problem.targets, problem.weights, candidate,
+                                 options.position_tolerance, options.orientation_tolerance)
+                if checked[0]:
+                    distance = float(np.linalg.norm(candidate - self.seed))
+                    if distance < solution_distance:
+                        solution, solution_distance = (candidate, checked), distance
+                    if not closest:
+                        break
+            if timed_out:
+                break
+        if solution is not None:
+            theta, checked = solution
+            reason = CONVERGED
+        else:
+            theta = self.unwrap(best.theta)
+            checked = verify(problem.backend, problem.targets, problem.weights, theta,
+                             options.position_tolerance, options.orientation_tolerance)
+            reason = TIMED_OUT if timed_out else UNREACHABLE
+        success, position_error, orientation_error, tip_errors = checked
+        if success:
+            reason = CONVERGED
+        message = (f'{reason}: position error {position_error:.3g} m, orientation error '
+                   f'{orientation_error:.3g} rad after {iterations} iterations and '
+                   f'{restarts} restarts')
+        return IKResult(success=success, theta=theta,
+                        position_error=position_error, orientation_error=orientation_error,
+                        iterations=iterations, restarts=restarts,
+                        elapsed=time.perf_counter() - start_time, reason=reason,
+                        method=self.name, tip_errors=tip_errors, message=message)

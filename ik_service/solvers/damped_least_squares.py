@@ -1,0 +1,40 @@
+"""Damped least squares: a fixed damping lambda, the step of min |J d + e|^2 + lambda^2 |d|^2."""
+
+import eigenpy
+from ik_service.solvers.line_search import BacktrackingMethod
+import numpy as np
+
+_SUCCESS = eigenpy.ComputationInfo.Success
+
+
+class DampedLeastSquares(BacktrackingMethod):
+    """
+    d = -(J^T J + lambda^2 I)^-1 J^T e with lambda = damping, fixed for the whole solve.
+
+    This is the m x m form; it equals J^T (J J^T + lambda^2 I)^-1 e (the n x n form of the
+    same step), and is used because the rest pull appends m rows to J. Cholesky solves it;
+    with lambda = 0 and a singular J^T J it falls back to the least-squares step.
+    Armijo backtracking along d keeps every accepted step a decrease.
+    damping: >= 0, lambda [m/rad for a revolute arm]; lambda^2 enters the matrix.
+    A fixed lambda converges linearly, at the rate lambda^2 / (sigma^2 + lambda^2) along a
+    singular value sigma of J: near singular targets it needs many iterations, so its
+    stall rule is lenient (0.1 % over 50 iterations) and max_iterations matters.
+    """
+
+    name = 'damped_least_squares'
+    stall_window = 50
+    stall_ratio = 0.999
+
+    def reset(self, state):
+        """Forget the cached direction and make the Cholesky solver."""
+        super().reset(state)
+        self._llt = eigenpy.LLT(self.model.m)
+
+    def direction(self, state, gradient):
+        """Return the damped least-squares step."""
+        damped = state.J.T @ state.J
+        damped.flat[::self.model.m + 1] += self.damping ** 2
+        self._llt.compute(damped)
+        if self._llt.info() == _SUCCESS:
+            return -self._llt.solve(gradient)
+        return -np.linalg.lstsq(state.J, state.e, rcond=None)[0]

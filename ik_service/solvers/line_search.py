@@ -1,0 +1,50 @@
+"""
+Backtracking (Armijo) line search over a direction: shared by the first-order methods.
+
+At a new state the method computes a direction d (m,) and the loop tries
+    theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ...
+accepting the first trial with E(theta_trial) <= E(theta) + c g^T (theta_trial - theta),
+c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state starts
+again from s = 1; the attempt gives up when s falls below 1e-10 (no decrease along d).
+"""
+
+from ik_service.solvers.base import IKMethod
+import numpy as np
+
+ARMIJO_C = 1e-4
+SMALLEST_STEP = 1e-10
+
+
+class BacktrackingMethod(IKMethod):
+    """An IKMethod whose step is a direction with Armijo backtracking; see the module."""
+
+    def direction(self, state, gradient):
+        """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
+        raise NotImplementedError
+
+    def reset(self, state):
+        """Forget the cached direction."""
+        self._direction_state = None
+
+    def propose(self, state):
+        """Return clamp(theta + s d), or None once s < 1e-10 or d is not finite."""
+        if self._direction_state is not state:
+            self._gradient = state.J.T @ state.e
+            self._direction = self.direction(state, self._gradient)
+            self._scale = 1.0
+            self._direction_state = state
+            if not np.all(np.isfinite(self._direction)):
+                return None
+        if self._scale < SMALLEST_STEP:
+            return None
+        trial = self.project(state.theta + self._scale * self._direction)
+        self._step = trial - state.theta
+        return trial
+
+    def accept(self, state, trial):
+        """Accept on the Armijo condition, else halve s."""
+        bound = state.energy + ARMIJO_C * float(self._gradient @ self._step)
+        if trial.energy <= bound and trial.energy < state.energy:
+            return True
+        self._scale *= 0.5
+        return False

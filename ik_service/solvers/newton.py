@@ -1,0 +1,76 @@
+"""Regularised Newton: the full Hessian of E, shifted by r I until the step descends."""
+
+import eigenpy
+from ik_service.solvers.base import IKMethod
+from ik_service.solvers.second_order import energy_hessian_term
+import numpy as np
+
+_SUCCESS = eigenpy.ComputationInfo.Success
+
+
+class Newton(IKMethod):
+    """
+    Newton steps on H = J^T J + S (S from `second_order`), regularised as H + r I.
+
+    For each state: starting from the current r, solve (H + r I) d = -g by Cholesky; while
+    the factorisation fails (H + r I not positive definite) or g^T d >= 0, raise r
+    (r <- max(4 r, 1e-9 (1 + max |diag H|))). The trial clamp(theta + d) is accepted if E
+    decreases (then r <- r / 3); otherwise r <- 4 r and the step is recomputed, so the
+    step tends to -g / r (gradient descent) until it decreases E. The rest pull's Hessian
+    is r_rest I (already in J^T J through the rest rows). The attempt gives up when r > 1e12.
+    damping: >= 0, the initial r of every attempt, in the units of J^T J.
+    """
+
+    name = 'newton'
+
+    def reset(self, state):
+        """Start with r = damping and forget the cached Hessian."""
+        self._shift = self.damping
+        self._hessian_state = None
+        self._llt = eigenpy.LLT(self.model.m)
+
+    def hessian(self, state):
+        """Return (H (m, m), g (m,)) of the energy at state, computed once per state."""
+        if self._hessian_state is not state:
+            problem = self.problem
+            u = problem.weights.reshape(-1) * state.raw
+            hessian = state.J.T @ state.J + energy_hessian_term(problem, state.theta, u)
+            self._hessian = (hessian, state.J.T @ state.e)
+            self._floor = 1e-9 * (1.0 + float(np.abs(hessian.diagonal()).max()))
+            self._hessian_state = state
+        return self._hessian
+
+    def direction(self, state):
+        """
+        Return (d (m,), r): the regularised Newton step and the shift that made it descend.
+
+        Returns (None, r) when r exceeds 1e12 or g = 0.
+        """
+        hessian, gradient = self.hessian(state)
+        if not np.any(gradient):
+            return None, self._shift
+        while self._shift <= 1e12:
+            shifted = hessian.copy()
+            shifted.flat[::self.model.m + 1] += self._shift
+            self._llt.compute(shifted)
+            if self._llt.info() == _SUCCESS:
+                step = -self._llt.solve(gradient)
+                if np.all(np.isfinite(step)) and float(gradient @ step) < 0.0:
+                    return step, self._shift
+            self._shift = max(4.0 * self._shift, self._floor)
+        return None, self._shift
+
+    def propose(self, state):
+        """Return clamp(theta + d) for the regularised Newton step, or None."""
+        step, _ = self.direction(state)
+        if step is None:
+            return None
+        return self.project(state.theta + step)
+
+    def accept(self, state, trial):
+        """Accept a decrease of E (r <- r / 3), else raise r (r <- 4 r)."""
+        if trial.energy < state.energy:
+            self._shift /= 3.0
+            return True
+        self._shift = max(4.0 * self._shift, self._floor)
+        return False

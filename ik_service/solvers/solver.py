@@ -1,0 +1,98 @@
+"""The entry points: a reusable `Solver` bound to a backend, and the one-shot `solve`."""
+
+import time
+
+from ik_service.core.errors import InvalidInputError
+from ik_service.solvers.options import SolverOptions
+from ik_service.solvers.problem import Problem
+from ik_service.solvers.registry import method_class
+from ik_service.solvers.result import IKResult, INVALID_INPUT
+from ik_service.solvers.targets import as_targets
+import numpy as np
+
+_CACHE_SIZE = 16
+
+
+class Solver:
+    """
+    Solves IK on one backend; keep one per thread, like the backend itself.
+
+    backend: a KinematicsBackend (PinocchioBackend is the fast path); options: the default
+    `SolverOptions` of every call (a call may pass its own). The problem and method state
+    for a given set of tip frames, weights, tolerances and options is built once and reused
+    by later calls (a few of them are cached), which is what makes a 1 kHz stream cheap.
+    """
+
+    def __init__(self, backend, options=None):
+        """Bind the backend and the default options."""
+        if options is not None and not isinstance(options, SolverOptions):
+            raise InvalidInputError('options must be a SolverOptions')
+        self.backend = backend
+        self.model = backend.model
+        self.options = options or SolverOptions()
+        self._methods = {}
+
+    def solve(self, targets, seed=None, options=None):
+        """
+        Solve for `targets`; return an `IKResult` (success verified by a fresh FK).
+
+        targets: an IKTarget, a sequence of IKTarget (several tips at once), or a (4, 4)
+            tip_in_base pose of the model's first tip frame.
+        seed: (m,) [rad | m] start of the first attempt; None = the mid-range configuration.
+            It is clamped to the limits; continuous joints of the result unwrap toward it.
+        options: SolverOptions for this call; None = the solver's.
+        Raises InvalidInputError (malformed targets, seed or options), UnknownFrameError.
+        """
+        start = time.perf_counter()
+        options = self.options if options is None else options
+        if not isinstance(options, SolverOptions):
+            raise InvalidInputError('options must be a SolverOptions')
+        model = self.model
+        targets = as_targets(model, targets)
+        if seed is None:
+            seed = model.mid_configuration()
+        else:
+            seed = model.clamp(model.check_joint_vector(seed))
+        if options.rest_posture is not None and len(options.rest_posture) != model.m:
+            raise InvalidInputError(
+                f'rest_posture has {len(options.rest_posture)} values; the model has '
+                f'{model.m} joints: {list(model.joint_names)}')
+        method = self._method(targets, options)
+        method.start(seed)
+        return method.solve(start)
+
+    def _method(self, targets, options):
+        """Return the method instance for these target frames, weights and options (cached)."""
+        key = (options, tuple((t.frame, None if t.weights is None else t.weights.tobytes(),
+                               None if t.tolerances is None else t.tolerances.tobytes())
+                              for t in targets))
+        method = self._methods.get(key)
+        if method is None:
+            problem = Problem(self.backend, targets, options.orientation_weight)
+            if problem.n == 0:
+                raise InvalidInputError('every weight of every target is zero: nothing to solve')
+            method = method_class(options.method)(problem, options)
+            if len(self._methods) >= _CACHE_SIZE:
+                self._methods.clear()
+            self._methods[key] = method
+        else:
+            method.problem.set_targets(targets)
+        return method
+
+    def try_solve(self, targets, seed=None, options=None):
+        """Like `solve`, but an InvalidInputError becomes a result with reason 'invalid_input'."""
+        start = time.perf_counter()
+        try:
+            return self.solve(targets, seed, options)
+        except InvalidInputError as error:
+            method = (options or self.options).method if isinstance(
+                options or self.options, SolverOptions) else ''
+            return IKResult(success=False, theta=np.zeros(0), position_error=float('nan'),
+                            orientation_error=float('nan'), iterations=0, restarts=0,
+                            elapsed=time.perf_counter() - start, reason=INVALID_INPUT,
+                            method=method, tip_errors=np.zeros((0, 6)), message=str(error))
+
+
+def solve(backend, targets, seed=None, options=None):
+    """Solve once on `backend`; see `Solver.solve` (a Solver reused across calls is as fast)."""
+    return Solver(backend).solve(targets, seed, options)

@@ -1,0 +1,127 @@
+"""
+Targets of a solve: a tip frame, its desired pose in the base frame, weights and tolerances.
+
+The pose error of a target is the twist e = [p - p_t; log3(R R_t^T)] (6,) of
+`ik_service.core.pose`, in base axes, position [m] then rotation [rad]. Its weights multiply
+the error axis by axis inside the energy E = 1/2 sum_t e_t^T W_t e_t (W_t = diag(weights));
+an axis of weight 0 is free: it is neither minimised nor checked.
+"""
+
+from ik_service.core.errors import InvalidInputError, UnknownFrameError
+import numpy as np
+
+
+def _vector6(name, value, frame):
+    """Return value as a finite (6,) float array >= 0, or raise InvalidInputError."""
+    try:
+        array = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} of target '{frame}' must be 6 numbers") from None
+    if array.size == 1:
+        array = np.repeat(array, 6)
+    if array.shape != (6,) or not np.all(np.isfinite(array)) or np.any(array < 0):
+        raise InvalidInputError(
+            f"{name} of target '{frame}' must be 6 finite numbers >= 0 "
+            f'(x, y, z [m], rx, ry, rz [rad]), got {array.tolist()}')
+    array.flags.writeable = False
+    return array
+
+
+def _is_rigid(pose):
+    """Return whether a finite (4, 4) pose has an orthonormal, proper rotation (to 1e-6)."""
+    rotation = pose[:3, :3]
+    gram = rotation.T @ rotation
+    gram.flat[::4] -= 1.0
+    if abs(gram).max() > 1e-6 or pose[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+        return False
+    (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0.0
+
+
+class IKTarget:
+    """
+    The desired pose of one tip frame.
+
+    frame: a tip frame of the model (one of `model.tip_frames`).
+    target_in_base: (4, 4) homogeneous pose of the tip in the base frame, position [m];
+        its rotation must be orthonormal (to 1e-6) and its last row [0, 0, 0, 1].
+    weights: None or (6,) >= 0 (a scalar is repeated): per-axis weights of the error
+        [x, y, z, rx, ry, rz]; None = [1, 1, 1, w, w, w], w = options.orientation_weight.
+    tolerances: None or (6,) > 0 (a scalar is repeated): success needs |e_i| <= tolerances[i]
+        on every weighted axis, in [m] and [rad]; None = the norm criteria of the options
+        (|e_position| <= position_tolerance, |e_rotation| <= orientation_tolerance, over the
+        weighted axes).
+    Raises InvalidInputError on a non-finite or malformed pose, weight or tolerance.
+    """
+
+    __slots__ = ('frame', 'target_in_base', 'weights', 'tolerances')
+
+    def __init__(self, frame, target_in_base, weights=None, tolerances=None):
+        """Validate and keep read-only copies of the arrays."""
+        if not isinstance(frame, str) or not frame:
+            raise InvalidInputError(f'the frame of a target must be a non-empty string, '
+                                    f'got {frame!r}')
+        try:
+            pose = np.array(target_in_base, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"the pose of target '{frame}' is not numeric") from None
+        if pose.shape != (4, 4):
+            raise InvalidInputError(
+                f"the pose of target '{frame}' must be a (4, 4) matrix, got shape {pose.shape}")
+        if not np.isfinite(pose).all():
+            raise InvalidInputError(f"the pose of target '{frame}' is not finite")
+        if not _is_rigid(pose):
+            raise InvalidInputError(
+                f"the pose of target '{frame}' is not a rigid transform (its rotation must "
+                'be orthonormal to 1e-6 with determinant 1 and its last row [0, 0, 0, 1])')
+        pose.flags.writeable = False
+        self.frame = frame
+        self.target_in_base = pose
+        self.weights = None if weights is None else _vector6('weights', weights, frame)
+        self.tolerances = None
+        if tolerances is not None:
+            self.tolerances = _vector6('tolerances', tolerances, frame)
+            if np.any(self.tolerances <= 0):
+                raise InvalidInputError(f"tolerances of target '{frame}' must be > 0")
+
+    def resolved_weights(self, orientation_weight):
+        """Return the (6,) weights, with the options' orientation weight if none were given."""
+        if self.weights is not None:
+            return self.weights
+        return np.array([1.0, 1.0, 1.0, orientation_weight, orientation_weight,
+                         orientation_weight])
+
+    def __repr__(self):
+        """Return a readable one-line description."""
+        return (f'IKTarget({self.frame!r}, position={self.target_in_base[:3, 3].tolist()}, '
+                f'weights={None if self.weights is None else self.weights.tolist()})')
+
+
+def as_targets(model, targets):
+    """
+    Return a tuple of IKTarget from an IKTarget, a sequence of them, or a (4, 4) pose.
+
+    A bare (4, 4) pose targets the model's first tip frame. Frames must be tip frames of
+    `model` (UnknownFrameError lists them) and appear once each (InvalidInputError).
+    """
+    if isinstance(targets, IKTarget):
+        targets = (targets,)
+    elif isinstance(targets, np.ndarray) and targets.shape == (4, 4):
+        targets = (IKTarget(model.tip_frames[0], targets),)
+    elif isinstance(targets, (list, tuple)):
+        targets = tuple(targets)
+    else:
+        raise InvalidInputError('targets must be an IKTarget, a sequence of IKTarget or a '
+                                f'(4, 4) pose, got {type(targets).__name__}')
+    if not targets:
+        raise InvalidInputError('at least one target is needed')
+    frames = []
+    for target in targets:
+        if not isinstance(target, IKTarget):
+            raise InvalidInputError(f'a target must be an IKTarget, got {type(target).__name__}')
+        if target.frame not in model.tip_frames:
+            raise UnknownFrameError(target.frame, model.tip_frames, what='tip frame')
+        if target.frame in frames:
+            raise InvalidInputError(f"tip frame '{target.frame}' has two targets")
+        frames.append(target.frame)
+    return targets
