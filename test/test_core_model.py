@@ -169,7 +169,7 @@ def test_link_and_fixed_joint_with_the_same_name_load():
 
 def test_core_imports_no_ros():
     code = ('import sys, ik_service.core, ik_service.core.pinocchio_backend, '
-            'ik_service.core.pose, ik_service.core.robots\n'
+            'ik_service.core.pose, ik_service.core.robots, ik_service.session\n'
             'import importlib.util\n'
             'if importlib.util.find_spec("ik_service.solvers"): import ik_service.solvers\n'
             'if importlib.util.find_spec("ik_service.core.numpy_backend"):\n'

@@ -1,0 +1,54 @@
+"""
+Target following: solve the newest target pose, warm-started, and say what to publish.
+
+The node subscribes with depth 1, so a stream faster than the solver drops old targets
+instead of queueing them: the newest target is always the one solved.
+"""
+
+from ik_service.ros.service import options_from_parameters, target_in_base
+from ik_service.solvers import IKTarget
+import numpy as np
+
+
+def limit_step(previous, theta, max_step):
+    """Return theta moved from `previous` by at most `max_step` per joint (0 = no limit)."""
+    if previous is None or max_step <= 0:
+        return theta
+    return previous + np.clip(theta - previous, -max_step, max_step)
+
+
+class Follower:
+    """The state of target following: the last published joints, per robot session."""
+
+    def __init__(self):
+        """Start with nothing published."""
+        self._session = None
+        self._last = None
+
+    def start_configuration(self, session, robot_theta):
+        """Return the warm start: the robot's joints, else the last solution, else mid-range."""
+        if robot_theta is not None:
+            return robot_theta
+        if self._session is session and self._last is not None:
+            return self._last
+        return session.model.mid_configuration()
+
+    def update(self, session, values, pose_stamped, robot_theta=None):
+        """
+        Solve one target; return (theta to publish or None, result).
+
+        robot_theta: the real robot's joints (m,) in model order, or None.
+        Raises RequestError for a target the node cannot use (bad frame, NaN).
+        """
+        model = session.model
+        start = self.start_configuration(session, robot_theta)
+        target = target_in_base(session, model, start, pose_stamped, 'target_pose')
+        options = options_from_parameters(values)
+        result = session.solver_for(model).solve(IKTarget(session.tip_frame, target),
+                                                 seed=start, options=options)
+        if not result.success and not values['following.publish_best_effort']:
+            return None, result
+        previous = self._last if self._session is session else None
+        theta = limit_step(previous, result.theta, values['following.max_joint_step'])
+        self._session, self._last = session, theta
+        return theta, result

@@ -1,0 +1,252 @@
+"""
+The ik_service node: the SolveIK service, target following and joint-state publishing.
+
+Callback groups and threads:
+- the service runs in a reentrant group: several calls are served at once;
+- target following runs in its own mutually exclusive group: one target at a time,
+  never blocking the service;
+- robot_description and the robot's joint states arrive in a third group.
+A MultiThreadedExecutor runs them. Shared state is an immutable RobotSession and a
+parameter snapshot, both replaced by reference (atomic in Python); each thread has its
+own Pinocchio data (see RobotSession).
+"""
+
+import os
+import sys
+import threading
+
+from geometry_msgs.msg import PoseStamped
+from ik_service.core import IKError
+from ik_service.ros import parameters
+from ik_service.ros.conversions import joint_state_message, RequestError
+from ik_service.ros.follower import Follower
+from ik_service.ros.resources import resolve_path
+from ik_service.ros.service import handle
+from ik_service.session import RobotSession
+from ik_service_interfaces.srv import SolveIK
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+
+class StartupError(Exception):
+    """The node cannot start: a bad URDF, an unknown frame, a feedback loop."""
+
+
+class IKServiceNode(Node):
+    """The ROS adapter: messages in, core calls, messages out; no IK logic here."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, load the robot if one is named, create the interfaces."""
+        super().__init__('ik_service', **kwargs)
+        self._values = parameters.declare_all(self)
+        self._session = None
+        self._pending_session = None
+        self._last_solution = None
+        self._solution_lock = threading.Lock()
+        self._follower = Follower()
+        self._robot_joints = None
+        try:
+            self._session = self._session_from_parameters(self._values)
+        except IKError as exc:
+            raise StartupError(str(exc)) from None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        service_group = ReentrantCallbackGroup()
+        follow_group = MutuallyExclusiveCallbackGroup()
+        input_group = MutuallyExclusiveCallbackGroup()
+        self.create_service(SolveIK, '~/solve', self._on_solve, callback_group=service_group)
+        self._joint_states = self.create_publisher(
+            JointState, self._values['following.joint_states_output_topic'], 10)
+        self.create_subscription(PoseStamped, '~/target_pose', self._on_target,
+                                 QoSProfile(depth=1), callback_group=follow_group)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, self._values['robot_description_topic'],
+                                 self._on_robot_description, latched,
+                                 callback_group=input_group)
+        self._subscribe_robot_joints(input_group)
+        if self._session is not None:
+            self._log_model('loaded')
+        else:
+            topic = self._values['robot_description_topic']
+            self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
+
+    def _subscribe_robot_joints(self, group):
+        """Subscribe to the real robot's joint states, refusing a feedback loop."""
+        topic = self._values['following.joint_states_input_topic']
+        if not topic:
+            return
+        resolved_in = self.resolve_topic_name(topic)
+        resolved_out = self._joint_states.topic_name
+        if resolved_in == resolved_out:
+            raise StartupError(
+                f"following.joint_states_input_topic '{resolved_in}' is the topic the node "
+                'publishes on: set following.joint_states_output_topic to another topic to '
+                'avoid a feedback loop')
+        self.create_subscription(JointState, topic, self._on_robot_joints, 10,
+                                 callback_group=group)
+
+    def _session_from_parameters(self, values):
+        """Return the RobotSession the parameters name, or None if they name no robot."""
+        urdf, source = values['robot_description'], 'the robot_description parameter'
+        if not urdf and values['robot_description_file']:
+            path = resolve_path(values['robot_description_file'])
+            try:
+                with open(path, encoding='utf-8') as stream:
+                    urdf = stream.read()
+            except OSError as exc:
+                raise IKError(f"cannot read robot_description_file '{path}': "
+                              f'{exc.strerror}') from None
+            source = path
+        if not urdf:
+            return None
+        return RobotSession(urdf, values['base_frame'], values['tip_frame'], source)
+
+    def _log_model(self, verb):
+        """Log the loaded robot in one line."""
+        model = self._session.model
+        self.get_logger().info(
+            f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
+            f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
+
+    def _on_set_parameters(self, changes):
+        """Validate a parameter change as a whole; build the new robot if it changes."""
+        candidate = dict(self._values)
+        for change in changes:
+            reason = parameters.check(change.name, change.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            candidate[change.name] = change.value
+        self._pending_session = None
+        if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
+            try:
+                session = self._session_from_parameters(candidate)
+            except IKError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            if session is None and self._session is not None:
+                return SetParametersResult(
+                    successful=False, reason='that leaves no robot: name a robot_description '
+                    'or a robot_description_file')
+            self._pending_session = session
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, changes):
+        """Apply an accepted change at once: one new snapshot, and the new robot if any."""
+        values = dict(self._values)
+        for change in changes:
+            values[change.name] = change.value
+        if self._pending_session is not None:
+            self._session, self._pending_session = self._pending_session, None
+            self._log_model('swapped to')
+        self._values = values
+
+    def _on_robot_description(self, message):
+        """Load a robot from the topic when no parameter names one; keep the old on error."""
+        values = self._values
+        if values['robot_description'] or values['robot_description_file']:
+            self.get_logger().info('robot_description topic ignored: a parameter names the '
+                                   'robot', once=True)
+            return
+        try:
+            session = RobotSession(message.data, values['base_frame'], values['tip_frame'],
+                                   'the robot_description topic')
+        except IKError as exc:
+            self.get_logger().error(f'robot_description from the topic rejected: {exc}')
+            return
+        verb = 'loaded' if self._session is None else 'swapped to'
+        self._session = session
+        self._log_model(verb)
+
+    def _on_robot_joints(self, message):
+        """Keep the newest joint states of the real robot, by joint name."""
+        self._robot_joints = dict(zip(message.name, message.position))
+
+    def _robot_theta(self, session):
+        """Return the real robot's joints (m,) for `session`, or None if unknown."""
+        joints = self._robot_joints
+        if joints is None:
+            return None
+        try:
+            theta = np.array([joints[n] for n in session.model.joint_names], dtype=float)
+        except KeyError:
+            return None
+        return theta if np.all(np.isfinite(theta)) else None
+
+    def _on_solve(self, request, response):
+        """Serve /ik_service/solve; every failure becomes an error code, never an exception."""
+        session, values = self._session, self._values
+        try:
+            with self._solution_lock:
+                last = self._last_solution
+            answer, solution = handle(session, values, request, last,
+                                      self.get_clock().now().to_msg())
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'solve failed unexpectedly: {exc!r}')
+            answer, solution = response, None
+            answer.success = False
+            answer.error_code = SolveIK.Response.FAILURE
+            answer.message = f'internal error: {exc!r}'
+        if solution is not None:
+            with self._solution_lock:
+                self._last_solution = solution
+        return answer
+
+    def _on_target(self, message):
+        """Follow one target pose: solve it and publish joint states."""
+        session, values = self._session, self._values
+        if session is None:
+            self.get_logger().warn('target_pose ignored: no robot model loaded',
+                                   throttle_duration_sec=2.0)
+            return
+        try:
+            theta, result = self._follower.update(session, values, message,
+                                                  self._robot_theta(session))
+        except (RequestError, IKError) as exc:
+            self.get_logger().warn(f'target_pose rejected: {exc}', throttle_duration_sec=1.0)
+            return
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'following failed unexpectedly: {exc!r}')
+            return
+        if not result.success:
+            self.get_logger().warn(
+                f'target_pose unreachable ({result.reason}, position error '
+                f'{result.position_error:.3g} m); '
+                + ('publishing the best effort' if theta is not None else 'nothing published'),
+                throttle_duration_sec=1.0)
+        if theta is not None:
+            self._joint_states.publish(
+                joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
+
+
+def main(args=None):
+    """Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = IKServiceNode()
+        executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
+        executor.add_node(node)
+        executor.spin()
+    except StartupError as exc:
+        rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""Resolve package:// and file:// URIs of URDF files, as robot_description users write them."""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+
+
+def _share_directory(package):
+    """
+    Return the share directory of `package`.
+
+    Installed packages (colcon, ros2 run) are found through the ament index. A develop-mode
+    install of this package (pip install -e) has no share directory: its source tree holds
+    config/ and launch/ beside the Python package, and that is used instead.
+    """
+    try:
+        return get_package_share_directory(package)
+    except (PackageNotFoundError, LookupError, OSError, ValueError):
+        source_tree = os.path.dirname(os.path.dirname(os.path.dirname(
+            os.path.abspath(__file__))))
+        if package == 'ik_service' and os.path.isfile(os.path.join(source_tree,
+                                                                   'package.xml')):
+            return source_tree
+        raise
+
+
+def resolve_path(uri):
+    """Return the file path of `uri`: package://pkg/rel, file:///abs, or a plain path."""
+    if uri.startswith('file://'):
+        return uri[len('file://'):]
+    if uri.startswith('package://'):
+        package, _, relative = uri[len('package://'):].partition('/')
+        try:
+            return os.path.join(_share_directory(package), relative)
+        except (PackageNotFoundError, LookupError, OSError, ValueError):
+            return uri
+    return os.path.expanduser(uri)

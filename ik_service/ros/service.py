@@ -1,0 +1,185 @@
+"""
+The SolveIK service: request -> core call -> response, with an error code for every failure.
+
+`handle` never raises for a bad request: each failure maps to a SolveIK error code and a
+message, so the node keeps serving.
+"""
+
+import math
+import time
+
+from ik_service.core import (
+    IKError,
+    InvalidInputError,
+    NoMovableJointError,
+    UnknownFrameError,
+    UnknownMethodError,
+)
+from ik_service.ros.conversions import (
+    joint_state_message,
+    pose_to_matrix,
+    RequestError,
+    seed_from_joint_state,
+)
+from ik_service.solvers import IKTarget, SolverOptions
+from ik_service_interfaces.srv import SolveIK
+
+Response = SolveIK.Response
+
+# The request's "take the parameter" value of damping, timeout and orientation_weight.
+USE_PARAMETER = -1.0
+
+REASON_CODES = {
+    'converged': Response.SUCCESS,
+    'timed_out': Response.TIMED_OUT,
+    'unreachable': Response.NO_IK_SOLUTION,
+    'max_iterations': Response.NO_IK_SOLUTION,
+    'invalid_input': Response.INVALID_REQUEST,
+}
+
+
+def options_from_parameters(values, method=None, damping=None, timeout=None,
+                            orientation_weight=None):
+    """Return SolverOptions from the node's parameter values and a request's overrides."""
+    return SolverOptions(
+        method=method or values['solver.method'],
+        damping=values['solver.damping'] if damping is None else damping,
+        max_iterations=values['solver.max_iterations'],
+        position_tolerance=values['solver.position_tolerance'],
+        orientation_tolerance=values['solver.orientation_tolerance'],
+        timeout=values['solver.timeout'] if timeout is None else timeout,
+        max_restarts=values['solver.max_restarts'],
+        random_seed=values['solver.random_seed'],
+        orientation_weight=(values['solver.orientation_weight'] if orientation_weight is None
+                            else orientation_weight),
+        solution_choice=values['solver.solution_choice'],
+    )
+
+
+def _override(value, name, positive=False):
+    """Return None for the take-the-parameter value, else a validated request value."""
+    if value == USE_PARAMETER:
+        return None
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        bound = '> 0' if positive else '>= 0'
+        raise RequestError(Response.INVALID_REQUEST,
+                           f'{name} = {value}: must be finite and {bound}, or -1 to take '
+                           'the parameter')
+    return value
+
+
+def target_in_base(session, model, theta, pose_stamped, what):
+    """Return the (4, 4) target in the base frame; RequestError for an unknown frame."""
+    target_in_frame = pose_to_matrix(pose_stamped.pose, what)
+    frame = pose_stamped.header.frame_id
+    if frame in ('', session.base_frame):
+        return target_in_frame
+    if frame not in model.frame_names:
+        raise RequestError(Response.FRAME_TRANSFORM_FAILURE,
+                           f"{what}: unknown frame_id '{frame}'; frames are: "
+                           f"{', '.join(model.frame_names)}")
+    frame_in_base = session.solver_for(model).backend.frame_pose(theta, frame)
+    return frame_in_base @ target_in_frame
+
+
+def _tip_frames(session, request):
+    """Return the tuple of tip frames of a request; RequestError for bad names."""
+    if len(request.extra_tip_frames) != len(request.extra_targets):
+        raise RequestError(Response.INVALID_REQUEST,
+                           f'{len(request.extra_targets)} extra_targets but '
+                           f'{len(request.extra_tip_frames)} extra_tip_frames')
+    tips = (request.tip_frame or session.tip_frame,) + tuple(request.extra_tip_frames)
+    for tip in tips:
+        if tip not in session.model.frame_names:
+            raise RequestError(Response.INVALID_LINK_NAME,
+                               f"unknown tip frame '{tip}'; frames are: "
+                               f"{', '.join(session.model.frame_names)}")
+    if len(set(tips)) != len(tips):
+        raise RequestError(Response.INVALID_REQUEST, f'tip frames repeat: {list(tips)}')
+    return tips
+
+
+def _model(session, tips):
+    """Return the session's model for `tips`; RequestError if the tips make no chain."""
+    try:
+        return session.model_for(tips)
+    except (NoMovableJointError, UnknownFrameError) as exc:
+        raise RequestError(Response.INVALID_LINK_NAME, str(exc)) from None
+    except IKError as exc:
+        raise RequestError(Response.INVALID_REQUEST, str(exc)) from None
+
+
+def _seed(session, model, request, last_solution):
+    """Return the seed theta: the request's, else the last solution, else mid-range."""
+    if request.seed.name or request.seed.position:
+        return seed_from_joint_state(request.seed, model, session.all_joint_names)
+    if last_solution is not None and last_solution[0] is model:
+        return last_solution[1]
+    return model.mid_configuration()
+
+
+def error_response(code, message, started):
+    """Return a failed SolveIK response with `code`, `message` and the time spent."""
+    response = Response()
+    response.success = False
+    response.error_code = code
+    response.message = message
+    response.solve_time = time.perf_counter() - started
+    return response
+
+
+def handle(session, values, request, last_solution, stamp):
+    """
+    Answer one SolveIK request.
+
+    session: the RobotSession or None; values: {parameter: value}; last_solution:
+    (model, theta) of the previous success or None; stamp: builtin_interfaces/Time.
+    Returns (response, (model, theta) or None).
+    """
+    started = time.perf_counter()
+    if session is None:
+        return error_response(Response.NO_ROBOT_MODEL,
+                              'no robot model is loaded yet: set robot_description or '
+                              'robot_description_file, or publish on the '
+                              f"'{values['robot_description_topic']}' topic", started), None
+    try:
+        tips = _tip_frames(session, request)
+        model = _model(session, tips)
+        seed = _seed(session, model, request, last_solution)
+        poses = [request.target] + list(request.extra_targets)
+        names = ['target'] + [f'extra_targets[{i}]' for i in range(len(poses) - 1)]
+        targets = [IKTarget(tip, target_in_base(session, model, seed, pose, name))
+                   for tip, pose, name in zip(tips, poses, names)]
+        options = options_from_parameters(
+            values, method=request.method or None,
+            damping=_override(request.damping, 'damping'),
+            timeout=_override(request.timeout, 'timeout', positive=True),
+            orientation_weight=_override(request.orientation_weight, 'orientation_weight'))
+        result = session.solver_for(model).solve(targets, seed=seed, options=options)
+    except RequestError as exc:
+        return error_response(exc.code, str(exc), started), None
+    except UnknownMethodError as exc:
+        return error_response(Response.UNKNOWN_METHOD, str(exc), started), None
+    except InvalidInputError as exc:
+        return error_response(Response.INVALID_REQUEST, str(exc), started), None
+    response = Response()
+    response.success = bool(result.success)
+    response.error_code = (Response.SUCCESS if result.success
+                           else REASON_CODES.get(result.reason, Response.FAILURE))
+    response.message = _message(result, options)
+    response.solution = joint_state_message(model, result.theta, stamp)
+    response.position_error = float(result.position_error)
+    response.orientation_error = float(result.orientation_error)
+    response.iterations = int(result.iterations)
+    response.restarts = int(result.restarts)
+    response.solve_time = time.perf_counter() - started
+    return response, ((model, result.theta) if result.success else None)
+
+
+def _message(result, options):
+    """Return the human-readable message of a solver result."""
+    residual = (f'position error {result.position_error:.3g} m, orientation error '
+                f'{result.orientation_error:.3g} rad')
+    if result.success:
+        return f'solved by {options.method} in {result.iterations} iterations ({residual})'
+    return f'{result.reason}: best effort has {residual}'

@@ -1,0 +1,123 @@
+"""
+Shared fixtures: ROS isolation, a real ik_node process, and an rclpy client spinning in a thread.
+
+Every test session gets its own ROS domain, and discovery stays on this machine's loopback.
+"""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(1, 100)))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+REPOSITORY = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(REPOSITORY, 'config', 'ik_service.yaml')
+TWO_LINK_URDF = os.path.join(REPOSITORY, 'config', 'two_link.urdf')
+IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
+
+
+class NodeProcess:
+    """An ik_node started from its installed entry point, with its output captured."""
+
+    def __init__(self, ros_arguments=(), params_file=CONFIG):
+        """Start the node with `--params-file params_file` (if any) and extra ROS arguments."""
+        command = [IK_NODE, '--ros-args']
+        if params_file:
+            command += ['--params-file', params_file]
+        command += list(ros_arguments)
+        self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True)
+        self._lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        """Collect the node's output lines."""
+        for line in self.process.stdout:
+            self._lines.append(line)
+
+    @property
+    def output(self):
+        """Return everything the node printed so far."""
+        return ''.join(self._lines)
+
+    def stop(self, sig=signal.SIGINT, timeout=15.0):
+        """Send `sig`, wait for the exit; return the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            code = self.process.wait()
+        self._reader.join(timeout=5.0)
+        return code
+
+
+class RosClient:
+    """An rclpy node with a MultiThreadedExecutor spinning in a background thread."""
+
+    def __init__(self, name='ik_test_client'):
+        """Initialise rclpy's default context if needed and start spinning a client node."""
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = rclpy.create_node(name)
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+        self._clients = {}
+
+    def client(self, service_type, name):
+        """Return a cached service client."""
+        key = (service_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(service_type, name)
+        return self._clients[key]
+
+    def call(self, service_type, name, request, timeout=20.0):
+        """Call a service and return its response; fail the test if it does not answer."""
+        client = self.client(service_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f'{name} is not available'
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert future.done(), f'{name} did not answer within {timeout} s'
+        return future.result()
+
+    def close(self):
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope='session')
+def ros_client():
+    """Yield a spinning RosClient for the whole session, shut rclpy down after it."""
+    import rclpy
+
+    client = RosClient()
+    yield client
+    client.close()
+    rclpy.try_shutdown()
+
+
+def wait_for(predicate, timeout=20.0, interval=0.01):
+    """Poll `predicate` until it is truthy or `timeout` passes; return its last value."""
+    deadline = time.monotonic() + timeout
+    value = predicate()
+    while not value and time.monotonic() < deadline:
+        time.sleep(interval)
+        value = predicate()
+    return value

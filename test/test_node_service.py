@@ -1,0 +1,194 @@
+"""The node as its own process, called through /ik_service/solve by a real rclpy client."""
+
+import math
+import signal
+
+from conftest import NodeProcess, TWO_LINK_URDF, wait_for
+from ik_service.core import RobotModel
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import matrix_to_quaternion, pose_error
+from ik_service.core.robots import example_robot
+from ik_service_interfaces.srv import SolveIK
+import numpy as np
+import pytest
+
+Response = SolveIK.Response
+METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
+           'levenberg_marquardt', 'newton')
+
+
+@pytest.fixture(scope='module')
+def two_link_node():
+    """Start ik_node on the bundled robot with the bundled YAML, as `make run` does."""
+    node = NodeProcess()
+    yield node
+    assert node.stop(signal.SIGINT) == 0, node.output
+    assert 'Traceback' not in node.output, node.output
+
+
+@pytest.fixture(scope='module')
+def panda_node():
+    """Start ik_node on example-robot-data's Panda in the /panda namespace."""
+    path, base, tips = example_robot('panda')
+    node = NodeProcess(['-r', '__ns:=/panda', '-p', f'robot_description_file:={path}',
+                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
+                        '-p', 'solver.orientation_weight:=1.0'])
+    yield node
+    assert node.stop(signal.SIGTERM) == 0, node.output
+    assert 'Traceback' not in node.output, node.output
+
+
+def two_link_model():
+    """Return the bundled robot's model and backend, built independently of the node."""
+    model = RobotModel.from_urdf_file(TWO_LINK_URDF)
+    return model, PinocchioBackend(model)
+
+
+def request_at(x, y, z=0.0, quaternion=(0.0, 0.0, 0.0, 1.0), **fields):
+    """Return a SolveIK request for a target position (and orientation)."""
+    request = SolveIK.Request()
+    position = request.target.pose.position
+    position.x, position.y, position.z = float(x), float(y), float(z)
+    orientation = request.target.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = quaternion
+    for name, value in fields.items():
+        setattr(request, name, value)
+    return request
+
+
+def solve(ros_client, request, service='/ik_service/solve'):
+    """Call the service and return its response."""
+    return ros_client.call(SolveIK, service, request)
+
+
+def assert_two_link_solution(response, x, y):
+    """Check a response by the closed-form FK of the 2-link arm (l1 = l2 = 1 m)."""
+    assert response.success, response.message
+    assert response.error_code == Response.SUCCESS
+    assert list(response.solution.name) == ['joint1', 'joint2']
+    t1, t2 = response.solution.position
+    reached = (math.cos(t1) + math.cos(t1 + t2), math.sin(t1) + math.sin(t1 + t2))
+    assert math.dist(reached, (x, y)) < 1e-5
+    assert response.position_error < 1e-5
+    assert response.solve_time > 0
+
+
+def test_minimal_request_on_the_default_robot(two_link_node, ros_client):
+    response = solve(ros_client, request_at(1.2, 0.5))
+    assert_two_link_solution(response, 1.2, 0.5)
+    model, backend = two_link_model()
+    tip = backend.tip_poses(np.array(response.solution.position))[0]
+    assert np.linalg.norm(tip[:3, 3] - [1.2, 0.5, 0.0]) < 1e-5
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_every_method_through_the_service(two_link_node, ros_client, method):
+    request = request_at(0.3, -1.1, method=method)
+    request.seed.name, request.seed.position = ['joint1', 'joint2'], [0.5, 0.5]
+    response = solve(ros_client, request)
+    assert_two_link_solution(response, 0.3, -1.1)
+    assert response.iterations > 0
+    assert method in response.message
+
+
+def test_seed_damping_and_timeout_overrides(two_link_node, ros_client):
+    request = request_at(1.0, 1.0, method='damped_least_squares', damping=0.05, timeout=1.0)
+    request.seed.name = ['joint2', 'joint1']
+    request.seed.position = [-1.0, 1.0]
+    response = solve(ros_client, request)
+    assert_two_link_solution(response, 1.0, 1.0)
+    t1, t2 = response.solution.position
+    assert t2 < 0, 'the elbow-down seed leads to the elbow-down solution'
+
+
+def test_target_in_another_link_frame(two_link_node, ros_client):
+    request = request_at(1.5, 0.0)
+    request.target.header.frame_id = 'link1'
+    request.seed.name = ['joint1', 'joint2']
+    request.seed.position = [0.5, 0.3]
+    response = solve(ros_client, request)
+    expected = (1.5 * math.cos(0.5), 1.5 * math.sin(0.5))
+    assert_two_link_solution(response, *expected)
+
+
+@pytest.mark.parametrize('fields, code, words', [
+    ({'x': math.nan}, Response.INVALID_REQUEST, 'not 3 finite numbers'),
+    ({'x': math.inf}, Response.INVALID_REQUEST, 'not 3 finite numbers'),
+    ({'quaternion': (0.0, 0.0, 0.0, 0.0)}, Response.INVALID_REQUEST, 'quaternion is zero'),
+    ({'tip_frame': 'hand'}, Response.INVALID_LINK_NAME, "unknown tip frame 'hand'"),
+    ({'frame_id': 'map'}, Response.FRAME_TRANSFORM_FAILURE, "unknown frame_id 'map'"),
+    ({'seed': (['joint1'], [0.0])}, Response.INVALID_ROBOT_STATE, 'missing joints'),
+    ({'seed': (['joint1', 'joint2', 'elbow'], [0.0, 0.0, 0.0])},
+     Response.INVALID_ROBOT_STATE, "unknown joints ['elbow']"),
+    ({'seed': (['joint1', 'joint1'], [0.0, 0.0])}, Response.INVALID_ROBOT_STATE,
+     'more than once'),
+    ({'seed': (['joint1', 'joint2'], [0.0])}, Response.INVALID_ROBOT_STATE, '1 positions'),
+    ({'seed': (['joint1', 'joint2'], [0.0, math.nan])}, Response.INVALID_ROBOT_STATE,
+     'finite'),
+    ({'method': 'simplex'}, Response.UNKNOWN_METHOD, 'methods are: '),
+    ({'damping': -0.5}, Response.INVALID_REQUEST, 'damping = -0.5'),
+    ({'damping': math.nan}, Response.INVALID_REQUEST, 'damping = nan'),
+    ({'timeout': 0.0}, Response.INVALID_REQUEST, 'timeout = 0.0'),
+    ({'timeout': -3.0}, Response.INVALID_REQUEST, 'timeout = -3.0'),
+    ({'orientation_weight': -2.0}, Response.INVALID_REQUEST, 'orientation_weight'),
+    ({'extra_tip_frames': ['link1']}, Response.INVALID_REQUEST, 'extra_tip_frames'),
+])
+def test_bad_requests_get_their_error_code_and_the_node_keeps_serving(
+        two_link_node, ros_client, fields, code, words):
+    fields = dict(fields)
+    request = request_at(fields.pop('x', 1.2), 0.5,
+                         quaternion=fields.pop('quaternion', (0.0, 0.0, 0.0, 1.0)))
+    request.target.header.frame_id = fields.pop('frame_id', '')
+    if 'seed' in fields:
+        request.seed.name, request.seed.position = fields.pop('seed')
+    for name, value in fields.items():
+        setattr(request, name, value)
+    response = solve(ros_client, request)
+    assert not response.success
+    assert response.error_code == code, response.message
+    assert words in response.message
+    assert_two_link_solution(solve(ros_client, request_at(1.2, 0.5)), 1.2, 0.5)
+
+
+def test_unreachable_target_is_a_failure_with_its_residual(two_link_node, ros_client):
+    response = solve(ros_client, request_at(3.0, 0.0, timeout=0.05))
+    assert not response.success
+    assert response.error_code in (Response.NO_IK_SOLUTION, Response.TIMED_OUT)
+    assert response.position_error == pytest.approx(1.0, abs=1e-3)
+    assert len(response.solution.position) == 2
+
+
+def test_seven_dof_arm_reaches_poses_made_by_fk(panda_node, ros_client):
+    path, base, tips = example_robot('panda')
+    model = RobotModel.from_urdf_file(path, base, tips)
+    backend = PinocchioBackend(model)
+    rng = np.random.default_rng(2026)
+    for _ in range(5):
+        target = backend.tip_poses(model.random_configuration(rng))[0]
+        request = request_at(*target[:3, 3], quaternion=matrix_to_quaternion(target[:3, :3]))
+        response = solve(ros_client, request, '/panda/ik_service/solve')
+        assert response.success, response.message
+        assert list(response.solution.name) == list(model.joint_names)
+        theta = np.array(response.solution.position)
+        assert model.within_limits(theta)
+        error = pose_error(backend.tip_poses(theta)[0], target)
+        assert np.linalg.norm(error[:3]) < 1e-5 and np.linalg.norm(error[3:]) < 1e-5
+        assert response.position_error == pytest.approx(np.linalg.norm(error[:3]), abs=1e-9)
+
+
+def test_bad_urdf_at_start_up_is_one_clear_line_and_a_non_zero_exit(tmp_path):
+    broken = tmp_path / 'broken.urdf'
+    broken.write_text('<robot name="x"><link name="a"></robot>')
+    node = NodeProcess(['-r', '__ns:=/broken', '-p', f'robot_description_file:={broken}'],
+                       params_file=None)
+    assert wait_for(lambda: node.process.poll() is not None, timeout=20.0)
+    assert node.stop() == 1
+    assert 'cannot start: the URDF is not well-formed XML' in node.output
+    assert 'Traceback' not in node.output
+
+
+def test_unknown_tip_at_start_up_exits_non_zero():
+    node = NodeProcess(['-r', '__ns:=/badtip', '-p', 'tip_frame:=gripper'])
+    assert wait_for(lambda: node.process.poll() is not None, timeout=20.0)
+    assert node.stop() == 1
+    assert "cannot start: unknown frame 'gripper'; frames are: base_link" in node.output

@@ -1,0 +1,237 @@
+"""The node's parameters, target following and robot_description topic, over real ROS."""
+
+import math
+import signal
+import threading
+
+from conftest import NodeProcess, TWO_LINK_URDF, wait_for
+from geometry_msgs.msg import PoseStamped
+from ik_service_interfaces.srv import SolveIK
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+Response = SolveIK.Response
+
+
+def value_of(python_value):
+    """Return the rcl_interfaces ParameterValue of a Python value."""
+    if isinstance(python_value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=python_value)
+    if isinstance(python_value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=python_value)
+    if isinstance(python_value, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=python_value)
+    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=python_value)
+
+
+def set_parameter(ros_client, node, name, python_value):
+    """Set one parameter of `node` through its set_parameters service; return the result."""
+    request = SetParameters.Request(parameters=[Parameter(name=name,
+                                                          value=value_of(python_value))])
+    return ros_client.call(SetParameters, f'{node}/set_parameters', request).results[0]
+
+
+def get_parameter(ros_client, node, name):
+    """Return the ParameterValue of one parameter of `node`."""
+    request = GetParameters.Request(names=[name])
+    return ros_client.call(GetParameters, f'{node}/get_parameters', request).values[0]
+
+
+def solve_at(ros_client, service, x, y):
+    """Call SolveIK on a position target; return the response."""
+    request = SolveIK.Request()
+    request.target.pose.position.x, request.target.pose.position.y = x, y
+    return ros_client.call(SolveIK, service, request)
+
+
+def two_link_reach(theta):
+    """Return the tip position (x, y) of the 2-link arm at theta."""
+    t1, t2 = theta
+    return math.cos(t1) + math.cos(t1 + t2), math.sin(t1) + math.sin(t1 + t2)
+
+
+@pytest.fixture(scope='module')
+def node():
+    """Start ik_node on the bundled robot in the /params namespace."""
+    process = NodeProcess(['-r', '__ns:=/params'])
+    yield process
+    assert process.stop(signal.SIGINT) == 0, process.output
+    assert 'Traceback' not in process.output, process.output
+
+
+@pytest.mark.parametrize('name, value, reason', [
+    ('solver.method', 'simplex', "'simplex' is not one of"),
+    ('solver.damping', -1.0, 'solver.damping'),
+    ('solver.timeout', 0.0, 'solver.timeout'),
+    ('solver.max_iterations', 0, 'solver.max_iterations'),
+    ('solver.position_tolerance', math.nan, 'solver.position_tolerance'),
+    ('solver.method', 3, 'Wrong parameter type'),
+    ('tip_frame', 'gripper', "unknown frame 'gripper'"),
+    ('base_frame', 'tool0', "no movable joint between base frame 'tool0'"),
+    ('robot_description', '<robot name="x"><link name="a"></robot>', 'not well-formed'),
+    ('robot_description_file', '/nonexistent/robot.urdf', 'cannot read'),
+    ('robot_description_topic', '/other', 'read-only'),
+])
+def test_invalid_parameters_are_rejected_with_a_reason_and_change_nothing(
+        node, ros_client, name, value, reason):
+    before = get_parameter(ros_client, '/params/ik_service', name)
+    result = set_parameter(ros_client, '/params/ik_service', name, value)
+    assert not result.successful
+    assert reason in result.reason
+    assert get_parameter(ros_client, '/params/ik_service', name) == before
+    response = solve_at(ros_client, '/params/ik_service/solve', 1.2, 0.5)
+    assert response.success and 'levenberg_marquardt' in response.message
+
+
+def test_valid_parameters_apply_live(node, ros_client):
+    assert set_parameter(ros_client, '/params/ik_service', 'solver.method', 'newton').successful
+    assert get_parameter(ros_client, '/params/ik_service',
+                         'solver.method').string_value == 'newton'
+    response = solve_at(ros_client, '/params/ik_service/solve', 0.2, 1.4)
+    assert response.success and 'solved by newton' in response.message
+    assert set_parameter(ros_client, '/params/ik_service', 'tip_frame', 'link2').successful
+    response = solve_at(ros_client, '/params/ik_service/solve', 0.8, 0.6)
+    assert response.success
+    t1 = response.solution.position[0]
+    assert math.dist((math.cos(t1), math.sin(t1)), (0.8, 0.6)) < 1e-5, 'link2 starts at 1 m'
+    for name, value in (('solver.method', 'levenberg_marquardt'), ('tip_frame', '')):
+        assert set_parameter(ros_client, '/params/ik_service', name, value).successful
+
+
+def test_a_stream_of_targets_is_answered_by_matching_joint_states(node, ros_client):
+    received = []
+    done = threading.Event()
+
+    def on_joint_state(message):
+        received.append(message)
+        done.set()
+
+    subscription = ros_client.node.create_subscription(
+        JointState, '/params/joint_states', on_joint_state, 10)
+    publisher = ros_client.node.create_publisher(PoseStamped, '/params/ik_service/target_pose',
+                                                 1)
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        for k in range(10):
+            target = (1.5 * math.cos(0.1 * k), 1.5 * math.sin(0.1 * k))
+            message = PoseStamped()
+            message.pose.position.x, message.pose.position.y = target
+            count = len(received)
+            publisher.publish(message)
+            assert wait_for(lambda: len(received) > count, timeout=10.0), 'no joint states'
+            state = received[-1]
+            assert list(state.name) == ['joint1', 'joint2']
+            assert math.dist(two_link_reach(state.position), target) < 1e-5
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(publisher)
+
+
+def test_unreachable_target_publishes_nothing_by_default(node, ros_client):
+    received = []
+    subscription = ros_client.node.create_subscription(
+        JointState, '/params/joint_states', received.append, 10)
+    publisher = ros_client.node.create_publisher(PoseStamped, '/params/ik_service/target_pose',
+                                                 1)
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        far = PoseStamped()
+        far.pose.position.x = 5.0
+        publisher.publish(far)
+        near = PoseStamped()
+        near.pose.position.x, near.pose.position.y = 1.0, 1.0
+        assert not wait_for(lambda: received, timeout=1.0)
+        publisher.publish(near)
+        assert wait_for(lambda: received, timeout=10.0)
+        assert all(math.dist(two_link_reach(m.position), (1.0, 1.0)) < 1e-5 for m in received)
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(publisher)
+
+
+def three_link_urdf():
+    """Return a 3-link planar arm (joints a, b, c; 0.5 m links) with other joint names."""
+    joints = []
+    for index, (name, parent, child) in enumerate((('a', 'base', 'l1'), ('b', 'l1', 'l2'),
+                                                   ('c', 'l2', 'l3'))):
+        offset = 0.0 if index == 0 else 0.5
+        joints.append(
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="{offset} 0 0"/><axis xyz="0 0 1"/>'
+            '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>')
+    return ('<robot name="three"><link name="base"/><link name="l1"/><link name="l2"/>'
+            '<link name="l3"/><link name="tip"/>' + ''.join(joints)
+            + '<joint name="tip_joint" type="fixed"><parent link="l3"/><child link="tip"/>'
+            '<origin xyz="0.5 0 0"/></joint></robot>')
+
+
+def test_robot_description_from_the_topic_and_its_swap(ros_client):
+    process = NodeProcess(['-r', '__ns:=/topic', '-p', 'solver.orientation_weight:=0.0'],
+                          params_file=None)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    publisher = ros_client.node.create_publisher(String, '/robot_description', latched)
+    try:
+        response = solve_at(ros_client, '/topic/ik_service/solve', 1.2, 0.5)
+        assert response.error_code == Response.NO_ROBOT_MODEL
+        assert 'no robot model is loaded' in response.message
+        with open(TWO_LINK_URDF, encoding='utf-8') as stream:
+            publisher.publish(String(data=stream.read()))
+        assert wait_for(lambda: solve_at(ros_client, '/topic/ik_service/solve', 1.2,
+                                         0.5).success, timeout=20.0)
+        publisher.publish(String(data='<robot name="broken">'))
+        assert wait_for(lambda: 'rejected' in process.output, timeout=10.0)
+        assert solve_at(ros_client, '/topic/ik_service/solve', 1.2, 0.5).success
+        publisher.publish(String(data=three_link_urdf()))
+
+        def swapped():
+            answer = solve_at(ros_client, '/topic/ik_service/solve', 0.6, 0.9)
+            return answer if list(answer.solution.name) == ['a', 'b', 'c'] else None
+        response = wait_for(swapped, timeout=20.0)
+        assert response and response.success, process.output
+        a, b, c = response.solution.position
+        reach = (0.5 * (math.cos(a) + math.cos(a + b) + math.cos(a + b + c)),
+                 0.5 * (math.sin(a) + math.sin(a + b) + math.sin(a + b + c)))
+        assert math.dist(reach, (0.6, 0.9)) < 1e-5
+    finally:
+        ros_client.node.destroy_publisher(publisher)
+        assert process.stop(signal.SIGTERM) == 0, process.output
+    assert 'Traceback' not in process.output
+
+
+def test_beside_a_real_robot_the_output_is_remapped_and_warm_started(ros_client):
+    loop = NodeProcess(['-r', '__ns:=/loop', '-p',
+                        'following.joint_states_input_topic:=joint_states'])
+    # the default output topic is joint_states too: the node must refuse to start
+    assert wait_for(lambda: loop.process.poll() is not None, timeout=20.0)
+    assert loop.stop() == 1
+    assert 'feedback loop' in loop.output
+
+    process = NodeProcess(['-r', '__ns:=/robot',
+                           '-p', 'following.joint_states_output_topic:=ik_joint_command',
+                           '-p', 'following.joint_states_input_topic:=joint_states'])
+    robot = ros_client.node.create_publisher(JointState, '/robot/joint_states', 10)
+    target = ros_client.node.create_publisher(PoseStamped, '/robot/ik_service/target_pose', 1)
+    commands = []
+    subscription = ros_client.node.create_subscription(
+        JointState, '/robot/ik_joint_command', commands.append, 10)
+    try:
+        assert wait_for(lambda: target.get_subscription_count() > 0
+                        and robot.get_subscription_count() > 0)
+        state = JointState(name=['joint1', 'joint2'], position=[0.2, -1.0])
+        robot.publish(state)
+        message = PoseStamped()
+        message.pose.position.x, message.pose.position.y = 1.0, -0.6
+        assert wait_for(lambda: (target.publish(message), commands)[1], timeout=10.0)
+        t1, t2 = commands[-1].position
+        assert math.dist(two_link_reach((t1, t2)), (1.0, -0.6)) < 1e-5
+        assert t2 < 0, 'warm-started from the robot (elbow down), not from mid-range'
+    finally:
+        for entity in (robot, target):
+            ros_client.node.destroy_publisher(entity)
+        ros_client.node.destroy_subscription(subscription)
+        assert process.stop(signal.SIGINT) == 0, process.output
