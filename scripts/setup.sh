@@ -13,6 +13,7 @@ VENV="$ROOT/.venv"
 STAMPS="$VENV/.ik_service_setup"
 INTERFACES="$ROOT/interfaces/ik_service_interfaces"
 BUILD_DIR="$VENV/build/ik_service_interfaces"
+PIP_LOG="$STAMPS/pip.log"
 
 log() { printf '[setup] %s\n' "$*"; }
 die() { printf '[setup] error: %s\n' "$*" >&2; exit 1; }
@@ -52,9 +53,15 @@ req_digest="$(digest "$("$PY" -c 'import sys; print(sys.version)')" "$ROOT/requi
 if stamp_is requirements "$req_digest"; then
   log "requirements unchanged"
 else
-  log "installing requirements.txt (about a minute on a fresh venv)"
-  "$PY" -m pip install --quiet --disable-pip-version-check --progress-bar off \
-    -r "$ROOT/requirements.txt"
+  log "installing requirements.txt (about a minute on a fresh venv; log: $PIP_LOG)"
+  mkdir -p "$STAMPS"
+  pip_pin="$(grep -E '^pip==' "$ROOT/requirements.txt" || true)"
+  { if [[ -n "$pip_pin" ]]; then
+      "$PY" -m pip install --disable-pip-version-check --progress-bar off "$pip_pin"
+    fi &&
+    "$PY" -m pip install --disable-pip-version-check --progress-bar off \
+      -r "$ROOT/requirements.txt"; } > "$PIP_LOG" 2>&1 ||
+    { tail -n 40 "$PIP_LOG" >&2; die "pip install -r requirements.txt failed (see $PIP_LOG)"; }
   write_stamp requirements "$req_digest"
 fi
 
@@ -97,8 +104,10 @@ if stamp_is package "$pkg_digest" && [[ -x "$VENV/bin/ik_node" ]]; then
   log "ik_service (editable) unchanged"
 else
   log "installing ik_service in develop mode"
-  "$PY" -m pip install --quiet --disable-pip-version-check --no-build-isolation --no-deps \
-    -e "$ROOT"
+  "$PY" -m pip install --disable-pip-version-check --no-build-isolation --no-deps \
+    -e "$ROOT" > "$PIP_LOG" 2>&1 ||
+    { tail -n 40 "$PIP_LOG" >&2; die "pip install -e . failed (see $PIP_LOG)"; }
+  [[ -x "$VENV/bin/ik_node" ]] || die "pip install -e . did not install $VENV/bin/ik_node"
   write_stamp package "$pkg_digest"
 fi
 log "ready: $VENV"
