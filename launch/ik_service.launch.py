@@ -15,9 +15,9 @@
 """
 Start the ik_service node with its YAML parameters.
 
-Launch arguments: `urdf`, the path to a URDF file ("" by default: the bundled
-2-link arm), and `params_file`, the YAML parameter file (by default the
-installed config/ik_service.yaml), e.g.
+Launch arguments: `urdf`, the path to a URDF file (by default the bundled
+2-link arm, config/two_link.urdf), and `params_file`, the YAML parameter file
+(by default the installed config/ik_service.yaml), e.g.
 
     ros2 launch ik_service ik_service.launch.py urdf:=/path/to/robot.urdf
 """
@@ -35,10 +35,11 @@ from launch_ros.parameter_descriptions import ParameterValue
 def generate_launch_description():
     share = get_package_share_directory('ik_service')
     default_params = os.path.join(share, 'config', 'ik_service.yaml')
+    default_urdf = os.path.join(share, 'config', 'two_link.urdf')
     return LaunchDescription([
         DeclareLaunchArgument(
-            'urdf', default_value='',
-            description='Path to a URDF file; empty = the bundled 2-link arm.'),
+            'urdf', default_value=default_urdf,
+            description='Path to the URDF file of the robot.'),
         DeclareLaunchArgument(
             'params_file', default_value=default_params,
             description='YAML parameter file of the ik_service node.'),

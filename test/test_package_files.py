@@ -147,8 +147,10 @@ def _flatten(parameters, prefix=''):
 
 def test_yaml_holds_every_parameter_for_a_position_only_arm():
     document = yaml.safe_load(PARAMS.read_text())
-    assert list(document) == ['ik_service']
-    parameters = _flatten(document['ik_service']['ros__parameters'])
+    # The node is named ik_service; '/**/ik_service' matches it in any namespace.
+    (node_key,) = document
+    assert node_key in ('ik_service', '/ik_service', '/**/ik_service'), node_key
+    parameters = _flatten(document[node_key]['ros__parameters'])
     expected = {
         'robot_description', 'robot_description_file', 'robot_description_topic',
         'base_frame', 'tip_frame', 'solver.method', 'solver.damping',
@@ -192,7 +194,9 @@ def test_launch_file_compiles_and_wires_the_urdf_argument(tmp_path):
     wired = {key.value: ast.unparse(value) for item in parameter_dicts
              for key, value in zip(item.keys, item.values)}
     assert "LaunchConfiguration('urdf')" in wired['robot_description_file']
-    assert "'config', 'ik_service.yaml'" in ast.unparse(tree)
+    source = ast.unparse(tree)
+    assert "'config', 'ik_service.yaml'" in source
+    assert "'config', 'two_link.urdf'" in source
 
 
 def test_generated_solve_ik_type_matches_the_contract():
