@@ -1,0 +1,60 @@
+"""ik_client, the shell client of the venv, against a real node."""
+
+import os
+import signal
+import subprocess
+import sys
+
+from conftest import NodeProcess
+import pytest
+
+IK_CLIENT = os.path.join(os.path.dirname(sys.executable), 'ik_client')
+
+
+@pytest.fixture(scope='module')
+def node():
+    """Start ik_node on the bundled robot in the /client namespace."""
+    process = NodeProcess(['-r', '__ns:=/client'])
+    yield process
+    assert process.stop(signal.SIGINT) == 0, process.output
+
+
+def run_client(*arguments):
+    """Run ik_client and return (exit code, output)."""
+    done = subprocess.run([IK_CLIENT, *arguments], capture_output=True, text=True,
+                          timeout=60)
+    return done.returncode, done.stdout + done.stderr
+
+
+def test_solves_and_prints_the_joints(node):
+    code, output = run_client('1.2', '0.5', '--service', '/client/ik_service/solve')
+    assert code == 0, output
+    assert 'solved (SUCCESS)' in output
+    assert 'joint1' in output and 'joint2' in output
+
+
+def test_overrides_reach_the_service(node):
+    code, output = run_client('0.5', '1.2', '--method', 'newton', '--seed', 'joint1=0.1',
+                              'joint2=0.2', '--service', '/client/ik_service/solve')
+    assert code == 0, output
+    assert 'solved by newton' in output
+
+
+def test_failures_set_the_exit_code(node):
+    code, output = run_client('4.0', '0.0', '--service', '/client/ik_service/solve')
+    assert code == 1, output
+    assert 'not solved (NO_IK_SOLUTION)' in output or 'not solved (TIMED_OUT)' in output
+    code, output = run_client('1.0', '0.0', '--tip', 'hand', '--service',
+                              '/client/ik_service/solve')
+    assert code == 1 and 'INVALID_LINK_NAME' in output, output
+
+
+def test_no_service_is_exit_code_3():
+    code, output = run_client('1.0', '0.0', '--service', '/nobody/solve', '--wait', '1')
+    assert code == 3
+    assert 'no answer from /nobody/solve' in output
+
+
+def test_bad_arguments_are_exit_code_2():
+    code, output = run_client('1.0')
+    assert code == 2 and 'x y or x y z' in output
