@@ -164,7 +164,7 @@ class IKMethod:
             if not stalled:
                 iterations += 1
                 trial = self.evaluate(trial_theta)
-                if trial.energy < math.inf and self.accept(state, trial):
+                if self.accept(state, trial):  # a NaN or inf energy is always rejected
                     state = trial
                 if iterations % window == 0:
                     stalled = state.energy > ratio * window_energy

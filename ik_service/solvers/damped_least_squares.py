@@ -14,7 +14,9 @@ class DampedLeastSquares(BacktrackingMethod):
     This is the m x m form; it equals J^T (J J^T + lambda^2 I)^-1 e (the n x n form of the
     same step), and is used because the rest pull appends m rows to J. Cholesky solves it;
     with lambda = 0 and a singular J^T J it falls back to the least-squares step.
-    Armijo backtracking along d keeps every accepted step a decrease.
+    Armijo backtracking along d keeps every accepted step a decrease. Joints the step pushes
+    past a limit are held on it and the others solved again with the same lambda (see
+    `ik_service.solvers.line_search`).
     damping: >= 0, lambda [m/rad for a revolute arm]; lambda^2 enters the matrix.
     A fixed lambda converges linearly, at the rate lambda^2 / (sigma^2 + lambda^2) along a
     singular value sigma of J: near singular targets it needs many iterations, so its
@@ -29,6 +31,20 @@ class DampedLeastSquares(BacktrackingMethod):
         """Forget the cached direction and make the Cholesky solver."""
         super().reset(state)
         self._llt = eigenpy.LLT(self.model.m)
+
+    def held_direction(self, state, gradient, held, held_step):
+        """Return the damped step of the free joints with the held ones on their limit."""
+        direction = np.empty(self.model.m)
+        direction[held] = held_step
+        free = ~held
+        if free.any():
+            jacobian = state.J
+            block = jacobian[:, free]
+            damped = block.T @ block
+            damped.flat[::damped.shape[0] + 1] += self.damping ** 2
+            rhs = -block.T @ (state.e + jacobian[:, held] @ held_step)
+            direction[free] = np.linalg.lstsq(damped, rhs, rcond=None)[0]
+        return direction
 
     def direction(self, state, gradient):
         """Return the damped least-squares step."""

@@ -11,13 +11,25 @@ class GaussNewton(BacktrackingMethod):
     np.linalg.lstsq (an SVD) drops singular values below machine precision * max(n, m)
     * sigma_max, so the step stays finite and minimal-norm at singularities (rank
     deficiency); it is never a plain inverse. Armijo backtracking along d keeps every
-    accepted step a decrease.
+    accepted step a decrease. Joints the step pushes past a limit are held on it and the
+    others solved again (see `ik_service.solvers.line_search`).
     damping: not used. Gauss-Newton is the undamped method; a larger singular-value
     cut-off would stall it near singular targets. Use damped_least_squares or
     levenberg_marquardt for a damped step.
     """
 
     name = 'gauss_newton'
+
+    def held_direction(self, state, gradient, held, held_step):
+        """Return the least-squares step of the free joints with the held ones on their limit."""
+        direction = np.empty(self.model.m)
+        direction[held] = held_step
+        free = ~held
+        if free.any():
+            jacobian = state.J
+            rhs = -state.e - jacobian[:, held] @ held_step
+            direction[free] = np.linalg.lstsq(jacobian[:, free], rhs, rcond=None)[0]
+        return direction
 
     def direction(self, state, gradient):
         """Return -J^+ e by lstsq (rcond = machine precision)."""

@@ -5,12 +5,14 @@ The algorithm, exactly (so that it can be ported):
     A = J^T J,  g = J^T e                          (J, e: the state's weighted Jacobian
                                                      and residual, rest rows included)
     solve (A + lambda I) d = -g by Cholesky         (m x m; lambda > 0 keeps it definite)
-    s = clamp(theta + d) - theta                    (the step, projected on the limits)
-    predicted = -(g^T s + 1/2 s^T A s),  actual = E(theta) - E(theta + s)
+    t = theta + d; if t leaves the limits, the joints it pushes out are held on their limit
+    (their step fixed to limit - theta by a penalty 1e10 (1 + max diag A) on the diagonal,
+    one re-solve of the same system), then t is clamped to the limits
+    s = t - theta,  predicted = -(g^T s + 1/2 s^T A s),  actual = E(theta) - E(t)
     accepted if actual > 0:  lambda *= max(1/3, 1 - (2 actual/predicted - 1)^3),  nu = 2
     rejected otherwise:      lambda *= nu,  nu *= 2
-The attempt starts with lambda = damping (a floor of 1e-12 (1 + max diag A) applies when
-damping is 0 or lambda has shrunk below it) and nu = 2; it gives up when lambda exceeds 1e12.
+The attempt starts with lambda = damping and nu = 2 (lambda never falls below
+1e-12 (1 + max diag A)) and gives up when lambda exceeds 1e12.
 Reference: K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
 problems", 2004, section 3.2.
 """
@@ -20,6 +22,7 @@ from ik_service.solvers.base import IKMethod
 import numpy as np
 
 _SUCCESS = eigenpy.ComputationInfo.Success
+_HOLD = 1e10
 
 
 class LevenbergMarquardt(IKMethod):
@@ -34,82 +37,57 @@ class LevenbergMarquardt(IKMethod):
     stall_window = 10
     stall_ratio = 0.99
 
+    def __init__(self, problem, options):
+        """Prepare the Cholesky solver and the limit arrays."""
+        super().__init__(problem, options)
+        self._llt = eigenpy.LLT(self.model.m)
+        self._eye = np.eye(self.model.m)
+        self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
+
     def reset(self, state):
         """Start with lambda = damping, nu = 2, and forget the cached normal equations."""
         self._lambda = self.damping
         self._nu = 2.0
         self._normal_state = None
-        self._llt = eigenpy.LLT(self.model.m)
-        self._bounded_any = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
-
-    def _normal_equations(self, state):
-        """Return (A (m, m), g (m,)) of state, computed once per state."""
-        if self._normal_state is not state:
-            jacobian = state.J
-            self._normal = (jacobian.T @ jacobian, jacobian.T @ state.e)
-            self._floor = 1e-12 * (1.0 + float(self._normal[0].diagonal().max()))
-            self._normal_state = state
-        return self._normal
 
     def propose(self, state):
-        """Return clamp(theta + d) with (A + lambda I) d = -g, or None once lambda > 1e12."""
-        normal, gradient = self._normal_equations(state)
+        """Return the projected trial theta (m,), or None once lambda > 1e12."""
+        if self._normal_state is not state:
+            jacobian = state.J
+            self._normal = jacobian.T @ jacobian
+            self._gradient = jacobian.T @ state.e
+            self._scale = 1.0 + float(self._normal.diagonal().max())
+            self._normal_state = state
+        normal, gradient, llt = self._normal, self._gradient, self._llt
         while True:
             if self._lambda > 1e12:
                 return None
-            self._lambda = max(self._lambda, self._floor)
-            damped = normal.copy()
-            damped.flat[::self.model.m + 1] += self._lambda
-            self._llt.compute(damped)
-            if self._llt.info() == _SUCCESS:
+            self._lambda = max(self._lambda, 1e-12 * self._scale)
+            damped = normal + self._lambda * self._eye
+            llt.compute(damped)
+            if llt.info() == _SUCCESS:
                 break
             self._lambda *= 10.0
         theta = state.theta
-        trial = theta - self._llt.solve(gradient)
-        if self._bounded_any:
-            outside = (trial > self._upper) | (trial < self._lower)
-            if outside.any():
-                trial = self._bounded_step(theta, trial, outside, damped, gradient)
+        trial = theta - llt.solve(gradient)
+        if self._has_limits:
+            clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
+            held = clamped != trial
+            if held.any():
+                penalty = held * (_HOLD * self._scale)
+                damped.flat[::self.model.m + 1] += penalty
+                llt.compute(damped)
+                trial = theta + llt.solve(penalty * (clamped - theta) - gradient)
+                trial = np.minimum(np.maximum(trial, self._lower), self._upper)
         self._step = trial - theta
         return trial
-
-    def _bounded_step(self, theta, trial, outside, damped, gradient):
-        """
-        Return the trial with the joints it pushes past a limit held there (active set).
-
-        Joints whose step leaves the limits are put on their limit; the step of the others
-        is solved again from the same damped system with those joints fixed (their rows and
-        columns replaced by the identity), at most m times (a joint fixed once stays
-        fixed). Returns the projected trial (m,).
-        """
-        fixed = outside
-        lower, upper = self._lower, self._upper
-        for _ in range(self.model.m):
-            held = np.flatnonzero(fixed)
-            step_held = np.minimum(np.maximum(trial[held], lower[held]), upper[held]) \
-                - theta[held]
-            system = damped.copy()
-            rhs = -gradient - damped[:, held] @ step_held
-            system[held, :] = 0.0
-            system[:, held] = 0.0
-            system[held, held] = 1.0
-            rhs[held] = step_held
-            self._llt.compute(system)
-            trial = theta + self._llt.solve(rhs)
-            outside = (trial > upper) | (trial < lower)
-            outside[held] = False
-            if not outside.any():
-                break
-            fixed = fixed | outside
-        return self.project(trial)
 
     def accept(self, state, trial):
         """Accept a decrease of E and lower lambda by the gain ratio, else raise lambda."""
         actual = state.energy - trial.energy
         if actual > 0.0:
-            normal, gradient = self._normal
             step = self._step
-            predicted = -(float(gradient @ step) + 0.5 * float(step @ normal @ step))
+            predicted = -(float(self._gradient @ step) + 0.5 * float(step @ self._normal @ step))
             if predicted > 0.0:
                 rho = actual / predicted
                 self._lambda *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)

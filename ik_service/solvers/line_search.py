@@ -1,7 +1,9 @@
 """
 Backtracking (Armijo) line search over a direction: shared by the first-order methods.
 
-At a new state the method computes a direction d (m,) and the loop tries
+At a new state the method computes a direction d (m,). If theta + d leaves the limits, the
+joints it pushes out are held on their limit and the method may solve for the others again
+(`held_direction`; kept only if it still descends, g^T d < 0). The loop then tries
     theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ...
 accepting the first trial with E(theta_trial) <= E(theta) + c g^T (theta_trial - theta),
 c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state starts
@@ -22,9 +24,19 @@ class BacktrackingMethod(IKMethod):
         """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
         raise NotImplementedError
 
+    def held_direction(self, state, gradient, held, held_step):
+        """
+        Return the direction with the joints `held` (bool (m,)) moving by held_step, or None.
+
+        held_step: (number held,) the step that puts each held joint on its limit. The
+        default keeps the plain direction (None).
+        """
+        return None
+
     def reset(self, state):
         """Forget the cached direction."""
         self._direction_state = None
+        self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
 
     def propose(self, state):
         """Return clamp(theta + s d), or None once s < 1e-10 or d is not finite."""
@@ -35,11 +47,26 @@ class BacktrackingMethod(IKMethod):
             self._direction_state = state
             if not np.all(np.isfinite(self._direction)):
                 return None
+            if self._has_limits:
+                self._hold_limits(state)
         if self._scale < SMALLEST_STEP:
             return None
         trial = self.project(state.theta + self._scale * self._direction)
         self._step = trial - state.theta
         return trial
+
+    def _hold_limits(self, state):
+        """Replace the direction by `held_direction` where theta + d leaves the limits."""
+        theta = state.theta
+        trial = theta + self._direction
+        clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
+        held = clamped != trial
+        if held.any():
+            direction = self.held_direction(state, self._gradient, held,
+                                            (clamped - theta)[held])
+            if (direction is not None and np.all(np.isfinite(direction))
+                    and float(self._gradient @ direction) < 0.0):
+                self._direction = direction
 
     def accept(self, state, trial):
         """Accept on the Armijo condition, else halve s."""

@@ -12,9 +12,10 @@ of that tip); it is kept as a dense (n, m) array with those exact zeros.
 On a `PinocchioBackend` the evaluation calls Pinocchio directly (one computeJointJacobians,
 then each tip's placement and frame Jacobian), with its own Pinocchio Data, to skip the
 backend's per-call validation and copies: the inner loop's theta is always finite and of
-the right length. Any other backend goes through `backend.tip_kinematics`. Success is never
-decided here: `ik_service.solvers.result.verify` re-evaluates the returned theta with a
-fresh backend call.
+the right length. That Data is kept per backend instance, so a Problem follows the backend's
+threading rule: one backend (and its solvers) per thread. Any other backend goes through
+`backend.tip_kinematics`. Success is never decided here: `ik_service.solvers.result.verify`
+re-evaluates the returned theta with a fresh backend call.
 """
 
 import weakref
