@@ -192,3 +192,16 @@ def test_unknown_tip_at_start_up_exits_non_zero():
     assert wait_for(lambda: node.process.poll() is not None, timeout=20.0)
     assert node.stop() == 1
     assert "cannot start: unknown frame 'gripper'; frames are: base_link" in node.output
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM] * 3)
+def test_sigint_and_sigterm_stop_cleanly_while_serving(ros_client, sig):
+    node = NodeProcess(['-r', '__ns:=/stop'])
+    try:
+        for _ in range(3):
+            assert_two_link_solution(solve(ros_client, request_at(1.2, 0.5),
+                                           '/stop/ik_service/solve'), 1.2, 0.5)
+    finally:
+        code = node.stop(sig)
+    assert code == 0, node.output
+    assert 'Traceback' not in node.output

@@ -226,22 +226,39 @@ class IKServiceNode(Node):
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
 
 
+def spin_until_shutdown(executor):
+    """
+    Spin until SIGINT or SIGTERM.
+
+    rclpy's signal handler shuts the context down; the executor then leaves spin() with
+    ExternalShutdownException, KeyboardInterrupt or, when the signal lands while it builds
+    its wait set, an RCLError about the invalid context. All three are a clean stop once
+    the context is down; anything else is a real error.
+    """
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # noqa: B902 - RCLError is private to rclpy: decide by the context
+        if rclpy.ok(context=executor.context):
+            raise
+
+
 def main(args=None):
     """Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start."""
     rclpy.init(args=args)
     node = None
+    executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
     code = 0
     try:
         node = IKServiceNode()
-        executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor)
     except StartupError as exc:
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
+        executor.shutdown(timeout_sec=5.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
