@@ -1,0 +1,480 @@
+"""
+Benchmark of the ik_service node over real ROS: service round trip and target following.
+
+Protocol (issue 5):
+- Round trip: a sync-style client (call_async, then wait on an event set by the future;
+  its node spins in a MultiThreadedExecutor in a background thread) calls the node's
+  /ik_service/solve on the bundled 2-link arm and on Panda (a second node under /panda),
+  and an empty std_srvs/srv/Empty service served by a tiny separate rclpy process with the
+  same executor kind as the node. Targets are FK of random configurations, seeds empty.
+  Calls run in interleaved blocks, after a warm-up, all in the same run.
+- Following: one unique reachable target at a time on ~/target_pose, latency until the
+  JointState whose FK matches it arrives (ping-pong); then streams at 100, 500, 1000 and
+  2000 Hz for a few seconds each: published vs answered, answered rate, and the latency of
+  the first and last 10 % of the answered targets (a growing backlog makes the last larger).
+
+Usage: .venv/bin/python benchmark/node_benchmark.py [--calls 2000] [--stream-seconds 3]
+Writes benchmark/results/node.md and node.json. Loopback only, a private ROS domain.
+"""
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from geometry_msgs.msg import PoseStamped
+from ik_service.core.model import RobotModel
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import example_robot
+from ik_service.ros.conversions import matrix_to_pose
+from ik_service_interfaces.srv import SolveIK
+import numpy as np
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Empty
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join(REPO, 'benchmark', 'results')
+CONFIG = os.path.join(REPO, 'config', 'ik_service.yaml')
+TWO_LINK_URDF = os.path.join(REPO, 'config', 'two_link.urdf')
+IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
+EMPTY_SERVICE = '/node_benchmark/empty'
+RATES = (100, 500, 1000, 2000)
+MATCH_TOLERANCE = 1e-5  # [m] FK of a published solution vs its target (solver: 1e-6)
+
+
+def executor_threads():
+    """Return the node's executor size, used by the empty server too."""
+    return max(4, os.cpu_count() or 1)
+
+
+def run_empty_server():
+    """Serve std_srvs/srv/Empty until SIGINT, with the node's executor kind and size."""
+    rclpy.init()
+    node = None
+    try:
+        node = rclpy.create_node('empty_service')
+        node.create_service(Empty, EMPTY_SERVICE, lambda request, response: response,
+                            callback_group=ReentrantCallbackGroup())
+        executor = MultiThreadedExecutor(num_threads=executor_threads())
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+class Process:
+    """A child process with its output in a temporary log file."""
+
+    def __init__(self, command, env):
+        """Start `command` with `env`."""
+        self.command = command
+        self.log = tempfile.TemporaryFile(mode='w+')
+        self.process = subprocess.Popen(command, stdout=self.log, stderr=subprocess.STDOUT,
+                                        env=env)
+
+    def output(self):
+        """Return what the process printed so far."""
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read()
+
+    def stop(self):
+        """SIGINT, then kill after 10 s; return the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        try:
+            return self.process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait()
+
+
+class Robot:
+    """A benchmark robot: its node's namespace, its model and FK for targets and checks."""
+
+    def __init__(self, name, namespace, path, base, tip, extra_arguments=()):
+        """Load the model of the base->tip chain."""
+        self.name, self.namespace = name, namespace
+        self.model = RobotModel.from_urdf_file(path, base, (tip,))
+        self.backend = PinocchioBackend(self.model)
+        self.arguments = ['--ros-args', '--params-file', CONFIG]
+        if namespace:
+            self.arguments += ['-r', f'__ns:={namespace}']
+        self.arguments += list(extra_arguments)
+
+    def random_tip_pose(self, rng):
+        """Return the (4, 4) tip_in_base of a random configuration."""
+        return self.backend.tip_poses(self.model.random_configuration(rng))[0]
+
+    def tip_position(self, names, positions):
+        """Return the tip position (3,) [m] of a JointState's names and positions."""
+        by_name = dict(zip(names, positions))
+        theta = np.array([by_name[joint] for joint in self.model.joint_names])
+        return self.backend.tip_poses(theta)[0][:3, 3]
+
+
+class BenchmarkClient:
+    """An rclpy node spun by a MultiThreadedExecutor in a thread; sync-style calls."""
+
+    def __init__(self):
+        """Create the node and start spinning it."""
+        self.node = rclpy.create_node('node_benchmark')
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.received = []
+        self.answer = threading.Event()
+
+    def call(self, client, request, timeout=10.0):
+        """Call a service and wait on the future from this thread; return the response."""
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            client.remove_pending_request(future)
+            raise RuntimeError(f'{client.srv_name} did not answer within {timeout} s')
+        return future.result()
+
+    def on_joint_state(self, message):
+        """Keep the arrival time [s] and the joints of a JointState."""
+        self.received.append((time.perf_counter(), tuple(message.name),
+                              tuple(message.position)))
+        self.answer.set()
+
+    def close(self):
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def percentiles(values_s):
+    """Return p50, p99, mean and max of durations [s] in [ms], with their count."""
+    if not len(values_s):
+        return {'n': 0}
+    values_ms = np.asarray(values_s) * 1e3
+    return {'n': int(values_ms.size), 'p50_ms': float(np.percentile(values_ms, 50)),
+            'p99_ms': float(np.percentile(values_ms, 99)), 'mean_ms': float(values_ms.mean()),
+            'max_ms': float(values_ms.max())}
+
+
+def ik_request(tip_in_base):
+    """Return a SolveIK request for a target pose, everything else left to the node."""
+    request = SolveIK.Request()
+    request.target.pose = matrix_to_pose(tip_in_base)
+    return request
+
+
+def round_trips(client, robots, calls, warmup, rng):
+    """Time interleaved blocks of empty and IK calls; return the figures per service."""
+    services = [('empty', client.node.create_client(Empty, EMPTY_SERVICE), None)]
+    for robot in robots:
+        services.append((robot.name, client.node.create_client(
+            SolveIK, f'{robot.namespace}/ik_service/solve'), robot))
+    for name, service, _ in services:
+        if not service.wait_for_service(timeout_sec=30.0):
+            raise RuntimeError(f'service of {name} not available')
+    times = {name: [] for name, _, _ in services}
+    failures = {name: 0 for name, _, _ in services}
+    solve_times = {name: [] for name, _, _ in services}
+    block = 100
+    for start in range(-warmup, calls, block):
+        for name, service, robot in services:
+            for _ in range(min(block, calls - start)):
+                request = Empty.Request() if robot is None else ik_request(
+                    robot.random_tip_pose(rng))
+                begin = time.perf_counter()
+                response = client.call(service, request)
+                elapsed = time.perf_counter() - begin
+                if start < 0:
+                    continue
+                times[name].append(elapsed)
+                if robot is not None:
+                    solve_times[name].append(response.solve_time)
+                    failures[name] += not response.success
+    empty_p50 = percentiles(times['empty'])['p50_ms']
+    figures = {}
+    for name, _, robot in services:
+        figures[name] = percentiles(times[name])
+        figures[name]['failures'] = failures[name]
+        if solve_times[name]:
+            figures[name]['node_solve_time_p50_ms'] = float(
+                np.median(solve_times[name]) * 1e3)
+        figures[name]['ratio_p50_to_empty'] = figures[name]['p50_ms'] / empty_p50
+    return figures
+
+
+def match_latencies(robot, sent, received):
+    """
+    Match each received JointState to the published target its FK reaches.
+
+    sent: list of (time [s], target position (3,)); received: list of (time, names,
+    positions). Returns the latencies [s] in arrival order and the count of unmatched.
+    """
+    if not sent or not received:
+        return np.zeros(0), len(received)
+    sent_times = np.array([t for t, _ in sent])
+    sent_positions = np.array([p for _, p in sent])
+    latencies, unmatched = [], 0
+    for arrival, names, positions in received:
+        reached = robot.tip_position(names, positions)
+        distance = np.linalg.norm(sent_positions - reached, axis=1)
+        candidates = np.flatnonzero((distance < MATCH_TOLERANCE) & (sent_times < arrival))
+        if candidates.size:
+            latencies.append(arrival - sent_times[candidates[-1]])
+        else:
+            unmatched += 1
+    return np.array(latencies), unmatched
+
+
+def wait_for_connection(client, publisher, topic, timeout=30.0):
+    """Wait until the node subscribes to the target topic and publishes joint states."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if publisher.get_subscription_count() and client.node.count_publishers(topic):
+            time.sleep(0.5)
+            return
+        time.sleep(0.05)
+    raise RuntimeError(f'no connection on {topic}')
+
+
+def publish_target(publisher, tip_in_base, sent):
+    """Publish one target pose and keep (send time, target position)."""
+    message = PoseStamped()
+    message.pose = matrix_to_pose(tip_in_base)
+    sent.append((time.perf_counter(), tip_in_base[:3, 3].copy()))
+    publisher.publish(message)
+
+
+def following(client, robot, pings, stream_seconds, rng):
+    """Measure ping-pong target latency and streams at RATES; return the figures."""
+    topic = f'{robot.namespace}/joint_states'
+    publisher = client.node.create_publisher(
+        PoseStamped, f'{robot.namespace}/ik_service/target_pose', 10)
+    subscription = client.node.create_subscription(JointState, topic,
+                                                   client.on_joint_state, 1000)
+    wait_for_connection(client, publisher, topic)
+    figures = {}
+    try:
+        sent = []
+        client.received.clear()
+        for _ in range(pings):
+            client.answer.clear()
+            publish_target(publisher, robot.random_tip_pose(rng), sent)
+            client.answer.wait(1.0)
+        time.sleep(0.2)
+        latencies, unmatched = match_latencies(robot, sent, list(client.received))
+        figures['ping'] = dict(percentiles(latencies), published=len(sent),
+                               unmatched=unmatched)
+        for rate in RATES:
+            sent = []
+            client.received.clear()
+            count = int(rate * stream_seconds)
+            poses = [robot.random_tip_pose(rng) for _ in range(count)]
+            start = time.perf_counter()
+            for index, pose in enumerate(poses):
+                delay = start + index / rate - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                publish_target(publisher, pose, sent)
+            duration = time.perf_counter() - start
+            time.sleep(0.5)
+            latencies, unmatched = match_latencies(robot, sent, list(client.received))
+            tenth = max(1, len(latencies) // 10)
+            first = float(np.median(latencies[:tenth]) * 1e3) if len(latencies) else None
+            last = float(np.median(latencies[-tenth:]) * 1e3) if len(latencies) else None
+            figures[f'stream_{rate}'] = dict(
+                percentiles(latencies), rate_hz=rate, published=len(sent),
+                published_rate_hz=len(sent) / duration, answered=int(len(latencies)),
+                answered_rate_hz=len(latencies) / duration, unmatched=unmatched,
+                first_10pct_p50_ms=first, last_10pct_p50_ms=last,
+                growing_backlog=bool(first is None or last > 1.5 * first + 0.5))
+    finally:
+        client.node.destroy_subscription(subscription)
+        client.node.destroy_publisher(publisher)
+    return figures
+
+
+def machine_notes():
+    """Return a short description of this machine and software."""
+    cpu = platform.processor()
+    try:
+        with open('/proc/cpuinfo') as cpuinfo:
+            cpu = next(line.split(':', 1)[1].strip() for line in cpuinfo
+                       if line.startswith('model name'))
+    except (OSError, StopIteration):
+        pass
+    commit = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short', 'HEAD'],
+                            capture_output=True, text=True).stdout.strip()
+    return {'cpu': cpu, 'cores': os.cpu_count(), 'python': platform.python_version(),
+            'system': platform.platform(), 'rmw': os.environ.get(
+                'RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'), 'commit': commit,
+            'load_average_at_start': [round(value, 2) for value in os.getloadavg()]}
+
+
+def table(results):
+    """Return the figures as Markdown tables."""
+    lines = ['| service | calls | p50 [ms] | p99 [ms] | max [ms] | p50 / empty p50 | '
+             'failures | solve_time p50 [ms] |', '|---|---|---|---|---|---|---|---|']
+    for name, row in results['round_trip'].items():
+        lines.append(f"| {name} | {row['n']} | {row['p50_ms']:.3f} | {row['p99_ms']:.3f} | "
+                     f"{row['max_ms']:.2f} | {row['ratio_p50_to_empty']:.2f} | "
+                     f"{row['failures']} | {row.get('node_solve_time_p50_ms', 0.0):.3f} |")
+    lines += ['', '| robot | run | published | pub. rate [Hz] | answered | answered rate [Hz] '
+              '| p50 [ms] | p99 [ms] | first 10% p50 [ms] | last 10% p50 [ms] | '
+              'growing backlog |', '|---|---|---|---|---|---|---|---|---|---|---|']
+    for robot, runs in results['following'].items():
+        ping = runs['ping']
+        lines.append(f"| {robot} | ping-pong | {ping['published']} | - | {ping.get('n', 0)} "
+                     f"| - | {ping.get('p50_ms', float('nan')):.3f} | "
+                     f"{ping.get('p99_ms', float('nan')):.3f} | - | - | - |")
+        for rate in RATES:
+            row = runs[f'stream_{rate}']
+            lines.append(
+                f"| {robot} | {rate} Hz | {row['published']} | {row['published_rate_hz']:.0f} "
+                f"| {row['answered']} | {row['answered_rate_hz']:.0f} | "
+                f"{row.get('p50_ms', float('nan')):.3f} | "
+                f"{row.get('p99_ms', float('nan')):.3f} | "
+                f"{row['first_10pct_p50_ms'] or float('nan'):.3f} | "
+                f"{row['last_10pct_p50_ms'] or float('nan'):.3f} | "
+                f"{'yes' if row['growing_backlog'] else 'no'} |")
+    return '\n'.join(lines)
+
+
+def verdicts(results):
+    """Return the two targets of issue 5 as {name: bool}."""
+    round_trip = results['round_trip']
+    return {
+        'round_trip_p50_le_1.5x_empty': all(
+            row['ratio_p50_to_empty'] <= 1.5 for name, row in round_trip.items()
+            if name != 'empty'),
+        '1khz_stream_no_growing_backlog': all(
+            not runs['stream_1000']['growing_backlog'] for runs in
+            results['following'].values()),
+    }
+
+
+def write_results(results, commands):
+    """Write node.json and node.md into benchmark/results."""
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, 'node.json'), 'w') as output:
+        json.dump(dict(results, commands=commands), output, indent=2)
+    machine = results['machine']
+    targets = '\n'.join(f"- {name}: {'met' if met else 'NOT met'}"
+                        for name, met in results['targets'].items())
+    command_lines = '\n'.join(commands)
+    text = f"""# ik_service node benchmark
+
+Date: {results['date']}. Machine: {machine['cpu']}, {machine['cores']} cores (shared by the
+client, both ik nodes and the empty server), Python {machine['python']}, {machine['system']},
+RMW {machine['rmw']}, commit {machine['commit']}, load average at start
+{machine['load_average_at_start']}. Loopback discovery, private ROS domain.
+
+Round trip: a sync-style client (call_async, wait on the future; its node spun by a
+MultiThreadedExecutor in a thread), {results['parameters']['calls']} calls per service after
+{results['parameters']['warmup']} warm-up calls, interleaved in blocks of 100. Targets are
+FK of random configurations; seeds are empty (the node starts from its last solution).
+The empty service is std_srvs/srv/Empty in a separate rclpy process with the node's executor
+({executor_threads()}-thread MultiThreadedExecutor, reentrant group).
+
+Following: ping-pong = one target at a time, latency from publish to the JointState whose FK
+matches it (within {MATCH_TOLERANCE} m). Streams of random reachable targets for
+{results['parameters']['stream_seconds']} s per rate; the node keeps only the newest target
+(depth 1), so answered < published is expected. Growing backlog: the median latency of the
+last 10 % of answered targets exceeds 1.5 x that of the first 10 % plus 0.5 ms.
+
+{table(results)}
+
+Targets:
+{targets}
+
+Commands:
+```
+{command_lines}
+```
+"""
+    with open(os.path.join(RESULTS, 'node.md'), 'w') as output:
+        output.write(text)
+
+
+def main():
+    """Start the servers, run the measurements, print and write the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--calls', type=int, default=2000)
+    parser.add_argument('--warmup', type=int, default=200)
+    parser.add_argument('--pings', type=int, default=500)
+    parser.add_argument('--stream-seconds', type=float, default=3.0)
+    parser.add_argument('--empty-server', action='store_true', help=argparse.SUPPRESS)
+    arguments = parser.parse_args()
+    if arguments.empty_server:
+        run_empty_server()
+        return
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    rng = np.random.default_rng(0)
+    panda_path, panda_base, panda_tips = example_robot('panda')
+    robots = [
+        Robot('two_link', '', TWO_LINK_URDF, 'base_link', 'tool0'),
+        Robot('panda', '/panda', panda_path, panda_base, panda_tips[0],
+              ['-p', f'robot_description_file:={panda_path}', '-p', f'base_frame:={panda_base}',
+               '-p', f'tip_frame:={panda_tips[0]}', '-p', 'solver.orientation_weight:=1.0']),
+    ]
+    env = dict(os.environ)
+    commands = [f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+                f"{sys.executable} {' '.join(sys.argv)}"]
+    processes = []
+    client = None
+    rclpy.init()
+    failed = True
+    try:
+        for command in [[IK_NODE] + robot.arguments for robot in robots] + [
+                [sys.executable, os.path.abspath(__file__), '--empty-server']]:
+            processes.append(Process(command, env))
+            commands.append('  child: ' + ' '.join(command))
+        client = BenchmarkClient()
+        results = {'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
+                   'machine': machine_notes(), 'parameters': {
+                       'calls': arguments.calls, 'warmup': arguments.warmup,
+                       'pings': arguments.pings, 'stream_seconds': arguments.stream_seconds}}
+        results['round_trip'] = round_trips(client, robots, arguments.calls,
+                                            arguments.warmup, rng)
+        results['following'] = {robot.name: following(client, robot, arguments.pings,
+                                                      arguments.stream_seconds, rng)
+                                for robot in robots}
+        for process in processes:
+            if process.process.poll() is not None:
+                raise RuntimeError(f'{process.command[0]} exited with '
+                                   f'{process.process.returncode}:\n{process.output()}')
+        results['targets'] = verdicts(results)
+        print(table(results))
+        for name, met in results['targets'].items():
+            print(f"{name}: {'met' if met else 'NOT met'}")
+        write_results(results, commands)
+        failed = False
+    finally:
+        if client is not None:
+            client.close()
+        for process in processes:
+            code = process.stop()
+            if code not in (0, -signal.SIGINT) or failed:
+                print(f'{process.command[0]} exit code {code}:\n{process.output()[-2000:]}')
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
