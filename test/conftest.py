@@ -32,8 +32,9 @@ class NodeProcess:
         if params_file:
             command += ['--params-file', params_file]
         command += list(ros_arguments)
+        environment = dict(os.environ, PYTHONFAULTHANDLER='1', PYTHONUNBUFFERED='1')
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True)
+                                        stderr=subprocess.STDOUT, text=True, env=environment)
         self._lines = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -49,14 +50,19 @@ class NodeProcess:
         return ''.join(self._lines)
 
     def stop(self, sig=signal.SIGINT, timeout=15.0):
-        """Send `sig`, wait for the exit; return the exit code."""
+        """Send `sig`, wait for the exit; return the exit code, or 'hung' (stacks dumped)."""
         if self.process.poll() is None:
             self.process.send_signal(sig)
         try:
             code = self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self.process.kill()
-            code = self.process.wait()
+            self.process.send_signal(signal.SIGABRT)
+            try:
+                self.process.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+            self.process.wait()
+            code = 'hung'
         self._reader.join(timeout=5.0)
         return code
 

@@ -10,6 +10,8 @@ expressed in base axes. Under a geometric Jacobian J = [J_v; J_w] (base axes, se
 where Jlog3 is Pinocchio's right Jacobian of log3 and its transpose the left one.
 """
 
+import math
+
 from ik_service.core.errors import InvalidInputError
 import numpy as np
 import pinocchio as pin
@@ -21,13 +23,16 @@ def quaternion_to_matrix(x, y, z, w):
 
     Raises InvalidInputError for a zero or non-finite quaternion.
     """
-    quaternion = np.array([x, y, z, w], dtype=np.float64)
-    if not np.all(np.isfinite(quaternion)):
-        raise InvalidInputError(f'the quaternion {quaternion.tolist()} is not finite')
-    norm = np.linalg.norm(quaternion)
+    try:
+        x, y, z, w = float(x), float(y), float(z), float(w)
+    except (TypeError, ValueError):
+        raise InvalidInputError('the quaternion is not 4 numbers') from None
+    if not all(math.isfinite(v) for v in (x, y, z, w)):
+        raise InvalidInputError(f'the quaternion {[x, y, z, w]} is not finite')
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if norm < 1e-9:
         raise InvalidInputError('the quaternion is zero; it has no orientation')
-    x, y, z, w = quaternion / norm
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],

@@ -1,11 +1,15 @@
 """
 Target following: solve the newest target pose, warm-started, and say what to publish.
 
-The node subscribes with depth 1, so a stream faster than the solver drops old targets
-instead of queueing them: the newest target is always the one solved.
+The subscription callback only drops the message into a `LatestSlot` (depth 1, as the
+subscription itself): a worker thread takes the newest target, so a stream faster than
+the solver overwrites old targets instead of queueing them, and the executor is never
+held up by a solve.
 """
 
-from ik_service.ros.service import options_from_parameters, target_in_base
+import threading
+
+from ik_service.ros.service import target_in_base
 from ik_service.solvers import IKTarget
 import numpy as np
 
@@ -15,6 +19,40 @@ def limit_step(previous, theta, max_step):
     if previous is None or max_step <= 0:
         return theta
     return previous + np.clip(theta - previous, -max_step, max_step)
+
+
+class LatestSlot:
+    """A mailbox that keeps only the newest item; `take` blocks until one arrives."""
+
+    def __init__(self):
+        """Start empty and open."""
+        self._condition = threading.Condition()
+        self._item = None
+        self._closed = False
+        self.overwritten = 0
+
+    def put(self, item):
+        """Store `item`, replacing (and counting) one that was not taken yet."""
+        with self._condition:
+            if self._item is not None:
+                self.overwritten += 1
+            self._item = item
+            self._condition.notify()
+
+    def take(self):
+        """Return the newest item, waiting for one; None once the slot is closed."""
+        with self._condition:
+            while self._item is None and not self._closed:
+                self._condition.wait()
+            item, self._item = self._item, None
+            return item
+
+    def close(self):
+        """Wake the taker for good: `take` returns None from now on."""
+        with self._condition:
+            self._closed = True
+            self._item = None
+            self._condition.notify_all()
 
 
 class Follower:
@@ -33,17 +71,17 @@ class Follower:
             return self._last
         return session.model.mid_configuration()
 
-    def update(self, session, values, pose_stamped, robot_theta=None):
+    def update(self, session, options, values, pose_stamped, robot_theta=None):
         """
         Solve one target; return (theta to publish or None, result).
 
+        options: SolverOptions; values: the node's parameter values (following.*);
         robot_theta: the real robot's joints (m,) in model order, or None.
         Raises RequestError for a target the node cannot use (bad frame, NaN).
         """
         model = session.model
         start = self.start_configuration(session, robot_theta)
         target = target_in_base(session, model, start, pose_stamped, 'target_pose')
-        options = options_from_parameters(values)
         result = session.solver_for(model).solve(IKTarget(session.tip_frame, target),
                                                  seed=start, options=options)
         if not result.success and not values['following.publish_best_effort']:

@@ -11,6 +11,7 @@ parameter snapshot, both replaced by reference (atomic in Python); each thread h
 own Pinocchio data (see RobotSession).
 """
 
+import collections
 import os
 import sys
 import threading
@@ -19,9 +20,9 @@ from geometry_msgs.msg import PoseStamped
 from ik_service.core import IKError
 from ik_service.ros import parameters
 from ik_service.ros.conversions import joint_state_message, RequestError
-from ik_service.ros.follower import Follower
+from ik_service.ros.follower import Follower, LatestSlot
 from ik_service.ros.resources import resolve_path
-from ik_service.ros.service import handle
+from ik_service.ros.service import handle, options_from_parameters
 from ik_service.session import RobotSession
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
@@ -35,6 +36,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 
+Settings = collections.namedtuple('Settings', 'values options')
+
+
 class StartupError(Exception):
     """The node cannot start: a bad URDF, an unknown frame, a feedback loop."""
 
@@ -45,15 +49,17 @@ class IKServiceNode(Node):
     def __init__(self, **kwargs):
         """Declare parameters, load the robot if one is named, create the interfaces."""
         super().__init__('ik_service', **kwargs)
-        self._values = parameters.declare_all(self)
+        values = parameters.declare_all(self)
         self._session = None
-        self._pending_session = None
+        self._pending = None
         self._last_solution = None
         self._solution_lock = threading.Lock()
         self._follower = Follower()
+        self._targets = LatestSlot()
         self._robot_joints = None
         try:
-            self._session = self._session_from_parameters(self._values)
+            self._settings = Settings(values, options_from_parameters(values))
+            self._session = self._session_from_parameters(values)
         except IKError as exc:
             raise StartupError(str(exc)) from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -64,24 +70,27 @@ class IKServiceNode(Node):
         input_group = MutuallyExclusiveCallbackGroup()
         self.create_service(SolveIK, '~/solve', self._on_solve, callback_group=service_group)
         self._joint_states = self.create_publisher(
-            JointState, self._values['following.joint_states_output_topic'], 10)
-        self.create_subscription(PoseStamped, '~/target_pose', self._on_target,
+            JointState, values['following.joint_states_output_topic'], 10)
+        self.create_subscription(PoseStamped, '~/target_pose', self._targets.put,
                                  QoSProfile(depth=1), callback_group=follow_group)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(String, self._values['robot_description_topic'],
+        self.create_subscription(String, values['robot_description_topic'],
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
-        self._subscribe_robot_joints(input_group)
+        self._subscribe_robot_joints(input_group, values)
+        self._follow_thread = threading.Thread(target=self._follow_loop, name='ik_follow',
+                                               daemon=True)
+        self._follow_thread.start()
         if self._session is not None:
             self._log_model('loaded')
         else:
-            topic = self._values['robot_description_topic']
+            topic = values['robot_description_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
 
-    def _subscribe_robot_joints(self, group):
+    def _subscribe_robot_joints(self, group, values):
         """Subscribe to the real robot's joint states, refusing a feedback loop."""
-        topic = self._values['following.joint_states_input_topic']
+        topic = values['following.joint_states_input_topic']
         if not topic:
             return
         resolved_in = self.resolve_topic_name(topic)
@@ -118,39 +127,40 @@ class IKServiceNode(Node):
             f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
 
     def _on_set_parameters(self, changes):
-        """Validate a parameter change as a whole; build the new robot if it changes."""
-        candidate = dict(self._values)
+        """Validate a parameter change as a whole: new options, and the new robot if any."""
+        candidate = dict(self._settings.values)
         for change in changes:
             reason = parameters.check(change.name, change.value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
             candidate[change.name] = change.value
-        self._pending_session = None
-        if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
-            try:
+        self._pending = None
+        session = self._session
+        try:
+            options = options_from_parameters(candidate)
+            if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
                 session = self._session_from_parameters(candidate)
-            except IKError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            if session is None and self._session is not None:
-                return SetParametersResult(
-                    successful=False, reason='that leaves no robot: name a robot_description '
-                    'or a robot_description_file')
-            self._pending_session = session
+        except IKError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if session is None and self._session is not None:
+            return SetParametersResult(
+                successful=False, reason='that leaves no robot: name a robot_description '
+                'or a robot_description_file')
+        self._pending = (Settings(candidate, options), session)
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, changes):
-        """Apply an accepted change at once: one new snapshot, and the new robot if any."""
-        values = dict(self._values)
-        for change in changes:
-            values[change.name] = change.value
-        if self._pending_session is not None:
-            self._session, self._pending_session = self._pending_session, None
+        """Apply the change validated just before, at once: settings and robot together."""
+        if self._pending is None:
+            return
+        (self._settings, session), self._pending = self._pending, None
+        if session is not self._session:
+            self._session = session
             self._log_model('swapped to')
-        self._values = values
 
     def _on_robot_description(self, message):
         """Load a robot from the topic when no parameter names one; keep the old on error."""
-        values = self._values
+        values = self._settings.values
         if values['robot_description'] or values['robot_description_file']:
             self.get_logger().info('robot_description topic ignored: a parameter names the '
                                    'robot', once=True)
@@ -182,11 +192,11 @@ class IKServiceNode(Node):
 
     def _on_solve(self, request, response):
         """Serve /ik_service/solve; every failure becomes an error code, never an exception."""
-        session, values = self._session, self._values
+        session, options = self._session, self._settings.options
         try:
             with self._solution_lock:
                 last = self._last_solution
-            answer, solution = handle(session, values, request, last,
+            answer, solution = handle(session, options, request, last,
                                       self.get_clock().now().to_msg())
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'solve failed unexpectedly: {exc!r}')
@@ -199,21 +209,35 @@ class IKServiceNode(Node):
                 self._last_solution = solution
         return answer
 
-    def _on_target(self, message):
+    def _follow_loop(self):
+        """Take the newest target until the node is destroyed; nothing escapes the loop."""
+        while True:
+            message = self._targets.take()
+            if message is None:
+                return
+            try:
+                self._follow(message)
+            except Exception as exc:  # noqa: B902 - the boundary: the thread must not die
+                self.get_logger().error(f'following failed unexpectedly: {exc!r}')
+
+    def destroy_node(self):
+        """Stop the following thread, then destroy the node."""
+        self._targets.close()
+        self._follow_thread.join(timeout=5.0)
+        return super().destroy_node()
+
+    def _follow(self, message):
         """Follow one target pose: solve it and publish joint states."""
-        session, values = self._session, self._values
+        session, settings = self._session, self._settings
         if session is None:
             self.get_logger().warn('target_pose ignored: no robot model loaded',
                                    throttle_duration_sec=2.0)
             return
         try:
-            theta, result = self._follower.update(session, values, message,
-                                                  self._robot_theta(session))
+            theta, result = self._follower.update(session, settings.options, settings.values,
+                                                  message, self._robot_theta(session))
         except (RequestError, IKError) as exc:
             self.get_logger().warn(f'target_pose rejected: {exc}', throttle_duration_sec=1.0)
-            return
-        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
-            self.get_logger().error(f'following failed unexpectedly: {exc!r}')
             return
         if not result.success:
             self.get_logger().warn(

@@ -38,22 +38,33 @@ REASON_CODES = {
 }
 
 
-def options_from_parameters(values, method=None, damping=None, timeout=None,
-                            orientation_weight=None):
-    """Return SolverOptions from the node's parameter values and a request's overrides."""
+def options_from_parameters(values):
+    """Return the SolverOptions the node's parameter values {name: value} describe."""
     return SolverOptions(
-        method=method or values['solver.method'],
-        damping=values['solver.damping'] if damping is None else damping,
+        method=values['solver.method'],
+        damping=values['solver.damping'],
         max_iterations=values['solver.max_iterations'],
         position_tolerance=values['solver.position_tolerance'],
         orientation_tolerance=values['solver.orientation_tolerance'],
-        timeout=values['solver.timeout'] if timeout is None else timeout,
+        timeout=values['solver.timeout'],
         max_restarts=values['solver.max_restarts'],
         random_seed=values['solver.random_seed'],
-        orientation_weight=(values['solver.orientation_weight'] if orientation_weight is None
-                            else orientation_weight),
+        orientation_weight=values['solver.orientation_weight'],
         solution_choice=values['solver.solution_choice'],
     )
+
+
+def request_options(options, request):
+    """Return `options` with the request's method, damping, timeout and weight overrides."""
+    overrides = {}
+    if request.method:
+        overrides['method'] = request.method
+    for name, positive in (('damping', False), ('timeout', True),
+                           ('orientation_weight', False)):
+        value = _override(getattr(request, name), name, positive)
+        if value is not None:
+            overrides[name] = value
+    return options.replace(**overrides) if overrides else options
 
 
 def _override(value, name, positive=False):
@@ -128,20 +139,20 @@ def error_response(code, message, started):
     return response
 
 
-def handle(session, values, request, last_solution, stamp):
+def handle(session, options, request, last_solution, stamp):
     """
     Answer one SolveIK request.
 
-    session: the RobotSession or None; values: {parameter: value}; last_solution:
-    (model, theta) of the previous success or None; stamp: builtin_interfaces/Time.
-    Returns (response, (model, theta) or None).
+    session: the RobotSession or None; options: the SolverOptions of the node's
+    parameters; last_solution: (model, theta) of the previous success or None;
+    stamp: builtin_interfaces/Time. Returns (response, (model, theta) or None).
     """
     started = time.perf_counter()
     if session is None:
         return error_response(Response.NO_ROBOT_MODEL,
                               'no robot model is loaded yet: set robot_description or '
-                              'robot_description_file, or publish on the '
-                              f"'{values['robot_description_topic']}' topic", started), None
+                              'robot_description_file, or publish on the robot_description '
+                              'topic', started), None
     try:
         tips = _tip_frames(session, request)
         model = _model(session, tips)
@@ -150,11 +161,7 @@ def handle(session, values, request, last_solution, stamp):
         names = ['target'] + [f'extra_targets[{i}]' for i in range(len(poses) - 1)]
         targets = [IKTarget(tip, target_in_base(session, model, seed, pose, name))
                    for tip, pose, name in zip(tips, poses, names)]
-        options = options_from_parameters(
-            values, method=request.method or None,
-            damping=_override(request.damping, 'damping'),
-            timeout=_override(request.timeout, 'timeout', positive=True),
-            orientation_weight=_override(request.orientation_weight, 'orientation_weight'))
+        options = request_options(options, request)
         result = session.solver_for(model).solve(targets, seed=seed, options=options)
     except RequestError as exc:
         return error_response(exc.code, str(exc), started), None
