@@ -165,7 +165,8 @@ def test_seven_dof_arm_reaches_poses_made_by_fk(panda_node, ros_client):
     rng = np.random.default_rng(2026)
     for _ in range(5):
         target = backend.tip_poses(model.random_configuration(rng))[0]
-        request = request_at(*target[:3, 3], quaternion=matrix_to_quaternion(target[:3, :3]))
+        request = request_at(*target[:3, 3], quaternion=matrix_to_quaternion(target[:3, :3]),
+                             timeout=5.0)
         response = solve(ros_client, request, '/panda/ik_service/solve')
         assert response.success, response.message
         assert list(response.solution.name) == list(model.joint_names)

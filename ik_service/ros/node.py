@@ -13,6 +13,7 @@ own Pinocchio data (see RobotSession).
 
 import collections
 import os
+import signal
 import sys
 import threading
 
@@ -32,6 +33,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -250,34 +252,34 @@ class IKServiceNode(Node):
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
 
 
-def spin_until_shutdown(executor):
+def spin_until(executor, stop):
     """
-    Spin until SIGINT or SIGTERM.
+    Spin until `stop` is set (by SIGINT or SIGTERM) or the context is shut down.
 
-    rclpy's signal handler shuts the context down; the executor then leaves spin() with
-    ExternalShutdownException, KeyboardInterrupt or, when the signal lands while it builds
-    its wait set, an RCLError about the invalid context. All three are a clean stop once
-    the context is down; anything else is a real error.
+    The node handles both signals itself, in Python: the executor wakes at least every
+    0.1 s, so a signal is acted on within that time whatever the executor was waiting
+    for (rclpy's own handler could leave a waiting MultiThreadedExecutor asleep).
     """
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and rclpy.ok(context=executor.context):
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
-    except Exception:  # noqa: B902 - RCLError is private to rclpy: decide by the context
-        if rclpy.ok(context=executor.context):
-            raise
 
 
 def main(args=None):
     """Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start."""
-    rclpy.init(args=args)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
     code = 0
     try:
         node = IKServiceNode()
         executor.add_node(node)
-        spin_until_shutdown(executor)
+        spin_until(executor, stop)
     except StartupError as exc:
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1
