@@ -235,3 +235,46 @@ def test_beside_a_real_robot_the_output_is_remapped_and_warm_started(ros_client)
             ros_client.node.destroy_publisher(entity)
         ros_client.node.destroy_subscription(subscription)
         assert process.stop(signal.SIGINT) == 0, process.output
+
+
+def follow_once(ros_client, namespace, position, timeout=10.0):
+    """
+    Publish one target until a joint state answers it; return that joint state or None.
+
+    The target is published again every 0.1 s until an answer arrives, since the first
+    messages after discovery may be lost before both ends have matched.
+    """
+    received = []
+    subscription = ros_client.node.create_subscription(
+        JointState, f'{namespace}/joint_states', received.append, 10)
+    publisher = ros_client.node.create_publisher(
+        PoseStamped, f'{namespace}/ik_service/target_pose', 1)
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        message = PoseStamped()
+        message.pose.position.x, message.pose.position.y = position
+        wait_for(lambda: (publisher.publish(message), received)[1], timeout=timeout,
+                 interval=0.1)
+        return received[-1] if received else None
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(publisher)
+
+
+def test_best_effort_and_joint_step_limit_apply_live(node, ros_client):
+    assert follow_once(ros_client, '/params', (0.0, 2.0)) is not None
+    assert set_parameter(ros_client, '/params/ik_service', 'following.publish_best_effort',
+                         True).successful
+    state = follow_once(ros_client, '/params', (0.0, 3.0))
+    assert state is not None, 'the best effort is published'
+    assert math.dist(two_link_reach(state.position), (0.0, 3.0)) == pytest.approx(1.0,
+                                                                                  abs=1e-3)
+    assert set_parameter(ros_client, '/params/ik_service', 'following.publish_best_effort',
+                         False).successful
+    before = follow_once(ros_client, '/params', (2.0, 0.0)).position
+    assert set_parameter(ros_client, '/params/ik_service', 'following.max_joint_step',
+                         0.05).successful
+    after = follow_once(ros_client, '/params', (0.0, -2.0)).position
+    assert max(abs(a - b) for a, b in zip(after, before)) == pytest.approx(0.05, abs=1e-9)
+    assert set_parameter(ros_client, '/params/ik_service', 'following.max_joint_step',
+                         0.0).successful
