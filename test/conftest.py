@@ -26,11 +26,18 @@ IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
 class NodeProcess:
     """An ik_node started from its installed entry point, with its output captured."""
 
-    def __init__(self, ros_arguments=(), params_file=CONFIG):
-        """Start the node with `--params-file params_file` (if any) and extra ROS arguments."""
+    def __init__(self, ros_arguments=(), params_file=CONFIG, solver_timeout=5.0):
+        """
+        Start the node with `--params-file params_file` (if any) and extra ROS arguments.
+
+        solver_timeout [s] overrides solver.timeout (None keeps the file's): tests check
+        behaviour, not speed, and a loaded machine must not turn a solve into a timeout.
+        """
         command = [IK_NODE, '--ros-args']
         if params_file:
             command += ['--params-file', params_file]
+        if solver_timeout is not None:
+            command += ['-p', f'solver.timeout:={solver_timeout}']
         command += list(ros_arguments)
         environment = dict(os.environ, PYTHONFAULTHANDLER='1', PYTHONUNBUFFERED='1')
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,

@@ -255,7 +255,7 @@ def follow_once(ros_client, namespace, position, timeout=10.0):
         message.pose.position.x, message.pose.position.y = position
         wait_for(lambda: (publisher.publish(message), received)[1], timeout=timeout,
                  interval=0.1)
-        return received[-1] if received else None
+        return received[0] if received else None
     finally:
         ros_client.node.destroy_subscription(subscription)
         ros_client.node.destroy_publisher(publisher)
