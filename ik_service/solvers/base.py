@@ -26,6 +26,7 @@ import numpy as np
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_KEPT_RESTARTS = 256  # restart starts kept per method instance
 
 
 class State:
@@ -72,6 +73,7 @@ class IKMethod:
         bounded = np.isfinite(self._lower) & np.isfinite(self._upper)
         self._sample_low = np.where(bounded, self._lower, -_PI)
         self._sample_high = np.where(bounded, self._upper, _PI)
+        self._restart_rows = np.empty((0, self.model.m))
         self._rest_weight = options.rest_weight
         self._rest_active = False
         if options.rest_weight > 0:
@@ -185,34 +187,55 @@ class IKMethod:
             theta[c] = self.seed[c] + np.mod(theta[c] - self.seed[c] + _PI, _TWO_PI) - _PI
         return theta
 
+    def restart_configuration(self, restart):
+        """
+        Return the start (m,) of restart `restart` (0-based), uniform within the limits.
+
+        Row i is the i-th draw rng.uniform(sample_low, sample_high) of
+        numpy.random.default_rng(options.random_seed): the same for every solve, so the
+        first rows are drawn once and kept (the draws cost more than an attempt).
+        """
+        if restart >= len(self._restart_rows):
+            if restart >= _KEPT_RESTARTS:
+                rng = np.random.default_rng(self.options.random_seed)
+                return rng.uniform(self._sample_low, self._sample_high,
+                                   size=(restart + 1, self.model.m))[restart]
+            count = min(max(2 * len(self._restart_rows), 8, restart + 1), _KEPT_RESTARTS)
+            rng = np.random.default_rng(self.options.random_seed)
+            self._restart_rows = rng.uniform(self._sample_low, self._sample_high,
+                                             size=(count, self.model.m))
+        return self._restart_rows[restart]
+
+    def candidate(self, theta):
+        """Return (theta unwrapped, verify's tuple) for a converged attempt's theta (m,)."""
+        problem, options = self.problem, self.options
+        candidate = self.unwrap(theta)
+        return candidate, verify(problem.backend, problem.targets, problem.weights, candidate,
+                                 options.position_tolerance, options.orientation_tolerance)
+
     def solve(self, start_time):
         """Run the attempts and return the verified `IKResult` (time from start_time [s])."""
-        options, problem = self.options, self.problem
+        options = self.options
         deadline = start_time + options.timeout
         closest = options.solution_choice == 'closest'
         best = None
         solution, solution_distance = None, math.inf
         iterations = restarts = 0
         timed_out = False
-        rng = None
         theta = self.seed.copy()
         for attempt in range(options.max_restarts + 1):
             if attempt > 0:
                 if time.perf_counter() >= deadline:
                     timed_out = True
                     break
-                if rng is None:
-                    rng = np.random.default_rng(options.random_seed)
-                theta = rng.uniform(self._sample_low, self._sample_high)
+                theta = self.restart_configuration(attempt - 1).copy()
                 restarts += 1
             state, converged, attempt_iterations, timed_out = self._attempt(theta, deadline)
             iterations += attempt_iterations
             if best is None or state.task_energy < best.task_energy:
                 best = state
             if converged:
-                candidate = self.unwrap(state.theta)
-                checked = verify(problem.backend, problem.targets, problem.weights, candidate,
-                                 options.position_tolerance, options.orientation_tolerance)
+                candidate, checked = self.candidate(state.theta)
                 if checked[0]:
                     distance = float(np.linalg.norm(candidate - self.seed))
                     if distance < solution_distance:
@@ -221,11 +244,23 @@ class IKMethod:
                         break
             if timed_out:
                 break
+        return self.result(start_time, solution, best.theta, iterations, restarts, timed_out)
+
+    def result(self, start_time, solution, best_theta, iterations, restarts, timed_out):
+        """
+        Return the `IKResult` of a search.
+
+        solution: None or (theta (m,), verify's tuple) of the chosen verified solution;
+        best_theta: (m,) the attempts' smallest-energy theta (verified here when there is
+        no solution); iterations, restarts: counts over the attempts; timed_out: whether
+        the timeout stopped the search.
+        """
+        problem, options = self.problem, self.options
         if solution is not None:
             theta, checked = solution
             reason = CONVERGED
         else:
-            theta = self.unwrap(best.theta)
+            theta = self.unwrap(best_theta)
             checked = verify(problem.backend, problem.targets, problem.weights, theta,
                              options.position_tolerance, options.orientation_tolerance)
             reason = TIMED_OUT if timed_out else UNREACHABLE

@@ -15,11 +15,28 @@ The attempt starts with lambda = damping and nu = 2 (lambda never falls below
 1e-12 (1 + max diag A)) and gives up when lambda exceeds 1e12.
 Reference: K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
 problems", 2004, section 3.2.
+
+Two implementations of the same loop: this module's pure-Python one (`propose`, `accept` and
+the attempt loop of `ik_service.solvers.base`), and the compiled one of src/lm_native.cpp
+(`ik_service.solvers._lm_native`, built by setup.py), which runs the attempts of a solve in
+C++ on a copy of the reduced Pinocchio model with the GIL released. The compiled loop is used
+when `options.native` is True (the default), the backend is a `PinocchioBackend` and there is
+no rest-posture pull (`rest_weight` > 0 runs in Python); `SolverOptions(native=False)` forces
+the Python loop. Either way Python draws the restart configurations (the same seeded RNG),
+unwraps continuous joints and verifies every candidate with its own FK.
 """
 
+import time
+
 import eigenpy
-from ik_service.solvers.base import IKMethod
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.solvers.base import _KEPT_RESTARTS, IKMethod
 import numpy as np
+
+try:
+    from ik_service.solvers import _lm_native
+except ImportError:  # not built (a source tree without `pip install -e .`): Python loop
+    _lm_native = None
 
 _SUCCESS = eigenpy.ComputationInfo.Success
 _HOLD = 1e10
@@ -43,6 +60,95 @@ class LevenbergMarquardt(IKMethod):
         self._llt = eigenpy.LLT(self.model.m)
         self._eye = np.eye(self.model.m)
         self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
+        self.native = None
+        if (options.native and _lm_native is not None and options.rest_weight == 0
+                and isinstance(problem.backend, PinocchioBackend)):
+            self.native = _lm_native.NativeLM(self.model.pinocchio_model, self._native_config())
+            self._native_theta = np.empty(self.model.m)
+            self._native_best = np.empty(self.model.m)
+
+    def _native_config(self):
+        """Return the constants of the compiled loop: model maps, weights, tolerances."""
+        problem, model = self.problem, self.model
+        world_in_base = problem._world_in_base
+        k, m = problem.k, model.m
+        supports = np.ones((k, m))
+        if k > 1:
+            supports = np.array([model.tip_supports[i] for i in problem.tip_index], dtype=float)
+        floats = np.ascontiguousarray
+        return {
+            'm': m, 'k': k, 'n': int(problem.n),
+            'frame_ids': floats(problem._frame_ids, dtype=float),
+            'scalar_theta': floats(model._scalar_theta, dtype=float),
+            'scalar_q': floats(model._scalar_q, dtype=float),
+            'cont_theta': floats(model._cont_theta, dtype=float),
+            'cont_q': floats(model._cont_q, dtype=float),
+            'lower': floats(self._lower, dtype=float),
+            'upper': floats(self._upper, dtype=float),
+            'has_limits': self._has_limits,
+            'transform': world_in_base is not None,
+            'world_in_base': floats(np.eye(4) if world_in_base is None
+                                    else world_in_base.homogeneous, dtype=float),
+            'supports': floats(supports),
+            'has_rotation': floats(problem.has_rotation, dtype=float),
+            'unit': problem._unit,
+            'rows': floats(problem.rows, dtype=float),
+            'scale': floats(problem._scale, dtype=float),
+            'mask': floats(self._mask),
+            'norm_tolerance2': floats(self._norm_tolerance2),
+            'axis_tolerance': floats(self._axis_tolerance),
+            'damping': float(self.damping),
+            'max_iterations': int(self.options.max_iterations),
+            'stall_window': int(self.stall_window),
+            'stall_ratio': float(self.stall_ratio),
+        }
+
+    def _native_starts(self, attempt, attempts):
+        """Return the start rows (a, m) of attempts attempt.. (0 = the seed), C-contiguous."""
+        if attempt == 0:
+            return self.seed.reshape(1, -1)
+        restart = attempt - 1
+        if restart < _KEPT_RESTARTS:
+            self.restart_configuration(min(attempts - 1, _KEPT_RESTARTS) - 1)
+            return self._restart_rows[restart:attempts - 1]
+        return self.restart_configuration(restart).reshape(1, -1)
+
+    def solve(self, start_time):
+        """Run the attempts (compiled when `native` is set) and return the `IKResult`."""
+        if self.native is None:
+            return super().solve(start_time)
+        options, problem, native = self.options, self.problem, self.native
+        targets = problem.targets
+        native.set_targets(targets[0].target_in_base if len(targets) == 1
+                           else np.stack([t.target_in_base for t in targets]))
+        deadline = start_time + options.timeout
+        closest = options.solution_choice == 'closest'
+        out_theta, out_best = self._native_theta, self._native_best
+        best_theta, best_energy = None, 0.0
+        solution, solution_distance = None, float('inf')
+        iterations = restarts = 0
+        timed_out = False
+        attempt, attempts = 0, options.max_restarts + 1
+        clock = time.perf_counter
+        while attempt < attempts and not timed_out:
+            starts = self._native_starts(attempt, attempts)
+            started, converged, run_iterations, timed_out, energy = native.solve(
+                starts, attempt > 0, deadline - clock(), out_theta, out_best)
+            iterations += run_iterations
+            if attempt > 0:
+                restarts += started
+            attempt += started
+            if started and (best_theta is None or energy < best_energy):
+                best_theta, best_energy = out_best.copy(), energy
+            if converged:
+                candidate, checked = self.candidate(out_theta.copy())
+                if checked[0]:
+                    distance = float(np.linalg.norm(candidate - self.seed))
+                    if distance < solution_distance:
+                        solution, solution_distance = (candidate, checked), distance
+                    if not closest:
+                        break
+        return self.result(start_time, solution, best_theta, iterations, restarts, timed_out)
 
     def reset(self, state):
         """Start with lambda = damping, nu = 2, and forget the cached normal equations."""

@@ -59,6 +59,9 @@ class SolverOptions:
         the pose alone, so the tolerances still hold.
     rest_posture: None (= the seed) or (m,) [rad | m], the posture the pull goes toward
         (stored as a tuple; its length is checked against the model at solve time).
+    native: bool, whether levenberg_marquardt may run its compiled loop (the default);
+        False forces the pure-Python loop (same algorithm; see
+        `ik_service.solvers.levenberg_marquardt`). The other methods ignore it.
     """
 
     method: str = 'levenberg_marquardt'
@@ -73,6 +76,7 @@ class SolverOptions:
     solution_choice: str = 'first'
     rest_weight: float = 0.0
     rest_posture: object = None
+    native: bool = True
 
     def __post_init__(self):
         """Validate and normalise every field; raise InvalidInputError/UnknownMethodError."""
@@ -97,6 +101,8 @@ class SolverOptions:
             raise InvalidInputError(
                 f'solution_choice must be one of {", ".join(SOLUTION_CHOICES)}, '
                 f'got {self.solution_choice!r}')
+        if not isinstance(self.native, bool):
+            raise InvalidInputError(f'native must be True or False, got {self.native!r}')
         set_field(self, 'rest_weight', _number('rest_weight', self.rest_weight, high=1e12))
         if self.rest_posture is not None:
             try:

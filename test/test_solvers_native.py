@@ -1,0 +1,304 @@
+"""
+The compiled Levenberg-Marquardt loop (src/lm_native.cpp) against the pure-Python one.
+
+Both implement the algorithm of `ik_service.solvers.levenberg_marquardt`; on single attempts
+with no timeout cut they must agree on theta (to 1e-9) and on the iteration count, and over
+many solves on the success sets. The compiled module must be built (`pip install -e .`): a
+missing module fails these tests, it does not skip them.
+"""
+
+import os
+import threading
+import time
+
+from ik_service.core.model import RobotModel
+from ik_service.core.numpy_backend import NumpyBackend
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.solvers import IKTarget, Solver, SolverOptions
+from ik_service.solvers import levenberg_marquardt
+from ik_service.solvers.problem import Problem
+from ik_service.solvers.targets import as_targets
+import numpy as np
+import pinocchio as pin
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TWO_LINK = os.path.join(REPO, 'config', 'two_link.urdf')
+_BACKENDS = {}
+
+
+def backend_of(robot):
+    """Return a cached PinocchioBackend of an example robot or of a test variant."""
+    if robot not in _BACKENDS:
+        if robot == 'two_link':
+            model = RobotModel.from_urdf_file(TWO_LINK, 'base_link', 'tool0')
+        elif robot == 'panda_from_link2':  # a base frame that is not the root: a transform
+            path, _, tips = example_robot('panda')
+            model = RobotModel.from_urdf_file(path, 'panda_link2', tips)
+        else:
+            model = load_example_robot(robot)
+        _BACKENDS[robot] = PinocchioBackend(model)
+    return _BACKENDS[robot]
+
+
+def targets_at(backend, theta, position_only=False, weights=None):
+    """Return the IKTargets of every tip frame at theta (m,)."""
+    poses = backend.tip_poses(theta)
+    if position_only:
+        weights = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    return [IKTarget(frame, poses[i], weights=weights)
+            for i, frame in enumerate(backend.model.tip_frames)]
+
+
+def pair(backend, **changes):
+    """Return (native Solver, Python Solver) with the same options."""
+    options = SolverOptions(**changes)
+    return (Solver(backend, options), Solver(backend, options.replace(native=False)))
+
+
+def method_of(solver):
+    """Return the solver's one cached method instance."""
+    (method,) = solver._methods.values()
+    return method
+
+
+def test_the_compiled_module_is_built_and_used_by_default():
+    assert levenberg_marquardt._lm_native is not None, (
+        'ik_service.solvers._lm_native is not built: run scripts/setup.sh (pip install -e .)')
+    backend = backend_of('ur5')
+    native, python = pair(backend)
+    target = targets_at(backend, backend.model.mid_configuration() + 0.1)
+    native.solve(target)
+    python.solve(target)
+    assert method_of(native).native is not None
+    assert method_of(python).native is None
+
+
+def test_features_not_ported_run_in_python():
+    backend = backend_of('ur5')
+    model = backend.model
+    target = targets_at(backend, model.mid_configuration() + 0.2)
+    rest = Solver(backend, SolverOptions(rest_weight=1e-3))
+    rest.solve(target)
+    assert method_of(rest).native is None
+    numpy_solver = Solver(NumpyBackend(model), SolverOptions())
+    assert numpy_solver.solve(target).success
+    assert method_of(numpy_solver).native is None
+    other = Solver(backend, SolverOptions(method='gauss_newton'))
+    other.solve(target)
+    assert not hasattr(method_of(other), 'native')
+
+
+@pytest.mark.parametrize('robot', ['two_link', 'ur5', 'panda', 'kinova', 'allegro',
+                                   'talos_arms', 'panda_from_link2'])
+def test_native_model_kinematics_equal_pinocchio_python(robot):
+    backend = backend_of(robot)
+    model = backend.model
+    position_only = robot == 'two_link'
+    rng = np.random.default_rng(1)
+    targets = as_targets(model, targets_at(backend, model.random_configuration(rng),
+                                           position_only))
+    solver = Solver(backend, SolverOptions(orientation_weight=0.0 if position_only else 1.0))
+    solver.solve(targets)
+    method = method_of(solver)
+    native = method.native
+    pin_model = model.pinocchio_model
+    data = pin_model.createData()
+    k = len(targets)
+    for _ in range(20):
+        theta = model.random_configuration(rng)
+        q = model.to_pinocchio_q(theta)
+        pin.computeJointJacobians(pin_model, data, q)
+        for frame in model.tip_frames + (model.base_frame,):
+            frame_id = pin_model.getFrameId(frame, pin.BODY)
+            placement, jacobian = np.empty((4, 4)), np.empty((6, model.m))
+            native.frame_kinematics(q, frame_id, placement, jacobian)
+            expected = pin.updateFramePlacement(pin_model, data, frame_id).homogeneous
+            np.testing.assert_allclose(placement, expected, rtol=0, atol=1e-12)
+            expected = pin.getFrameJacobian(pin_model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+            np.testing.assert_allclose(jacobian, expected, rtol=0, atol=1e-12)
+        raw, stacked = np.empty(6 * k), np.empty((6 * k, model.m))
+        native.stacked_kinematics(theta, raw, stacked)
+        problem = Problem(backend, targets, solver.options.orientation_weight)
+        expected_raw, _, expected_stacked = problem.evaluate(theta)
+        np.testing.assert_allclose(raw, expected_raw, rtol=0, atol=1e-12)
+        rows = problem.rows
+        np.testing.assert_allclose(stacked[rows], expected_stacked, rtol=0, atol=1e-12)
+
+
+SINGLE_ATTEMPT_CASES = [
+    ('two_link', True, None),
+    ('ur5', False, None),
+    ('panda', False, None),
+    ('kinova', False, None),
+    ('allegro', False, None),
+    ('talos_arms', False, None),
+    ('panda_from_link2', False, None),
+    ('panda', False, [1.0, 0.5, 2.0, 0.3, 0.0, 1.0]),
+]
+
+
+@pytest.mark.parametrize('robot,position_only,weights', SINGLE_ATTEMPT_CASES)
+def test_single_attempts_match_the_python_loop(robot, position_only, weights):
+    """
+    Converged attempts: same iterations and theta to 1e-9; every attempt: same outcome.
+
+    An attempt that stalls (a local minimum, a flat valley, joints held on their limits)
+    ends where rounding differences (BLAS against Eigen, 1e-16) have been amplified by the
+    conditioning of J^T J for up to max_iterations steps, so only its outcome must agree.
+    """
+    backend = backend_of(robot)
+    model = backend.model
+    native, python = pair(backend, max_restarts=0, timeout=60.0,
+                          orientation_weight=0.0 if position_only else 1.0)
+    rng = np.random.default_rng(2)
+    converged = same = 0
+    count = 40
+    for _ in range(count):
+        targets = targets_at(backend, model.random_configuration(rng), position_only, weights)
+        seed = model.random_configuration(rng)
+        a, b = native.solve(targets, seed), python.solve(targets, seed)
+        assert a.restarts == b.restarts == 0
+        assert a.success == b.success and a.reason == b.reason, (a.message, b.message)
+        assert model.within_limits(a.theta)
+        same += a.iterations == b.iterations
+        if a.success and a.iterations == b.iterations:
+            converged += 1
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-9)
+    assert converged >= 10  # the comparison covers converged attempts, not only stalls
+    assert same >= 0.95 * count
+
+
+@pytest.mark.parametrize('robot', ['ur5', 'panda', 'kinova', 'talos_arms'])
+def test_same_success_sets_with_restarts(robot):
+    """
+    Same successes and restarts over many targets; the same solutions, nearly always.
+
+    A long converging attempt on a redundant arm can drift apart along the null space
+    (seen once in 150 Panda targets: 6e-6 rad after 72 iterations, both solutions exact);
+    so 1e-9 agreement is asserted for 95% of the successes, 1e-4 for all.
+    """
+    backend = backend_of(robot)
+    model = backend.model
+    native, python = pair(backend, max_restarts=20, timeout=60.0)
+    rng = np.random.default_rng(3)
+    count = 40 if robot == 'talos_arms' else 150
+    same_path = successes = close = 0
+    for _ in range(count):
+        targets = targets_at(backend, model.random_configuration(rng))
+        a, b = native.solve(targets), python.solve(targets)
+        assert a.success == b.success
+        assert a.restarts == b.restarts
+        assert model.within_limits(a.theta)
+        same_path += a.iterations == b.iterations
+        if a.success and a.iterations == b.iterations:
+            successes += 1
+            difference = np.abs(a.theta - b.theta).max()
+            assert difference <= 1e-4
+            close += difference <= 1e-9
+    assert same_path >= 0.9 * count
+    assert successes >= 0.5 * count and close >= 0.95 * successes
+
+
+def test_limits_hold_on_targets_beyond_the_limits():
+    backend = backend_of('panda')
+    model = backend.model
+    native, python = pair(backend, max_restarts=3, timeout=60.0)
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        beyond = model.random_configuration(rng) * 1.5  # mostly outside the limits
+        targets = targets_at(backend, beyond)
+        a, b = native.solve(targets), python.solve(targets)
+        assert model.within_limits(a.theta) and model.within_limits(b.theta)
+        assert a.success == b.success
+        if a.success and a.iterations == b.iterations:
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-8)
+
+
+def test_deterministic_and_closest_choice():
+    backend = backend_of('panda')
+    model = backend.model
+    rng = np.random.default_rng(5)
+    targets = targets_at(backend, model.random_configuration(rng))
+    for choice in ('first', 'closest'):
+        native, python = pair(backend, max_restarts=8, timeout=60.0, solution_choice=choice)
+        first, second = native.solve(targets), native.solve(targets)
+        assert first.success and second.success
+        np.testing.assert_array_equal(first.theta, second.theta)
+        assert first.iterations == second.iterations and first.restarts == second.restarts
+        reference = python.solve(targets)
+        assert reference.restarts == first.restarts
+        np.testing.assert_allclose(first.theta, reference.theta, rtol=0, atol=1e-8)
+
+
+def test_continuous_joints_unwrap_toward_the_seed():
+    backend = backend_of('kinova')
+    model = backend.model
+    continuous = np.array([kind == 'continuous' for kind in model.joint_types])
+    native, python = pair(backend, max_restarts=50, timeout=60.0)
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        targets = targets_at(backend, model.random_configuration(rng))
+        seed = model.random_configuration(rng)
+        seed[continuous] += rng.choice([-4 * np.pi, 2 * np.pi, 6 * np.pi], continuous.sum())
+        a, b = native.solve(targets, seed), python.solve(targets, seed)
+        assert a.success and b.success
+        assert np.all(np.abs(a.theta[continuous] - seed[continuous]) <= np.pi + 1e-12)
+        if a.iterations == b.iterations:
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-8)
+
+
+def test_restart_configurations_are_the_seeded_rng_draws():
+    backend = backend_of('kinova')
+    model = backend.model
+    solver = Solver(backend, SolverOptions(random_seed=7, max_restarts=300))
+    solver.solve(targets_at(backend, model.mid_configuration()))
+    method = method_of(solver)
+    rng = np.random.default_rng(7)
+    for restart in range(300):
+        np.testing.assert_array_equal(method.restart_configuration(restart),
+                                      model.random_configuration(rng))
+
+
+def test_timeout_is_honoured_and_the_gil_released():
+    backend = backend_of('panda')
+    model = backend.model
+    unreachable = np.eye(4)
+    unreachable[:3, 3] = [3.0, 0.0, 0.0]
+    solver = Solver(backend, SolverOptions(timeout=0.5, max_restarts=10 ** 6))
+    solver.solve(IKTarget(model.tip_frames[0], unreachable))  # build the method first
+    ticks = []
+    done = threading.Event()
+
+    def count():
+        while not done.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    counter = threading.Thread(target=count)
+    counter.start()
+    start = time.perf_counter()
+    result = solver.solve(IKTarget(model.tip_frames[0], unreachable))
+    end = time.perf_counter()
+    done.set()
+    counter.join()
+    assert method_of(solver).native is not None
+    assert not result.success and result.reason == 'timed_out'
+    assert result.restarts > 10
+    assert 0.5 <= end - start < 1.5
+    inside = [t for t in ticks if start + 0.1 < t < end - 0.1]
+    assert len(inside) >= 10  # the other thread ran while the compiled loop did
+
+
+def test_bad_buffers_raise_value_error():
+    backend = backend_of('ur5')
+    solver = Solver(backend, SolverOptions())
+    solver.solve(targets_at(backend, backend.model.mid_configuration()))
+    native = method_of(solver).native
+    good = np.zeros(backend.model.m)
+    with pytest.raises(ValueError, match='out_theta'):
+        native.solve(good.reshape(1, -1), False, 1.0, np.zeros(3), good.copy())
+    with pytest.raises(ValueError, match='starts'):
+        native.solve(good.astype(np.float32).reshape(1, -1), False, 1.0, good.copy(),
+                     good.copy())
