@@ -40,6 +40,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TOLERANCE = 1e-5
 TIMEOUT = 0.005
+# levenberg_marquardt runs its compiled loop; this row is the same method in pure Python
+PYTHON_LM = 'levenberg_marquardt (python)'
 
 
 def robot_setup(name):
@@ -102,11 +104,11 @@ def summarise(times, successes, stricts, iterations):
     }
 
 
-def run_ours(backend, targets, seed, method, position_only, checker):
-    """Run one of our methods over the targets; return its figures."""
+def run_ours(backend, targets, seed, method, position_only, checker, native=True):
+    """Run one of our methods over the targets (native: LM's compiled loop); its figures."""
     options = SolverOptions(method=method, timeout=TIMEOUT, max_restarts=10 ** 6,
                             position_tolerance=TOLERANCE, orientation_tolerance=TOLERANCE,
-                            orientation_weight=0.0 if position_only else 1.0)
+                            orientation_weight=0.0 if position_only else 1.0, native=native)
     solver = Solver(backend, options)
     frame = backend.model.tip_frames[0]
     solver.solve(IKTarget(frame, targets[0]), seed)  # warm the cache, as a node would
@@ -187,7 +189,7 @@ def convergence_traces(robot='panda', seed=3):
     target = backend.tip_poses(model.random_configuration(np.random.default_rng(seed)))[0]
     traces = {}
     for method in METHOD_NAMES:
-        solver = Solver(backend, SolverOptions(method=method, max_restarts=0,
+        solver = Solver(backend, SolverOptions(method=method, max_restarts=0, native=False,
                                                max_iterations=300, timeout=10.0))
         solver.solve(IKTarget(model.tip_frames[0], target))
         instance = next(iter(solver._methods.values()))
@@ -237,7 +239,11 @@ def markdown(results, args):
              f'Machine: {platform.machine()}, {os.cpu_count()} cores, '
              f'Python {platform.python_version()}; load average at the end '
              f'{os.getloadavg()[0]:.2f} (the machine is shared: times are noisy); '
-             'our solvers are pure Python (numpy + Pinocchio calls), the peers C++. '
+             'levenberg_marquardt runs its compiled attempt loop (src/lm_native.cpp, C++ '
+             'against the pin wheel) inside the Python solve (validation, restarts drawn by '
+             'numpy, verification by a fresh FK); `levenberg_marquardt (python)` is the same '
+             'method on its pure-Python loop (`SolverOptions(native=False)`); the other '
+             'methods are pure Python (numpy + Pinocchio calls); the peers are C++. '
              'Command: `.venv/bin/python benchmark/solvers_benchmark.py --n '
              f'{args.n}`.', '',
              '| robot | solver | success | strict | median [us] | p95 [us] | mean iterations |',
@@ -288,6 +294,10 @@ def main():
             results[robot][method] = run_ours(backend, targets, seed, method, position_only,
                                               checker)
             print(robot, method, results[robot][method], flush=True)
+            if method == 'levenberg_marquardt':
+                results[robot][PYTHON_LM] = run_ours(backend, targets, seed, method,
+                                                     position_only, checker, native=False)
+                print(robot, PYTHON_LM, results[robot][PYTHON_LM], flush=True)
         if args.no_peers:
             continue
         plain = stripped_urdf(urdf, directory)

@@ -30,7 +30,6 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include <algorithm>
@@ -99,6 +98,53 @@ std::vector<Index> to_indices(const bp::object & object, const char * name)
     indices[i] = static_cast<Index>(values[i]);
   }
   return indices;
+}
+
+// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l (as Eigen's
+// LLT: false when a pivot is <= 0). Plain loops: at m <= ~20 they beat Eigen's blocked code.
+bool cholesky(const MatrixXd & a, MatrixXd & l)
+{
+  const Index m = a.rows();
+  for (Index j = 0; j < m; ++j) {
+    double * column = &l(0, j);
+    double pivot = a(j, j);
+    for (Index k = 0; k < j; ++k) {
+      pivot -= l(j, k) * l(j, k);
+    }
+    if (pivot <= 0.0) {
+      return false;
+    }
+    pivot = std::sqrt(pivot);
+    column[j] = pivot;
+    for (Index i = j + 1; i < m; ++i) {
+      double value = a(i, j);
+      for (Index k = 0; k < j; ++k) {
+        value -= l(i, k) * l(j, k);
+      }
+      column[i] = value / pivot;
+    }
+  }
+  return true;
+}
+
+// x = (l l^T)^-1 b for the factor l of `cholesky`.
+void cholesky_solve(const MatrixXd & l, const VectorXd & b, VectorXd & x)
+{
+  const Index m = l.rows();
+  for (Index i = 0; i < m; ++i) {
+    double value = b[i];
+    for (Index k = 0; k < i; ++k) {
+      value -= l(i, k) * x[k];
+    }
+    x[i] = value / l(i, i);
+  }
+  for (Index i = m - 1; i >= 0; --i) {
+    double value = x[i];
+    for (Index k = i + 1; k < m; ++k) {
+      value -= l(k, i) * x[k];
+    }
+    x[i] = value / l(i, i);
+  }
 }
 
 // One evaluated configuration: theta, raw stacked error, weighted residual and Jacobian.
@@ -181,7 +227,11 @@ public:
     damped_ = MatrixXd::Zero(m_, m_);
     gradient_ = VectorXd::Zero(m_);
     step_ = VectorXd::Zero(m_);
-    llt_ = Eigen::LLT<MatrixXd>(m_);
+    clamped_ = VectorXd::Zero(m_);
+    normal_step_ = VectorXd::Zero(m_);
+    penalty_ = VectorXd::Zero(m_);
+    rhs_ = VectorXd::Zero(m_);
+    factor_ = MatrixXd::Zero(m_, m_);
   }
 
   // poses: (k, 4, 4) target_in_base of the targets, in order.
@@ -279,8 +329,8 @@ public:
   bool propose()
   {
     if (!normal_valid_) {
-      normal_.noalias() = current_.J.transpose() * current_.J;
-      gradient_.noalias() = current_.J.transpose() * current_.e;
+      normal_.noalias() = current_.J.transpose().lazyProduct(current_.J);
+      gradient_.noalias() = current_.J.transpose().lazyProduct(current_.e);
       scale_ = 1.0 + normal_.diagonal().maxCoeff();
       normal_valid_ = true;
     }
@@ -291,31 +341,28 @@ public:
       lambda_ = std::max(lambda_, 1e-12 * scale_);
       damped_ = normal_;
       damped_.diagonal().array() += lambda_;
-      llt_.compute(damped_);
-      if (llt_.info() == Eigen::Success) {
+      if (cholesky(damped_, factor_)) {
         break;
       }
       lambda_ *= 10.0;
     }
     const VectorXd & theta = current_.theta;
     VectorXd & trial = trial_.theta;
-    trial = theta - llt_.solve(gradient_);
+    cholesky_solve(factor_, gradient_, step_);
+    trial = theta - step_;
     if (has_limits_) {
-      VectorXd clamped = trial.cwiseMax(lower_).cwiseMin(upper_);
+      clamped_ = trial.cwiseMax(lower_).cwiseMin(upper_);
       bool any_held = false;
-      VectorXd penalty = VectorXd::Zero(m_);
       for (Index j = 0; j < m_; ++j) {
-        if (clamped[j] != trial[j]) {
-          penalty[j] = kHold * scale_;
-          any_held = true;
-        }
+        penalty_[j] = clamped_[j] != trial[j] ? kHold * scale_ : 0.0;
+        any_held = any_held || penalty_[j] != 0.0;
       }
       if (any_held) {
-        damped_.diagonal() += penalty;
-        llt_.compute(damped_);
-        trial = theta + llt_.solve(
-          (penalty.array() * (clamped - theta).array()).matrix() - gradient_);
-        trial = trial.cwiseMax(lower_).cwiseMin(upper_);
+        damped_.diagonal() += penalty_;
+        cholesky(damped_, factor_);
+        rhs_ = penalty_.cwiseProduct(clamped_ - theta) - gradient_;
+        cholesky_solve(factor_, rhs_, step_);
+        trial = (theta + step_).cwiseMax(lower_).cwiseMin(upper_);
       }
     }
     step_ = trial - theta;
@@ -326,7 +373,8 @@ public:
   {
     double actual = current_.energy - trial_.energy;
     if (actual > 0.0) {
-      double predicted = -(gradient_.dot(step_) + 0.5 * step_.dot(normal_ * step_));
+      normal_step_.noalias() = normal_.lazyProduct(step_);
+      double predicted = -(gradient_.dot(step_) + 0.5 * step_.dot(normal_step_));
       if (predicted > 0.0) {
         double rho = actual / predicted;
         double cube = 2.0 * rho - 1.0;
@@ -498,8 +546,8 @@ private:
   MatrixXd frame_jacobian_, stacked_;
   State current_, trial_;
   MatrixXd normal_, damped_;
-  VectorXd gradient_, step_;
-  Eigen::LLT<MatrixXd> llt_;
+  VectorXd gradient_, step_, clamped_, penalty_, rhs_, normal_step_;
+  MatrixXd factor_;
   double lambda_ = 0.0, nu_ = 2.0, scale_ = 1.0;
   bool normal_valid_ = false;
 };

@@ -154,7 +154,7 @@ def test_single_attempts_match_the_python_loop(robot, position_only, weights):
                           orientation_weight=0.0 if position_only else 1.0)
     rng = np.random.default_rng(2)
     converged = same = 0
-    count = 40
+    count = 60
     for _ in range(count):
         targets = targets_at(backend, model.random_configuration(rng), position_only, weights)
         seed = model.random_configuration(rng)

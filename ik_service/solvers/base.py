@@ -70,6 +70,7 @@ class IKMethod:
         self._bounded = bool(np.all(np.isfinite(self._lower)) and np.all(
             np.isfinite(self._upper)))
         self._continuous = np.array([kind == 'continuous' for kind in self.model.joint_types])
+        self._has_continuous = bool(self._continuous.any())
         bounded = np.isfinite(self._lower) & np.isfinite(self._upper)
         self._sample_low = np.where(bounded, self._lower, -_PI)
         self._sample_high = np.where(bounded, self._upper, _PI)
@@ -181,7 +182,7 @@ class IKMethod:
 
     def unwrap(self, theta):
         """Return theta (m,) with continuous joints within pi of the seed."""
-        if self._continuous.any():
+        if self._has_continuous:
             theta = theta.copy()
             c = self._continuous
             theta[c] = self.seed[c] + np.mod(theta[c] - self.seed[c] + _PI, _TWO_PI) - _PI
@@ -237,11 +238,12 @@ class IKMethod:
             if converged:
                 candidate, checked = self.candidate(state.theta)
                 if checked[0]:
+                    if not closest:
+                        solution = (candidate, checked)
+                        break
                     distance = float(np.linalg.norm(candidate - self.seed))
                     if distance < solution_distance:
                         solution, solution_distance = (candidate, checked), distance
-                    if not closest:
-                        break
             if timed_out:
                 break
         return self.result(start_time, solution, best.theta, iterations, restarts, timed_out)

@@ -2,9 +2,15 @@
 
 import dataclasses
 import math
+import weakref
 
+from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import pose_error
 import numpy as np
+import pinocchio as pin
+
+_VERIFIERS = weakref.WeakKeyDictionary()
+_LIMITS = weakref.WeakKeyDictionary()  # model -> ((lower, upper) per joint)
 
 CONVERGED = 'converged'
 UNREACHABLE = 'unreachable'
@@ -51,29 +57,93 @@ class IKResult:
     message: str = ''
 
 
+class _PinocchioVerifier:
+    """
+    Tip poses of a PinocchioBackend's model by a fresh forward-kinematics pass of its own.
+
+    The verification's own Pinocchio Data (neither the backend's nor the solve loop's),
+    without the backend's per-call validation and (4, 4) copies: verify checks the joint
+    vector itself. Kept per backend instance, so it follows the backend's threading rule.
+    """
+
+    def __init__(self, backend):
+        """Create the Data, the tip frame ids and the base placement."""
+        model = backend.model
+        self.model = model
+        self.pin_model = model.pinocchio_model
+        self.data = self.pin_model.createData()
+        self.frame_ids = [self.pin_model.getFrameId(tip, pin.BODY) for tip in model.tip_frames]
+        pin.framesForwardKinematics(self.pin_model, self.data, pin.neutral(self.pin_model))
+        base_in_world = self.data.oMf[self.pin_model.getFrameId(model.base_frame, pin.BODY)]
+        self.world_in_base = None if base_in_world.isIdentity() else base_in_world.inverse()
+        self.continuous = 'continuous' in model.joint_types
+
+    def tip_pose(self, theta, tip):
+        """Return (position (3,), rotation (3, 3)) in the base frame of tip index `tip`."""
+        q = self.model.to_pinocchio_q(theta) if self.continuous else theta
+        pin.forwardKinematics(self.pin_model, self.data, q)
+        placement = pin.updateFramePlacement(self.pin_model, self.data, self.frame_ids[tip])
+        if self.world_in_base is not None:
+            placement = self.world_in_base * placement
+        return placement.translation, placement.rotation
+
+
+def _tip_errors(backend, targets, theta):
+    """Return the (k, 6) pose error twists of the targets at theta (m,) by a fresh FK."""
+    model = backend.model
+    errors = np.empty((len(targets), 6))
+    if isinstance(backend, PinocchioBackend) and len(targets) == 1:
+        verifier = _VERIFIERS.get(backend)
+        if verifier is None:
+            verifier = _VERIFIERS[backend] = _PinocchioVerifier(backend)
+        target = targets[0].target_in_base
+        position, rotation = verifier.tip_pose(theta, model.tip_frames.index(targets[0].frame))
+        errors[0, :3] = position - target[:3, 3]
+        errors[0, 3:] = pin.log3(rotation @ target[:3, :3].T)
+        return errors
+    poses = backend.tip_poses(theta)
+    for t, target in enumerate(targets):
+        errors[t] = pose_error(poses[model.tip_frames.index(target.frame)],
+                               target.target_in_base)
+    return errors
+
+
 def verify(backend, targets, weights, theta, position_tolerance, orientation_tolerance):
     """
-    Check theta against the targets with a fresh FK of the backend.
+    Check theta against the targets with a fresh FK of the backend's model.
 
     backend: KinematicsBackend; targets: tuple of IKTarget; weights: (k, 6) resolved weights;
     theta: (m,); tolerances [m] and [rad] for targets without per-axis tolerances.
     Returns (success, position_error [m], orientation_error [rad], tip_errors (k, 6)):
-    success needs every weighted axis within tolerance and theta within the limits. The
-    errors are the norms over the weighted axes, the largest over the targets.
+    success needs every weighted axis within tolerance and theta finite, of the model's
+    length and within the limits. The errors are the norms over the weighted axes, the
+    largest over the targets. The FK is the backend's own (`tip_poses`), except on a
+    PinocchioBackend with one target: there it is one Pinocchio pass on the verification's
+    own Data (same model, same result, without the backend's per-call overhead).
     """
     model = backend.model
-    poses = backend.tip_poses(theta)
-    errors = np.empty((len(targets), 6))
-    success = model.within_limits(theta)
+    limits = _LIMITS.get(model)
+    if limits is None:
+        limits = _LIMITS[model] = tuple(zip(model.lower.tolist(), model.upper.tolist()))
+    values = np.asarray(theta, dtype=np.float64).tolist()
+    success = len(values) == model.m and all(
+        low <= value <= high for (low, high), value in zip(limits, values))
+    if not success:  # also keeps a non-finite or malformed theta away from the FK
+        theta = model.check_joint_vector(theta)
+    errors = _tip_errors(backend, targets, theta)
     position_error = orientation_error = 0.0
     for t, target in enumerate(targets):
-        error = errors[t] = pose_error(poses[model.tip_frames.index(target.frame)],
-                                       target.target_in_base)
-        masked = error * (weights[t] > 0)
-        position = math.sqrt(float(masked[:3] @ masked[:3]))
-        rotation = math.sqrt(float(masked[3:] @ masked[3:]))
+        axis_weights = weights[t].tolist()
+        masked = errors[t].tolist()
+        if min(axis_weights) <= 0:
+            masked = [value if weight > 0 else 0.0 for value, weight in zip(masked, axis_weights)]
+        position = math.sqrt(masked[0] * masked[0] + masked[1] * masked[1]
+                             + masked[2] * masked[2])
+        rotation = math.sqrt(masked[3] * masked[3] + masked[4] * masked[4]
+                             + masked[5] * masked[5])
         if target.tolerances is not None:
-            success = success and bool((abs(masked) <= target.tolerances).all())
+            success = success and all(abs(value) <= tolerance for value, tolerance in
+                                      zip(masked, target.tolerances.tolist()))
         else:
             success = (success and position <= position_tolerance
                        and rotation <= orientation_tolerance)

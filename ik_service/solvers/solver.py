@@ -52,7 +52,7 @@ class Solver:
         if seed is None:
             seed = model.mid_configuration()
         else:
-            seed = model.clamp(model.check_joint_vector(seed))
+            seed = self._clamped_seed(seed)
         if options.rest_posture is not None and len(options.rest_posture) != model.m:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
@@ -61,11 +61,25 @@ class Solver:
         method.start(seed)
         return method.solve(start)
 
+    def _clamped_seed(self, seed):
+        """Return the seed as a fresh (m,) float64 array clamped to the limits, or raise."""
+        model = self.model
+        if isinstance(seed, np.ndarray) and seed.shape == (model.m,) and seed.dtype == np.float64:
+            values = seed.tolist()
+            total = sum(values)
+            if total - total == 0.0:  # finite: a NaN or an infinity makes it NaN
+                theta = np.minimum(seed, model.upper)
+                return np.maximum(theta, model.lower, out=theta)
+        return model.clamp(model.check_joint_vector(seed))
+
     def _method(self, targets, options):
         """Return the method instance for these target frames, weights and options (cached)."""
-        key = (options, tuple((t.frame, None if t.weights is None else t.weights.tobytes(),
-                               None if t.tolerances is None else t.tolerances.tobytes())
-                              for t in targets))
+        if len(targets) == 1 and targets[0].weights is None and targets[0].tolerances is None:
+            key = (options, targets[0].frame)
+        else:
+            key = (options, tuple((t.frame, None if t.weights is None else t.weights.tobytes(),
+                                   None if t.tolerances is None else t.tolerances.tobytes())
+                                  for t in targets))
         method = self._methods.get(key)
         if method is None:
             problem = Problem(self.backend, targets, options.orientation_weight)

@@ -7,6 +7,8 @@ the error axis by axis inside the energy E = 1/2 sum_t e_t^T W_t e_t (W_t = diag
 an axis of weight 0 is free: it is neither minimised nor checked.
 """
 
+import math
+
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
 import numpy as np
 
@@ -28,13 +30,20 @@ def _vector6(name, value, frame):
 
 
 def _is_rigid(pose):
-    """Return whether a finite (4, 4) pose has an orthonormal, proper rotation (to 1e-6)."""
-    rotation = pose[:3, :3]
-    gram = rotation.T @ rotation
-    gram.flat[::4] -= 1.0
-    if abs(gram).max() > 1e-6 or pose[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+    """
+    Return whether a (4, 4) pose is finite with an orthonormal, proper rotation (to 1e-6).
+
+    Plain Python on the 16 values: faster than numpy on arrays this small.
+    """
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), last = pose.tolist()
+    if not math.isfinite(a + b + c + d + e + f + g + h + i + x + y + z):
         return False
-    (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
+    if last != [0.0, 0.0, 0.0, 1.0]:
+        return False
+    if (abs(a * a + d * d + g * g - 1.0) > 1e-6 or abs(b * b + e * e + h * h - 1.0) > 1e-6
+            or abs(c * c + f * f + i * i - 1.0) > 1e-6 or abs(a * b + d * e + g * h) > 1e-6
+            or abs(a * c + d * f + g * i) > 1e-6 or abs(b * c + e * f + h * i) > 1e-6):
+        return False
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0.0
 
 
@@ -68,9 +77,9 @@ class IKTarget:
         if pose.shape != (4, 4):
             raise InvalidInputError(
                 f"the pose of target '{frame}' must be a (4, 4) matrix, got shape {pose.shape}")
-        if not np.isfinite(pose).all():
-            raise InvalidInputError(f"the pose of target '{frame}' is not finite")
         if not _is_rigid(pose):
+            if not np.isfinite(pose).all():
+                raise InvalidInputError(f"the pose of target '{frame}' is not finite")
             raise InvalidInputError(
                 f"the pose of target '{frame}' is not a rigid transform (its rotation must "
                 'be orthonormal to 1e-6 with determinant 1 and its last row [0, 0, 0, 1])')
