@@ -1,0 +1,818 @@
+"""
+Shared pieces of the reliability tests and of benchmark/reliability.py.
+
+- `RobotCheck`: an independent judge of answers, built from the URDF with the core's
+  Pinocchio backend (never the node's code path): FK of returned joints against the target,
+  joint limits, joint names.
+- `solve_cases` / `target_messages`: hypothesis strategies of SolveIK requests and target
+  poses, malformed and valid mixed, each case knowing which of its fields are invalid.
+- `CallingClient`: an rclpy node of its own, spun in a thread, whose calls time out instead
+  of failing, so a dead server is counted rather than fatal.
+- Fault drills (`concurrent_calls`, `stream_during_swaps`, `broken_urdfs_keep_serving`,
+  `kill_and_restart`): each returns counts; the tests assert on them, the benchmark reports.
+
+Every loop here is bounded in count and in time.
+"""
+
+import math
+import os
+import signal
+import threading
+import time
+
+from geometry_msgs.msg import PoseStamped
+from hypothesis import strategies as st
+from ik_service.core import IKError, NoMovableJointError, RobotModel, UnknownFrameError
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import pose_error
+from ik_service_interfaces.srv import SolveIK
+import numpy as np
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+Response = SolveIK.Response
+CODE_NAMES = ('SUCCESS', 'FAILURE', 'TIMED_OUT', 'INVALID_ROBOT_STATE', 'INVALID_LINK_NAME',
+              'FRAME_TRANSFORM_FAILURE', 'NO_IK_SOLUTION', 'INVALID_REQUEST', 'UNKNOWN_METHOD',
+              'NO_ROBOT_MODEL')
+ERROR_CODES = {getattr(Response, name): name for name in CODE_NAMES}
+# Outcomes of a request without any invalid field.
+VALID_OUTCOMES = (Response.SUCCESS, Response.NO_IK_SOLUTION, Response.TIMED_OUT)
+METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
+           'levenberg_marquardt', 'newton')
+POSITION_TOLERANCE = 1e-5     # [m] the judge's bound (the node's default is 1e-6)
+ORIENTATION_TOLERANCE = 1e-5  # [rad]
+LIMIT_TOLERANCE = 1e-9        # [rad] or [m]
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def quaternion_matrix(x, y, z, w):
+    """
+    Return the (3, 3) rotation of a quaternion, scaled first so no square overflows.
+
+    None for a non-finite or zero quaternion (it has no rotation).
+    """
+    quaternion = np.array([x, y, z, w], dtype=np.float64)
+    if not np.all(np.isfinite(quaternion)):
+        return None
+    scale = np.max(np.abs(quaternion))
+    if scale == 0.0:
+        return None
+    quaternion = quaternion / scale
+    x, y, z, w = quaternion / np.sqrt(quaternion @ quaternion)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def pose_matrix_of(pose):
+    """Return the (4, 4) matrix of a geometry_msgs/Pose, or None if it has none."""
+    o = pose.orientation
+    rotation = quaternion_matrix(o.x, o.y, o.z, o.w)
+    position = np.array([pose.position.x, pose.position.y, pose.position.z])
+    if rotation is None or not np.all(np.isfinite(position)):
+        return None
+    matrix = np.eye(4)
+    matrix[:3, :3], matrix[:3, 3] = rotation, position
+    return matrix
+
+
+def matrix_quaternion(rotation):
+    """Return (x, y, z, w) of a (3, 3) rotation (Shepperd's method)."""
+    trace = np.trace(rotation)
+    index = int(np.argmax([rotation[0, 0], rotation[1, 1], rotation[2, 2], trace]))
+    if index == 3:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        return ((rotation[2, 1] - rotation[1, 2]) / s, (rotation[0, 2] - rotation[2, 0]) / s,
+                (rotation[1, 0] - rotation[0, 1]) / s, s / 4.0)
+    i, j, k = index, (index + 1) % 3, (index + 2) % 3
+    s = 2.0 * math.sqrt(1.0 + rotation[i, i] - rotation[j, j] - rotation[k, k])
+    q = [0.0, 0.0, 0.0]
+    q[i] = s / 4.0
+    q[j] = (rotation[j, i] + rotation[i, j]) / s
+    q[k] = (rotation[k, i] + rotation[i, k]) / s
+    return q[0], q[1], q[2], (rotation[k, j] - rotation[j, k]) / s
+
+
+class RobotCheck:
+    """Judge answers for one robot: FK of the returned joints vs the target, limits, names."""
+
+    def __init__(self, urdf_xml, base_frame=None, tip_frame=None, orientation_weight=0.0):
+        """Build the default model; orientation_weight is the node's parameter value."""
+        self.urdf_xml = urdf_xml
+        self.model = RobotModel.from_urdf_string(urdf_xml, base_frame, tip_frame and
+                                                 (tip_frame,))
+        self.base_frame = self.model.base_frame
+        self.tip_frame = self.model.tip_frames[0]
+        self.orientation_weight = orientation_weight
+        self.joint_names = self.model.joint_names
+        self.frame_names = self.model.frame_names
+        self._models = {self.model.tip_frames: self.model}
+        self._backends = {}
+        self._lock = threading.Lock()
+
+    @classmethod
+    def from_file(cls, path, base_frame=None, tip_frame=None, orientation_weight=0.0):
+        """Build from a URDF file."""
+        with open(path, encoding='utf-8') as stream:
+            return cls(stream.read(), base_frame, tip_frame, orientation_weight)
+
+    def model_for(self, tips):
+        """Return the model of a tuple of tip frames (built once)."""
+        with self._lock:
+            if tips not in self._models:
+                self._models[tips] = RobotModel.from_urdf_string(self.urdf_xml,
+                                                                 self.base_frame, tips)
+            return self._models[tips]
+
+    def backend(self, model):
+        """Return this thread's Pinocchio backend of `model`."""
+        key = (threading.get_ident(), id(model))
+        with self._lock:
+            if key not in self._backends:
+                self._backends[key] = PinocchioBackend(model)
+            return self._backends[key]
+
+    def fk(self, theta, frame):
+        """Return frame_in_base (4, 4) of the default model at theta (m,)."""
+        return self.backend(self.model).frame_pose(np.asarray(theta, dtype=float), frame)
+
+    def random_theta(self, rng):
+        """Return a random configuration (m,) of the default model."""
+        return self.model.random_configuration(rng)
+
+    def reaches(self, names, positions, targets, seed=None, weight=None):
+        """
+        Return '' if joints (names, positions) put every tip on its target, else why not.
+
+        targets: [(tip, PoseStamped)]; seed: {joint: position} at which a target given
+        in a moving link's frame is read (the node's semantics, on the tips' chain), or None;
+        weight: the effective orientation weight (None = the node's parameter).
+        """
+        tips = tuple(tip for tip, _ in targets)
+        model = self.model_for(tips)
+        if tuple(names) != tuple(model.joint_names):
+            return f'joint names {list(names)} are not {list(model.joint_names)}'
+        theta = np.array(positions, dtype=float)
+        if theta.shape != (model.m,) or not np.all(np.isfinite(theta)):
+            return f'joint positions {list(positions)} are not {model.m} finite numbers'
+        if not model.within_limits(theta, LIMIT_TOLERANCE):
+            return f'joint positions {theta.tolist()} break the limits'
+        weight = self.orientation_weight if weight is None else weight
+        backend = self.backend(model)
+        for tip, pose_stamped in targets:
+            target = pose_matrix_of(pose_stamped.pose)
+            if target is None:
+                return f'success claimed for a target without a pose: {pose_stamped.pose}'
+            frame = pose_stamped.header.frame_id
+            if frame not in ('', self.base_frame):
+                if seed is None:
+                    return f"success for a target in '{frame}' without a known seed"
+                at_seed = np.array([seed[n] for n in model.joint_names])
+                target = backend.frame_pose(at_seed, frame) @ target
+            error = pose_error(backend.frame_pose(theta, tip), target)
+            if not np.linalg.norm(error[:3]) <= POSITION_TOLERANCE:
+                return f'{tip} misses its target by {np.linalg.norm(error[:3]):.3g} m'
+            if weight > 0 and not np.linalg.norm(error[3:]) <= ORIENTATION_TOLERANCE:
+                return f'{tip} misses its orientation by {np.linalg.norm(error[3:]):.3g} rad'
+        return ''
+
+
+# ---------------------------------------------------------------- request cases
+
+NAN, INF = math.nan, math.inf
+BAD_NUMBERS = (NAN, INF, -INF)
+UNKNOWN_NAMES = ('map', 'world', 'hand', 'Tool0', ' tool0', 'tool0 ', 'élan', 'a' * 300)
+
+
+class Case:
+    """One generated request and what it should get: the codes its invalid fields map to."""
+
+    def __init__(self, request, invalid=(), ambiguous=False, seed=None, weight=None,
+                 label=''):
+        """invalid: {category: code}; ambiguous: some field may be valid or not."""
+        self.request = request
+        self.invalid = dict(invalid)
+        self.ambiguous = ambiguous
+        self.seed = seed
+        self.weight = weight
+        self.label = label
+
+    def targets(self, check):
+        """Return [(tip, PoseStamped)] of the request, default tip filled in."""
+        request = self.request
+        return ([(request.tip_frame or check.tip_frame, request.target)]
+                + list(zip(request.extra_tip_frames, request.extra_targets)))
+
+    def __repr__(self):
+        """Show the request's fields and what is invalid (hypothesis prints it)."""
+        r = self.request
+        p, o = r.target.pose.position, r.target.pose.orientation
+        return (f'Case({self.label} position=({p.x!r}, {p.y!r}, {p.z!r}) quaternion=('
+                f'{o.x!r}, {o.y!r}, {o.z!r}, {o.w!r}) frame_id={r.target.header.frame_id!r} '
+                f'tip={r.tip_frame!r} extra_tips={list(r.extra_tip_frames)} '
+                f'extra_targets={len(r.extra_targets)} seed={list(r.seed.name)}='
+                f'{list(r.seed.position)} method={r.method!r} damping={r.damping!r} '
+                f'timeout={r.timeout!r} orientation_weight={r.orientation_weight!r} '
+                f'invalid={self.invalid} ambiguous={self.ambiguous})')
+
+
+def _pose_stamped(position, quaternion, frame_id=''):
+    """Return a PoseStamped of position (3,) and quaternion (x, y, z, w)."""
+    message = PoseStamped()
+    message.header.frame_id = frame_id
+    p, o = message.pose.position, message.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+    return message
+
+
+def _finite(low, high):
+    """Return a strategy of finite floats in [low, high]."""
+    return st.floats(low, high, allow_nan=False, allow_infinity=False)
+
+
+def positions(reachable):
+    """Return a strategy of (position (3,), invalid?, huge?) around a reachable point."""
+    special = st.sampled_from(BAD_NUMBERS + (1e308, -1e300, 1e30, 0.0, -0.0, 5e-324))
+    return st.one_of(
+        st.just((tuple(reachable), False)),
+        st.just((tuple(reachable), False)),
+        st.tuples(_finite(-3, 3), _finite(-3, 3), _finite(-1, 1)).map(lambda p: (p, False)),
+        st.tuples(st.sampled_from((0, 1, 2)), special).map(
+            lambda s: (tuple(s[1] if i == s[0] else v for i, v in enumerate(reachable)),
+                       not math.isfinite(s[1]))),
+    )
+
+
+def quaternions(reachable):
+    """Return a strategy of (quaternion, status), status 'valid', 'invalid' or 'ambiguous'."""
+    return st.one_of(
+        st.just((tuple(reachable), 'valid')),
+        st.just(((0.0, 0.0, 0.0, 1.0), 'valid')),
+        st.just(((0.0, 0.0, 0.0, 0.0), 'invalid')),
+        st.tuples(*[_finite(-10, 10)] * 4).filter(
+            lambda q: math.sqrt(sum(v * v for v in q)) > 1e-3).map(lambda q: (q, 'valid')),
+        _finite(1e-3, 1e3).map(lambda s: (tuple(s * v for v in reachable), 'valid')),
+        _finite(0.0, 1e-11).map(lambda s: ((s, -s, s, s), 'invalid')),
+        st.tuples(st.sampled_from((0, 1, 2, 3)), st.sampled_from(BAD_NUMBERS)).map(
+            lambda s: (tuple(s[1] if i == s[0] else v for i, v in enumerate(reachable)),
+                       'invalid')),
+        # finite but huge: either the right rotation or INVALID_REQUEST is acceptable
+        _finite(1e154, 1e308).map(lambda s: (tuple(s * v for v in reachable), 'ambiguous')),
+    )
+
+
+def _seed_names(names, theta):
+    """Return a strategy of seeds (names, positions): valid, missing, repeated, unknown..."""
+    n = len(names)
+    valid = st.permutations(range(n)).map(
+        lambda order: ([names[i] for i in order], [float(theta[i]) for i in order]))
+    return st.one_of(
+        st.just(([], [])),
+        valid,
+        valid,
+        st.integers(0, n - 1).map(lambda k: (names[:k] + names[k + 1:],
+                                             [float(v) for i, v in enumerate(theta)
+                                              if i != k])),
+        st.integers(0, n - 1).map(lambda k: (names + [names[k]],
+                                             [float(v) for v in theta] + [0.0])),
+        st.sampled_from(UNKNOWN_NAMES[:4]).map(lambda u: (names + [u],
+                                                          [float(v) for v in theta] + [0.0])),
+        st.just((names, [float(v) for v in theta[:-1]])),
+        st.tuples(st.integers(0, n - 1), st.sampled_from(BAD_NUMBERS + (10.0, -10.0, 1e6))).map(
+            lambda s: (names, [s[1] if i == s[0] else float(v) for i, v in enumerate(theta)])),
+    )
+
+
+def _override(valid, invalid):
+    """Return a strategy of (value, invalid?) for damping, timeout or orientation_weight."""
+    return st.one_of(st.just((-1.0, False)), st.just((-1.0, False)),
+                     valid.map(lambda v: (v, False)),
+                     st.sampled_from(invalid).map(lambda v: (v, True)))
+
+
+def _theta(draw, model):
+    """Draw a configuration (m,) within the limits ([-pi, pi] for continuous joints)."""
+    return np.array([draw(_finite(lo if math.isfinite(lo) else -math.pi,
+                                  hi if math.isfinite(hi) else math.pi))
+                     for lo, hi in zip(model.lower, model.upper)])
+
+
+@st.composite
+def solve_cases(draw, check):
+    """
+    Draw one `Case` for the robot of `check`: malformed and valid fields mixed.
+
+    Reachable targets are FK of a random configuration drawn within the limits.
+    """
+    theta = _theta(draw, check.model)
+    links = [f for f in check.frame_names if f != check.base_frame]
+    tip = draw(st.one_of(st.just(''), st.just(''), st.just(''), st.sampled_from(links),
+                         st.sampled_from((check.base_frame,) + UNKNOWN_NAMES)))
+    invalid = {}
+    if tip and tip not in check.frame_names:
+        invalid['tips'] = Response.INVALID_LINK_NAME
+    elif tip == check.base_frame:
+        invalid['tips'] = Response.INVALID_LINK_NAME
+    reach_tip = tip if not invalid and tip else check.tip_frame
+    reached = check.fk(theta, reach_tip)
+    position, position_bad = draw(positions(reached[:3, 3]))
+    quaternion, status = draw(quaternions(matrix_quaternion(reached[:3, :3])))
+    if position_bad or status == 'invalid':
+        invalid['pose'] = Response.INVALID_REQUEST
+    ambiguous = status == 'ambiguous'
+
+    request = SolveIK.Request()
+    request.tip_frame = tip
+    extras = draw(st.sampled_from(('none', 'none', 'none', 'valid', 'mismatch', 'repeat')))
+    if extras != 'none' and not invalid.get('tips'):
+        first = reach_tip
+        other = draw(st.sampled_from([f for f in links if f != first] or [first]))
+        extra_pose = check.fk(theta, other)
+        request.extra_targets = [_pose_stamped(extra_pose[:3, 3],
+                                               matrix_quaternion(extra_pose[:3, :3]))]
+        request.extra_tip_frames = {'valid': [other], 'mismatch': [],
+                                    'repeat': [first]}[extras]
+        if extras != 'valid' or other == first:
+            invalid['tips'] = Response.INVALID_REQUEST
+
+    names, seed_positions = draw(_seed_names(list(check.joint_names),
+                                             check.model.clamp(theta + 0.3)))
+    frame = draw(st.one_of(st.just(''), st.just(''), st.just(check.base_frame),
+                           st.sampled_from(links), st.sampled_from(UNKNOWN_NAMES)))
+    if frame not in ('', check.base_frame) and not names:
+        names = list(check.joint_names)
+        seed_positions = [float(v) for v in check.model.clamp(theta + 0.3)]
+    chain = ()
+    if 'tips' not in invalid:
+        try:
+            chain = check.model_for((reach_tip,) + tuple(request.extra_tip_frames)).joint_names
+        except (NoMovableJointError, UnknownFrameError):
+            invalid['tips'] = Response.INVALID_LINK_NAME
+        except IKError:  # e.g. a mimic joint on the chain
+            invalid['tips'] = Response.INVALID_REQUEST
+    seed_bad = ('tips' not in invalid and bool(names or seed_positions)
+                and not seed_is_valid(check, chain, names, seed_positions))
+    if seed_bad:
+        invalid['seed'] = Response.INVALID_ROBOT_STATE
+    if frame and frame not in check.frame_names:
+        invalid['frame'] = Response.FRAME_TRANSFORM_FAILURE
+    request.target = _pose_stamped(position, quaternion, frame)
+    request.seed = JointState(name=names, position=seed_positions)
+    method = draw(st.one_of(st.just(''), st.just(''), st.sampled_from(METHODS),
+                            st.sampled_from(('simplex', 'NEWTON', ' newton', 'lm', 'newton\t',
+                                             'é' * 3))))
+    if method and method not in METHODS:
+        invalid['method'] = Response.UNKNOWN_METHOD
+    request.method = method
+    for field, valid, bad in (
+            ('damping', _finite(0.0, 10.0), (-0.5, -1e-300, -2.0, NAN, INF, -INF, 1e13)),
+            ('timeout', _finite(1e-4, 0.1), (0.0, -0.0, -3.0, -1e-9, NAN, INF, -INF, 1e7)),
+            ('orientation_weight', _finite(0.0, 10.0), (-2.0, -1e-300, NAN, INF, 1e13))):
+        value, bad_value = draw(_override(valid, bad))
+        setattr(request, field, value)
+        if bad_value:
+            invalid[field] = Response.INVALID_REQUEST
+    weight = None if request.orientation_weight == -1.0 else request.orientation_weight
+    seed = dict(zip(names, seed_positions)) if names and not seed_bad else None
+    return Case(request, invalid, ambiguous, seed, weight)
+
+
+def seed_is_valid(check, chain, names, positions):
+    """
+    Return whether a seed is valid for the joints `chain` of the request's tips (README).
+
+    Every joint of the chain named once with a finite position; other joints of the URDF
+    (locked off the chain) are accepted and ignored; unknown names are invalid.
+    """
+    known = set(check.joint_names) | set(check.model.locked_joints)
+    if not chain or len(names) != len(positions) or len(set(names)) != len(names):
+        return False
+    by_name = dict(zip(names, positions))
+    return (all(n in known for n in names) and all(n in by_name for n in chain)
+            and all(math.isfinite(by_name[n]) for n in chain))
+
+
+def empty_case():
+    """Return the empty request: every field at its default."""
+    return Case(SolveIK.Request(), label='empty')
+
+
+def judge(check, case, response):
+    """
+    Return the list of problems with `response` to `case` (empty when it is right).
+
+    Every answer has a known code and a message; success agrees with its code; a request
+    with invalid fields never succeeds, and with a single invalid field gets that field's
+    code; a valid request gets success or a no-solution code; a success is checked by FK.
+    """
+    problems = []
+    if response.error_code not in ERROR_CODES:
+        problems.append(f'unknown error code {response.error_code}')
+    if not response.message:
+        problems.append('empty message')
+    if response.success != (response.error_code == Response.SUCCESS):
+        problems.append(f'success={response.success} with code {response.error_code}')
+    codes = set(case.invalid.values())
+    if case.invalid and response.success:
+        problems.append(f'success for an invalid request ({sorted(case.invalid)})')
+    if len(case.invalid) == 1 and not case.ambiguous and response.error_code not in codes:
+        problems.append(f'code {ERROR_CODES.get(response.error_code)} for invalid '
+                        f'{sorted(case.invalid)}; expected {ERROR_CODES[codes.pop()]}: '
+                        f'{response.message}')
+    if not case.invalid and not case.ambiguous and response.error_code not in VALID_OUTCOMES:
+        problems.append(f'code {ERROR_CODES.get(response.error_code)} for a valid request: '
+                        f'{response.message}')
+    if response.success:
+        why = check.reaches(response.solution.name, response.solution.position,
+                            case.targets(check), case.seed, case.weight)
+        if why:
+            problems.append(f'false success: {why}')
+    return problems
+
+
+def target_messages(check):
+    """
+    Return a strategy of (PoseStamped, usable?) for the target topic.
+
+    usable: finite position, a quaternion that is not zero nor non-finite, a known frame;
+    the node may publish joint states for it (reachable or not, it says by publishing).
+    """
+    @st.composite
+    def draw_message(draw):
+        theta = _theta(draw, check.model)
+        reached = check.fk(theta, check.tip_frame)
+        position, position_bad = draw(positions(reached[:3, 3]))
+        quaternion, status = draw(quaternions(matrix_quaternion(reached[:3, :3])))
+        frame = draw(st.one_of(st.just(''), st.just(check.base_frame),
+                               st.sampled_from(UNKNOWN_NAMES)))
+        good = (not position_bad and status != 'invalid' and frame in ('', check.base_frame))
+        return _pose_stamped(position, quaternion, frame), good
+    return st.one_of(draw_message(), st.just((PoseStamped(), True)))
+
+
+# ---------------------------------------------------------------- clients
+
+
+class CallingClient:
+    """An rclpy node of its own, spun by its own executor in a thread; calls time out."""
+
+    def __init__(self, name, context=None):
+        """Create the node and start spinning it (rclpy must be initialised)."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = rclpy.create_node(name, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+        self._clients = {}
+
+    def client(self, service_type, name):
+        """Return a cached service client."""
+        key = (service_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(service_type, name)
+        return self._clients[key]
+
+    def call(self, service_type, name, request, timeout=10.0):
+        """Return the response, or None if none arrived within `timeout` [s] (or rclpy is down)."""
+        if not self.node.context.ok():
+            return None
+        client = self.client(service_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            client.remove_pending_request(future)
+            return None
+        return future.result()
+
+    def close(self):
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown(timeout_sec=5.0)
+        self.node.destroy_node()
+        self._thread.join(timeout=5.0)
+
+
+def reachable_request(check, rng, seeded=True):
+    """Return (request, Case) for the FK pose of a random configuration."""
+    theta = check.random_theta(rng)
+    tip = check.fk(theta, check.tip_frame)
+    request = SolveIK.Request()
+    request.target = _pose_stamped(tip[:3, 3], matrix_quaternion(tip[:3, :3]))
+    if seeded:
+        seed = check.model.clamp(theta + rng.uniform(-0.5, 0.5, theta.shape))
+        request.seed = JointState(name=list(check.joint_names),
+                                  position=[float(v) for v in seed])
+    return request, Case(request)
+
+
+def concurrent_calls(check, service, clients, calls_per_client, rng_seed=0, timeout=30.0,
+                     time_limit=600.0):
+    """
+    Several clients, each its own node and thread, call `service` at once.
+
+    Returns {'calls', 'replies', 'lost', 'successes', 'false_successes', 'problems'}:
+    a reply is any response; lost = calls without one within `timeout`.
+    """
+    counts = {'calls': 0, 'replies': 0, 'lost': 0, 'successes': 0, 'false_successes': 0}
+    problems = []
+    lock = threading.Lock()
+    deadline = time.monotonic() + time_limit
+    nodes = [CallingClient(f'reliability_client_{os.getpid()}_{k}') for k in range(clients)]
+
+    def work(index):
+        rng = np.random.default_rng(rng_seed + index)
+        for _ in range(calls_per_client):
+            if time.monotonic() > deadline:
+                return
+            request, case = reachable_request(check, rng, seeded=bool(index % 2))
+            response = nodes[index].call(SolveIK, service, request, timeout=timeout)
+            with lock:
+                counts['calls'] += 1
+                if response is None:
+                    counts['lost'] += 1
+                    continue
+                counts['replies'] += 1
+                counts['successes'] += bool(response.success)
+                found = judge(check, case, response)
+                if found:
+                    counts['false_successes'] += any('false success' in p for p in found)
+                    problems.append(found)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(clients)]
+    try:
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=time_limit + 2 * timeout)
+    finally:
+        for node in nodes:
+            node.close()
+    return dict(counts, problems=problems)
+
+
+# ---------------------------------------------------------------- following
+
+
+class StreamRecorder:
+    """Publishes unique targets on a node's target topic and records its joint states."""
+
+    def __init__(self, client_node, namespace):
+        """Create the target publisher and the joint-state subscription."""
+        self.node = client_node
+        self.sent = []       # (time [s], PoseStamped)
+        self.received = []   # (time [s], names, positions)
+        self._lock = threading.Lock()
+        self.publisher = client_node.create_publisher(
+            PoseStamped, f'{namespace}/ik_service/target_pose', 10)
+        self.subscription = client_node.create_subscription(
+            JointState, f'{namespace}/joint_states', self._on_joint_state, 1000)
+
+    def _on_joint_state(self, message):
+        """Record the arrival of a joint state."""
+        with self._lock:
+            self.received.append((time.perf_counter(), tuple(message.name),
+                                  tuple(message.position)))
+
+    def connected(self):
+        """Return whether the node subscribes to targets and publishes joint states."""
+        return (self.publisher.get_subscription_count() > 0
+                and self.subscription.get_publisher_count() > 0)
+
+    def publish(self, message):
+        """Publish one target, keep it with its send time and return that time [s]."""
+        sent_at = time.perf_counter()
+        with self._lock:
+            self.sent.append((sent_at, message))
+        self.publisher.publish(message)
+        return sent_at
+
+    def snapshot(self):
+        """Return copies of (sent, received)."""
+        with self._lock:
+            return list(self.sent), list(self.received)
+
+    def close(self):
+        """Destroy the publisher and the subscription."""
+        self.node.destroy_publisher(self.publisher)
+        self.node.destroy_subscription(self.subscription)
+
+
+def match_joint_states(checks, sent, received, window=5.0):
+    """
+    Match every received joint state to a sent target its FK reaches (position).
+
+    checks: RobotCheck of every robot the node may be serving, told apart by joint names.
+    Returns (latencies [s] in arrival order, unmatched count, robots seen {name: count},
+    problems): a joint state that matches no target sent before it within `window` [s], or
+    breaks its robot's limits, is unmatched and a false success.
+    """
+    by_joints = {tuple(check.joint_names): check for check in checks}
+    times = np.array([t for t, _ in sent])
+    targets = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
+                        for _, m in sent]) if sent else np.zeros((0, 3))
+    latencies, unmatched, seen, problems = [], 0, {}, []
+    for arrival, names, joints in received:
+        check = by_joints.get(tuple(names))
+        if check is None:
+            unmatched += 1
+            problems.append(f'joint state for unknown joints {names}')
+            continue
+        seen[names[0]] = seen.get(names[0], 0) + 1
+        theta = np.array(joints)
+        if not check.model.within_limits(theta, LIMIT_TOLERANCE):
+            unmatched += 1
+            problems.append(f'joint state {joints} breaks the limits')
+            continue
+        reached = check.fk(theta, check.tip_frame)[:3, 3]
+        low, high = np.searchsorted(times, [arrival - window, arrival])
+        distance = np.linalg.norm(targets[low:high] - reached, axis=1)
+        hits = np.flatnonzero(distance <= POSITION_TOLERANCE)
+        if hits.size:
+            latencies.append(arrival - times[low + hits[-1]])
+        else:
+            unmatched += 1
+            problems.append(f'joint state {names}={joints} reaches {reached.tolist()}, '
+                            'no target sent')
+    return np.array(latencies), unmatched, seen, problems
+
+
+def planar_target(rng, low=0.4, high=1.4):
+    """Return a PoseStamped at a random point of the xy annulus [low, high] m."""
+    radius, angle = rng.uniform(low, high), rng.uniform(-math.pi, math.pi)
+    return _pose_stamped((radius * math.cos(angle), radius * math.sin(angle), 0.0),
+                         (0.0, 0.0, 0.0, 1.0))
+
+
+def stream_during_swaps(client_node, namespace, checks, urdfs, rate_hz, seconds,
+                        swap_period, rng_seed=0, broken=()):
+    """
+    Stream targets while the robot_description topic cycles through `urdfs` (and `broken`).
+
+    Every target is reachable by every robot (planar, radius 0.4-1.4 m). Returns
+    {'published', 'answered', 'unmatched', 'seen', 'swaps', 'problems'}.
+    """
+    rng = np.random.default_rng(rng_seed)
+    recorder = StreamRecorder(client_node, namespace)
+    description = client_node.create_publisher(String, f'{namespace}/robot_description',
+                                               LATCHED)
+    swaps = 0
+    try:
+        deadline = time.monotonic() + 30.0
+        while not recorder.connected() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        description.publish(String(data=urdfs[0]))
+        schedule = list(urdfs[1:]) + [urdfs[0]]
+        for text in broken:
+            schedule.insert(len(schedule) // 2, text)
+        count = int(rate_hz * seconds)
+        start = time.perf_counter()
+        next_swap = start + swap_period
+        for index in range(count):
+            delay = start + index / rate_hz - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            recorder.publish(planar_target(rng))
+            if time.perf_counter() >= next_swap:
+                description.publish(String(data=schedule[swaps % len(schedule)]))
+                swaps += 1
+                next_swap += swap_period
+        time.sleep(1.0)
+        sent, received = recorder.snapshot()
+    finally:
+        recorder.close()
+        client_node.destroy_publisher(description)
+    _, unmatched, seen, problems = match_joint_states(checks, sent, received)
+    return {'published': len(sent), 'answered': len(received), 'unmatched': unmatched,
+            'seen': seen, 'swaps': swaps, 'problems': problems}
+
+
+BROKEN_URDFS = (
+    '<robot name="broken">',
+    '',
+    'not xml at all',
+    '<robot name="empty"></robot>',
+    '<robot name="x"><link name="a"/><link name="b"/><joint name="j" type="spinning">'
+    '<parent link="a"/><child link="b"/></joint></robot>',
+    '<robot name="x"><link name="a"/><joint name="j" type="revolute"><parent link="a"/>'
+    '<child link="missing"/><axis xyz="0 0 1"/></joint></robot>',
+    '<robot name="x"><link name="a"/><link name="b"/><joint name="j" type="revolute">'
+    '<parent link="a"/><child link="b"/><axis xyz="0 0 nan"/>'
+    '<limit lower="1" upper="-1" effort="1" velocity="1"/></joint></robot>',
+    '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">]><robot name="&a;"/>',
+)
+
+
+def broken_urdfs_keep_serving(client, namespace, check, node_output, texts=BROKEN_URDFS,
+                              timeout=20.0):
+    """
+    Publish each broken URDF on the node's robot_description topic; after each, solve.
+
+    node_output: a callable returning the node's output so far (its 'rejected' lines are
+    counted). Returns {'published', 'rejections_logged', 'served_after', 'problems'}.
+    """
+    publisher = client.node.create_publisher(String, f'{namespace}/robot_description',
+                                             LATCHED)
+    service = f'{namespace}/ik_service/solve'
+    rng = np.random.default_rng(7)
+    served, problems = 0, []
+    before = node_output().count('robot_description from the topic rejected')
+    try:
+        for index, text in enumerate(texts):
+            publisher.publish(String(data=text))
+            deadline = time.monotonic() + timeout
+            while (node_output().count('robot_description from the topic rejected')
+                   < before + index + 1 and time.monotonic() < deadline):
+                time.sleep(0.02)
+            request, case = reachable_request(check, rng)
+            response = client.call(SolveIK, service, request, timeout=timeout)
+            if response is None:
+                problems.append(f'no answer after broken URDF {text[:40]!r}')
+                continue
+            found = judge(check, case, response)
+            if found or not response.success:
+                problems.append(f'after {text[:40]!r}: {found or response.message}')
+            else:
+                served += 1
+    finally:
+        client.node.destroy_publisher(publisher)
+    logged = node_output().count('robot_description from the topic rejected') - before
+    return {'published': len(texts), 'rejections_logged': logged, 'served_after': served,
+            'problems': problems}
+
+
+def kill_and_restart(start_node, check, service, clients, seconds_before, seconds_down,
+                     seconds_after, rng_seed=0, call_timeout=2.0):
+    """
+    Clients keep calling while the node is SIGKILLed and started again.
+
+    start_node: a callable returning a started NodeProcess-like object (.process, .stop()).
+    Returns {'calls', 'successes_before', 'successes_after', 'failures', 'no_reply',
+    'false_successes', 'problems', 'kill_code'}.
+    """
+    counts = {'calls': 0, 'successes_before': 0, 'successes_after': 0, 'failures': 0,
+              'no_reply': 0, 'false_successes': 0}
+    problems = []
+    lock = threading.Lock()
+    phase = {'restarted': False, 'stop': False}
+    nodes = [CallingClient(f'reliability_killer_{os.getpid()}_{k}') for k in range(clients)]
+    total = seconds_before + seconds_down + seconds_after
+    deadline = time.monotonic() + total + 60.0
+
+    def work(index):
+        rng = np.random.default_rng(rng_seed + index)
+        while not phase['stop'] and time.monotonic() < deadline:
+            request, case = reachable_request(check, rng)
+            response = nodes[index].call(SolveIK, service, request, timeout=call_timeout)
+            with lock:
+                counts['calls'] += 1
+                if response is None:
+                    counts['no_reply'] += 1
+                    time.sleep(0.05)
+                    continue
+                found = judge(check, case, response)
+                if found:
+                    problems.append(found)
+                    counts['false_successes'] += any('false success' in p for p in found)
+                if response.success:
+                    counts['successes_after' if phase['restarted']
+                           else 'successes_before'] += 1
+                else:
+                    counts['failures'] += 1
+
+    node = start_node()
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(clients)]
+    kill_code = None
+    try:
+        for thread in threads:
+            thread.start()
+        time.sleep(seconds_before)
+        node.process.send_signal(signal.SIGKILL)
+        kill_code = node.stop()
+        time.sleep(seconds_down)
+        node = start_node()
+        phase['restarted'] = True
+        limit = time.monotonic() + seconds_after + 30.0
+        while time.monotonic() < limit:
+            with lock:
+                if counts['successes_after'] >= clients * 5:
+                    break
+            time.sleep(0.1)
+        time.sleep(seconds_after)
+    finally:
+        phase['stop'] = True
+        for thread in threads:
+            thread.join(timeout=call_timeout * 3 + 10.0)
+        for client in nodes:
+            client.close()
+        node.stop()
+    return dict(counts, problems=problems, kill_code=kill_code, output=node.output)

@@ -1,0 +1,213 @@
+"""
+Faults and load on the running node: bad parameters, robot swaps, broken URDFs, SIGKILL.
+
+The fast CI profile; benchmark/reliability.py runs the long one. Every success any client
+sees is checked by the core's FK against its target and the joint limits.
+"""
+
+import math
+import signal
+
+from conftest import NodeProcess, TWO_LINK_URDF, wait_for
+from ik_service_interfaces.srv import SolveIK
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from reliability_support import (
+    broken_urdfs_keep_serving, concurrent_calls, kill_and_restart, LATCHED, RobotCheck,
+    stream_during_swaps,
+)
+from std_msgs.msg import String
+from test_node_topics import get_parameter, three_link_urdf, value_of
+
+NAMESPACE = '/rfaults'
+NODE = f'{NAMESPACE}/ik_service'
+SERVICE = f'{NODE}/solve'
+with open(TWO_LINK_URDF, encoding='utf-8') as _stream:
+    TWO_LINK_XML = _stream.read()
+TWO_LINK = RobotCheck(TWO_LINK_XML)
+THREE_LINK = RobotCheck(three_link_urdf())
+
+
+@pytest.fixture(scope='module')
+def node():
+    """Start ik_node on the bundled robot in /rfaults."""
+    process = NodeProcess(['-r', f'__ns:={NAMESPACE}'])
+    yield process
+    assert process.stop(signal.SIGINT) == 0, process.output
+    assert 'Traceback' not in process.output, process.output
+
+
+def reference_request():
+    """Return a request with an explicit seed: the same request gives the same answer."""
+    request = SolveIK.Request()
+    request.target.pose.position.x, request.target.pose.position.y = 0.7, -1.1
+    request.seed.name, request.seed.position = ['joint1', 'joint2'], [0.3, 0.4]
+    return request
+
+
+def answer_of(ros_client):
+    """Return what the node answers to the reference request, as comparable values."""
+    response = ros_client.call(SolveIK, SERVICE, reference_request())
+    assert response.success, response.message
+    return (response.message, tuple(response.solution.position), response.iterations)
+
+
+def raw_value(kind, **field):
+    """Return a ParameterValue of an explicit type (for the wrong-type cases)."""
+    return ParameterValue(type=kind, **field)
+
+
+DOUBLE, INTEGER = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER
+STRING, BOOL = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
+BAD_PARAMETERS = [
+    ('solver.damping', value_of(math.nan)),
+    ('solver.damping', value_of(math.inf)),
+    ('solver.damping', value_of(-math.inf)),
+    ('solver.damping', value_of(1e300)),
+    ('solver.timeout', value_of(math.nan)),
+    ('solver.timeout', value_of(-0.001)),
+    ('solver.timeout', value_of(math.inf)),
+    ('solver.orientation_weight', value_of(math.nan)),
+    ('solver.orientation_tolerance', value_of(4.0)),
+    ('solver.position_tolerance', value_of(0.0)),
+    ('following.max_joint_step', value_of(math.inf)),
+    ('following.max_joint_step', value_of(-1.0)),
+    ('solver.max_iterations', value_of(2 ** 62)),
+    ('solver.max_iterations', value_of(-(2 ** 63))),
+    ('solver.max_restarts', value_of(-1)),
+    ('solver.random_seed', value_of(2 ** 40)),
+    ('solver.random_seed', value_of(-5)),
+    ('solver.damping', value_of('0.1')),
+    ('solver.damping', value_of(True)),
+    ('solver.max_iterations', value_of(1.5)),
+    ('solver.max_iterations', value_of('100')),
+    ('solver.solution_choice', value_of('nearest')),
+    ('solver.solution_choice', value_of(1)),
+    ('solver.method', value_of('')),
+    ('solver.method', raw_value(ParameterType.PARAMETER_STRING_ARRAY,
+                                string_array_value=['newton'])),
+    ('following.publish_best_effort', value_of(1)),
+    ('following.publish_best_effort', value_of('true')),
+    ('base_frame', value_of(2.0)),
+    ('tip_frame', raw_value(ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0])),
+    ('robot_description', value_of('<robot name="empty"></robot>')),
+    ('following.joint_states_output_topic', value_of('/elsewhere')),
+    ('no.such.parameter', value_of(1.0)),
+]
+
+
+@pytest.mark.parametrize('name, value', BAD_PARAMETERS,
+                         ids=[f'{n}-{k}' for k, (n, _) in enumerate(BAD_PARAMETERS)])
+def test_invalid_parameter_values_are_rejected_and_change_nothing(node, ros_client, name,
+                                                                  value):
+    before_answer = answer_of(ros_client)
+    before = get_parameter(ros_client, NODE, name) if name != 'no.such.parameter' else None
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+    result = ros_client.call(SetParameters, f'{NODE}/set_parameters', request).results[0]
+    assert not result.successful
+    assert result.reason.strip(), 'a rejection must say why'
+    if before is not None:
+        assert get_parameter(ros_client, NODE, name) == before
+    assert answer_of(ros_client) == before_answer
+
+
+def test_several_parameters_at_once_with_one_bad_apply_none(node, ros_client):
+    names = ['solver.method', 'solver.damping', 'solver.max_iterations', 'tip_frame']
+    before = [get_parameter(ros_client, NODE, n) for n in names]
+    before_answer = answer_of(ros_client)
+    for bad in (value_of(math.nan), value_of('x'), value_of(-1.0)):
+        request = SetParametersAtomically.Request(parameters=[
+            Parameter(name='solver.method', value=value_of('newton')),
+            Parameter(name='solver.max_iterations', value=value_of(7)),
+            Parameter(name='tip_frame', value=value_of('link2')),
+            Parameter(name='solver.damping', value=bad),
+        ])
+        result = ros_client.call(SetParametersAtomically,
+                                 f'{NODE}/set_parameters_atomically', request).result
+        assert not result.successful and result.reason.strip()
+        assert [get_parameter(ros_client, NODE, n) for n in names] == before
+        assert answer_of(ros_client) == before_answer
+
+
+def test_concurrent_clients_get_every_reply(node, ros_client):
+    figures = concurrent_calls(TWO_LINK, SERVICE, clients=4, calls_per_client=75,
+                               timeout=30.0, time_limit=120.0)
+    assert figures['calls'] == 300, figures
+    assert figures['replies'] == 300 and figures['lost'] == 0, figures
+    assert figures['false_successes'] == 0 and not figures['problems'], figures['problems'][:3]
+    assert figures['successes'] >= 0.95 * figures['calls'], figures
+    assert node.process.poll() is None, node.output
+
+
+def topic_node(namespace):
+    """Start ik_node with no robot named: it reads `namespace`/robot_description."""
+    return NodeProcess(['-r', f'__ns:={namespace}',
+                        '-p', f'robot_description_topic:={namespace}/robot_description',
+                        '-p', 'solver.orientation_weight:=0.0'], params_file=None)
+
+
+def test_robot_swapped_mid_stream_every_joint_state_matches_its_robot(ros_client):
+    namespace = '/rfaults_swap'
+    process = topic_node(namespace)
+    try:
+        figures = stream_during_swaps(
+            ros_client.node, namespace, [TWO_LINK, THREE_LINK],
+            [TWO_LINK_XML, three_link_urdf()], rate_hz=200, seconds=5.0, swap_period=0.5,
+            broken=('<robot name="broken">',))
+        assert process.process.poll() is None, process.output
+    finally:
+        code = process.stop(signal.SIGINT)
+    assert figures['unmatched'] == 0, figures['problems'][:5]
+    assert figures['swaps'] >= 6, figures
+    # both robots answered targets: the swap took effect both ways
+    assert figures['seen'].get('joint1', 0) > 0 and figures['seen'].get('a', 0) > 0, figures
+    assert code == 0 and 'Traceback' not in process.output, process.output
+    assert 'unexpectedly' not in process.output, process.output
+
+
+def test_urdfs_that_stop_parsing_keep_the_old_model_serving(ros_client):
+    namespace = '/rfaults_broken'
+    process = topic_node(namespace)
+    try:
+        publisher = ros_client.node.create_publisher(
+            String, f'{namespace}/robot_description', LATCHED)
+        publisher.publish(String(data=TWO_LINK_XML))
+        assert wait_for(lambda: 'loaded robot from the robot_description topic'
+                        in process.output, timeout=30.0), process.output
+        ros_client.node.destroy_publisher(publisher)
+        figures = broken_urdfs_keep_serving(ros_client, namespace, TWO_LINK,
+                                            lambda: process.output)
+        assert process.process.poll() is None, process.output
+    finally:
+        code = process.stop(signal.SIGINT)
+    assert not figures['problems'], figures['problems']
+    assert figures['served_after'] == figures['published'] == figures['rejections_logged']
+    assert code == 0 and 'Traceback' not in process.output, process.output
+
+
+def test_sigkill_and_restart_while_clients_call_never_gives_a_wrong_answer(ros_client):
+    namespace = '/rfaults_kill'
+
+    def start():
+        return NodeProcess(['-r', f'__ns:={namespace}'])
+
+    figures = kill_and_restart(start, TWO_LINK, f'{namespace}/ik_service/solve', clients=3,
+                               seconds_before=2.0, seconds_down=1.0, seconds_after=2.0)
+    assert figures['kill_code'] == -signal.SIGKILL, figures
+    assert figures['false_successes'] == 0 and not figures['problems'], figures['problems'][:3]
+    assert figures['successes_before'] > 0 and figures['successes_after'] > 0, figures
+    assert 'Traceback' not in figures['output'], figures['output']
+
+
+def test_the_fault_node_still_solves_like_before(node, ros_client):
+    rng = np.random.default_rng(11)
+    theta = TWO_LINK.random_theta(rng)
+    tip = TWO_LINK.fk(theta, 'tool0')[:3, 3]
+    request = SolveIK.Request()
+    request.target.pose.position.x, request.target.pose.position.y = tip[0], tip[1]
+    response = ros_client.call(SolveIK, SERVICE, request)
+    assert response.success, response.message
+    assert not TWO_LINK.reaches(response.solution.name, response.solution.position,
+                                [('tool0', request.target)])
