@@ -27,6 +27,11 @@ newton                initial shift r of (H + r I) d = -g, H the full Hessian, r
 
 lambda, mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weights),
 except damped_least_squares' lambda, whose square enters the matrix.
+
+levenberg_marquardt runs its attempts in a compiled loop (src/lm_native.cpp, built by
+setup.py against the pin wheel) when it can, and in pure Python with
+`SolverOptions(native=False)` or a rest-posture pull; see
+`ik_service.solvers.levenberg_marquardt`. Either way the result is verified in Python.
 """
 
 from ik_service.solvers.options import SolverOptions

@@ -71,6 +71,7 @@ class IKMethod:
             np.isfinite(self._upper)))
         self._continuous = np.array([kind == 'continuous' for kind in self.model.joint_types])
         self._has_continuous = bool(self._continuous.any())
+        self._continuous_indices = np.flatnonzero(self._continuous).tolist()
         bounded = np.isfinite(self._lower) & np.isfinite(self._upper)
         self._sample_low = np.where(bounded, self._lower, -_PI)
         self._sample_high = np.where(bounded, self._upper, _PI)
@@ -184,8 +185,9 @@ class IKMethod:
         """Return theta (m,) with continuous joints within pi of the seed."""
         if self._has_continuous:
             theta = theta.copy()
-            c = self._continuous
-            theta[c] = self.seed[c] + np.mod(theta[c] - self.seed[c] + _PI, _TWO_PI) - _PI
+            seed = self.seed
+            for i in self._continuous_indices:  # Python's float % is numpy's mod
+                theta[i] = seed[i] + (theta[i] - seed[i] + _PI) % _TWO_PI - _PI
         return theta
 
     def restart_configuration(self, restart):
