@@ -36,6 +36,14 @@ def test_quaternion_round_trip_and_normalisation():
                                    rotation, atol=1e-14)
 
 
+def test_huge_and_tiny_quaternions_keep_their_direction():
+    quarter_turn = quaternion_to_matrix(0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4))
+    np.testing.assert_allclose(quaternion_to_matrix(0.0, 0.0, 1e200, 1e200), quarter_turn,
+                               atol=1e-15)
+    np.testing.assert_allclose(quaternion_to_matrix(0.0, 0.0, 1e-7, 1e-7), quarter_turn,
+                               atol=1e-15)
+
+
 @pytest.mark.parametrize('quaternion, message', [
     ((0.0, 0.0, 0.0, 0.0), 'zero'),
     ((np.nan, 0.0, 0.0, 1.0), 'not finite'),

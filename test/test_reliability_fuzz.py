@@ -151,10 +151,6 @@ def test_the_node_is_alive_and_serves_after_the_storm(fuzz_node, ros_client):
     assert 'Traceback' not in fuzz_node.output, fuzz_node.output
 
 
-@pytest.mark.xfail(strict=True, reason='known bug, reported to the lead: a finite quaternion '
-                   'with huge components (norm overflows float64) is read as the identity '
-                   'rotation (ik_service/core/pose.py quaternion_to_matrix), so the node '
-                   'claims success for an orientation it did not reach')
 def test_a_huge_but_finite_quaternion_is_never_a_false_success(fuzz_node, ros_client):
     # (0, 0, 1e200, 1e200) is 90 deg about z; the tip at joints (0.5, -0.5) points along x
     # (0 deg), and no 2-link posture has that position with the tip at 90 deg: unreachable.

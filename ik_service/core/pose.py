@@ -29,9 +29,11 @@ def quaternion_to_matrix(x, y, z, w):
         raise InvalidInputError('the quaternion is not 4 numbers') from None
     if not all(math.isfinite(v) for v in (x, y, z, w)):
         raise InvalidInputError(f'the quaternion {[x, y, z, w]} is not finite')
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if norm < 1e-9:
+    largest = max(abs(x), abs(y), abs(z), abs(w))
+    if largest < 1e-9:
         raise InvalidInputError('the quaternion is zero; it has no orientation')
+    x, y, z, w = x / largest, y / largest, z / largest, w / largest
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
