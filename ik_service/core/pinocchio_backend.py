@@ -50,8 +50,9 @@ class PinocchioBackend(KinematicsBackend):
         """Return (k, 6, m) tip Jacobians in base axes after computeJointJacobians."""
         jacobians = np.empty((len(self._tip_ids), 6, self.model.m))
         for i, frame_id in enumerate(self._tip_ids):
+            # eigenpy returns a one-column matrix as a vector: keep (6, m) for m = 1
             jacobian = pin.getFrameJacobian(self._pin_model, self._data, frame_id,
-                                            pin.LOCAL_WORLD_ALIGNED)
+                                            pin.LOCAL_WORLD_ALIGNED).reshape(6, -1)
             if not self._base_is_world:
                 rotation = self._rotation_world_to_base
                 jacobian = np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))

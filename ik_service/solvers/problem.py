@@ -98,7 +98,8 @@ class Problem:
         result = []
         for frame_id in self._frame_ids:
             placement = pin.updateFramePlacement(pin_model, data, frame_id)
-            jacobian = pin.getFrameJacobian(pin_model, data, frame_id, _LOCAL_WORLD_ALIGNED)
+            jacobian = pin.getFrameJacobian(pin_model, data, frame_id,
+                                            _LOCAL_WORLD_ALIGNED).reshape(6, -1)
             if self._world_in_base is not None:
                 placement = self._world_in_base * placement
                 rotation = self._world_in_base.rotation
