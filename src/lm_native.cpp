@@ -83,6 +83,20 @@ private:
   Py_buffer view_;
 };
 
+// Releases the GIL for its lifetime (restored on any exit, exceptions included).
+class GilRelease
+{
+public:
+  GilRelease()
+  : state_(PyEval_SaveThread()) {}
+  ~GilRelease() {PyEval_RestoreThread(state_);}
+  GilRelease(const GilRelease &) = delete;
+  GilRelease & operator=(const GilRelease &) = delete;
+
+private:
+  PyThreadState * state_;
+};
+
 VectorXd to_vector(const bp::object & object, Py_ssize_t size, const char * name)
 {
   Buffer buffer(object, size, false, name);
@@ -449,7 +463,7 @@ public:
     long total_iterations = 0;
     double best_energy = std::numeric_limits<double>::infinity();
     {
-      PyThreadState * thread_state = PyEval_SaveThread();
+      GilRelease released;
       {
         std::lock_guard<std::mutex> lock(mutex_);
         Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
@@ -480,7 +494,6 @@ public:
           }
         }
       }
-      PyEval_RestoreThread(thread_state);
     }
     return bp::make_tuple(started, converged, total_iterations, timed_out, best_energy);
   }

@@ -256,9 +256,11 @@ def test_restart_configurations_are_the_seeded_rng_draws():
     solver.solve(targets_at(backend, model.mid_configuration()))
     method = method_of(solver)
     rng = np.random.default_rng(7)
-    for restart in range(300):
-        np.testing.assert_array_equal(method.restart_configuration(restart),
-                                      model.random_configuration(rng))
+    expected = [model.random_configuration(rng) for _ in range(300)]
+    for restart in range(300):  # past the kept rows too (256)
+        np.testing.assert_array_equal(method.restart_configuration(restart), expected[restart])
+    for restart in (280, 3, 290, 291):  # out of order: drawn again
+        np.testing.assert_array_equal(method.restart_configuration(restart), expected[restart])
 
 
 def test_timeout_is_honoured_and_the_gil_released():
@@ -302,3 +304,18 @@ def test_bad_buffers_raise_value_error():
     with pytest.raises(ValueError, match='starts'):
         native.solve(good.astype(np.float32).reshape(1, -1), False, 1.0, good.copy(),
                      good.copy())
+
+
+@pytest.mark.parametrize('method', ['levenberg_marquardt', 'damped_least_squares', 'newton'])
+def test_a_one_joint_chain_solves_on_both_loops(method):
+    model = RobotModel.from_urdf_file(TWO_LINK, 'base_link', 'link1')
+    backend = PinocchioBackend(model)
+    assert model.m == 1
+    native, python = pair(backend, method=method, timeout=60.0)
+    for angle in (-2.0, 0.3, 2.9):
+        targets = targets_at(backend, np.array([angle]))
+        a, b = native.solve(targets), python.solve(targets)
+        assert a.success and b.success, (a.message, b.message)
+        assert a.iterations == b.iterations
+        np.testing.assert_allclose(a.theta, [angle], atol=1e-5)
+        np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-9)

@@ -76,6 +76,7 @@ class IKMethod:
         self._sample_low = np.where(bounded, self._lower, -_PI)
         self._sample_high = np.where(bounded, self._upper, _PI)
         self._restart_rows = np.empty((0, self.model.m))
+        self._later_restarts = None  # [next restart index, its generator] past the kept rows
         self._rest_weight = options.rest_weight
         self._rest_active = False
         if options.rest_weight > 0:
@@ -196,18 +197,24 @@ class IKMethod:
 
         Row i is the i-th draw rng.uniform(sample_low, sample_high) of
         numpy.random.default_rng(options.random_seed): the same for every solve, so the
-        first rows are drawn once and kept (the draws cost more than an attempt).
+        first rows are drawn once and kept (the draws cost more than an attempt); later
+        rows come from a generator that follows on, asked for in order.
         """
-        if restart >= len(self._restart_rows):
-            if restart >= _KEPT_RESTARTS:
-                rng = np.random.default_rng(self.options.random_seed)
-                return rng.uniform(self._sample_low, self._sample_high,
-                                   size=(restart + 1, self.model.m))[restart]
-            count = min(max(2 * len(self._restart_rows), 8, restart + 1), _KEPT_RESTARTS)
+        rows = self._restart_rows
+        if restart < len(rows):
+            return rows[restart]
+        low, high, m = self._sample_low, self._sample_high, self.model.m
+        if restart < _KEPT_RESTARTS:
+            count = min(max(2 * len(rows), 8, restart + 1), _KEPT_RESTARTS)
             rng = np.random.default_rng(self.options.random_seed)
-            self._restart_rows = rng.uniform(self._sample_low, self._sample_high,
-                                             size=(count, self.model.m))
-        return self._restart_rows[restart]
+            self._restart_rows = rng.uniform(low, high, size=(count, m))
+            return self._restart_rows[restart]
+        if self._later_restarts is None or self._later_restarts[0] != restart:
+            rng = np.random.default_rng(self.options.random_seed)
+            rng.uniform(low, high, size=(restart, m))  # the draws before this one
+            self._later_restarts = [restart, rng]
+        self._later_restarts[0] += 1
+        return self._later_restarts[1].uniform(low, high)
 
     def candidate(self, theta):
         """Return (theta unwrapped, verify's tuple) for a converged attempt's theta (m,)."""

@@ -52,5 +52,5 @@ class DampedLeastSquares(BacktrackingMethod):
         damped.flat[::self.model.m + 1] += self.damping ** 2
         self._llt.compute(damped)
         if self._llt.info() == _SUCCESS:
-            return -self._llt.solve(gradient)
+            return -self._llt.solve(gradient).reshape(-1)  # eigenpy gives (1, 1) at m = 1
         return -np.linalg.lstsq(state.J, state.e, rcond=None)[0]

@@ -180,7 +180,7 @@ class LevenbergMarquardt(IKMethod):
                 break
             self._lambda *= 10.0
         theta = state.theta
-        trial = theta - llt.solve(gradient)
+        trial = theta - llt.solve(gradient).reshape(-1)  # eigenpy gives (1, 1) at m = 1
         if self._has_limits:
             clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
             held = clamped != trial
@@ -188,7 +188,7 @@ class LevenbergMarquardt(IKMethod):
                 penalty = held * (_HOLD * self._scale)
                 damped.flat[::self.model.m + 1] += penalty
                 llt.compute(damped)
-                trial = theta + llt.solve(penalty * (clamped - theta) - gradient)
+                trial = theta + llt.solve(penalty * (clamped - theta) - gradient).reshape(-1)
                 trial = np.minimum(np.maximum(trial, self._lower), self._upper)
         self._step = trial - theta
         return trial

@@ -54,7 +54,7 @@ class Newton(IKMethod):
             shifted.flat[::self.model.m + 1] += self._shift
             self._llt.compute(shifted)
             if self._llt.info() == _SUCCESS:
-                step = -self._llt.solve(gradient)
+                step = -self._llt.solve(gradient).reshape(-1)  # (1, 1) at m = 1
                 if np.all(np.isfinite(step)) and float(gradient @ step) < 0.0:
                     return step, self._shift
             self._shift = max(4.0 * self._shift, self._floor)
