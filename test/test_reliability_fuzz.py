@@ -161,10 +161,6 @@ def test_a_huge_but_finite_quaternion_is_never_a_false_success(fuzz_node, ros_cl
     assert not judge(TWO_LINK, case, response), response.message
 
 
-@pytest.mark.xfail(strict=True, reason='known bug, reported to the lead: on a one-joint chain '
-                   '(tip link1), gauss_newton, damped_least_squares, newton and '
-                   'jacobian_transpose raise inside the solver (the (k, 1) Jacobian collapses '
-                   'to 1-D) and the node answers FAILURE "internal error" to a valid request')
 @pytest.mark.parametrize('method', ['gauss_newton', 'damped_least_squares', 'newton',
                                     'jacobian_transpose'])
 @pytest.mark.parametrize('target', ['pose', 'unreachable_position'])
