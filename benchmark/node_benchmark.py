@@ -39,7 +39,11 @@ from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Empty
 
@@ -129,12 +133,17 @@ class Robot:
 
 
 class BenchmarkClient:
-    """An rclpy node spun by a MultiThreadedExecutor in a thread; sync-style calls."""
+    """
+    An rclpy node spun by a SingleThreadedExecutor in a thread; sync-style calls.
+
+    rclpy's MultiThreadedExecutor delivered this client's joint-state messages tens to
+    thousands of milliseconds late here; the single-threaded one does not.
+    """
 
     def __init__(self):
         """Create the node and start spinning it."""
         self.node = rclpy.create_node('node_benchmark')
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()

@@ -75,17 +75,17 @@ class NodeProcess:
 
 
 class RosClient:
-    """An rclpy node with a MultiThreadedExecutor spinning in a background thread."""
+    """An rclpy node with a SingleThreadedExecutor spinning in a background thread."""
 
     def __init__(self, name='ik_test_client'):
         """Initialise rclpy's default context if needed and start spinning a client node."""
         import rclpy
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
         if not rclpy.ok():
             rclpy.init()
         self.node = rclpy.create_node(name)
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
@@ -110,8 +110,9 @@ class RosClient:
         return future.result()
 
     def close(self):
-        """Stop spinning and destroy the node."""
+        """Stop spinning, wait for the spinning thread, and destroy the node."""
         self.executor.shutdown()
+        self._thread.join(timeout=5.0)
         self.node.destroy_node()
 
 

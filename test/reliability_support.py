@@ -789,24 +789,28 @@ def kill_and_restart(start_node, check, service, clients, seconds_before, second
                 else:
                     counts['failures'] += 1
 
+    def wait_for_successes(key, seconds):
+        limit = time.monotonic() + seconds
+        while time.monotonic() < limit:
+            with lock:
+                if counts[key] >= clients * 5:
+                    return
+            time.sleep(0.1)
+
     node = start_node()
     threads = [threading.Thread(target=work, args=(k,)) for k in range(clients)]
     kill_code = None
     try:
         for thread in threads:
             thread.start()
+        wait_for_successes('successes_before', seconds_before + 30.0)
         time.sleep(seconds_before)
         node.process.send_signal(signal.SIGKILL)
         kill_code = node.stop()
         time.sleep(seconds_down)
         node = start_node()
         phase['restarted'] = True
-        limit = time.monotonic() + seconds_after + 30.0
-        while time.monotonic() < limit:
-            with lock:
-                if counts['successes_after'] >= clients * 5:
-                    break
-            time.sleep(0.1)
+        wait_for_successes('successes_after', seconds_after + 30.0)
         time.sleep(seconds_after)
     finally:
         phase['stop'] = True

@@ -3,6 +3,7 @@
 import math
 import signal
 import threading
+import time
 
 from conftest import NodeProcess, TWO_LINK_URDF, wait_for
 from geometry_msgs.msg import PoseStamped
@@ -255,7 +256,9 @@ def follow_once(ros_client, namespace, position, timeout=10.0):
         message.pose.position.x, message.pose.position.y = position
         wait_for(lambda: (publisher.publish(message), received)[1], timeout=timeout,
                  interval=0.1)
-        return received[0] if received else None
+        answer = received[0] if received else None
+        time.sleep(0.3)  # let the answers to repeated publishes land here, not in a next call
+        return answer
     finally:
         ros_client.node.destroy_subscription(subscription)
         ros_client.node.destroy_publisher(publisher)

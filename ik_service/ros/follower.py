@@ -1,13 +1,10 @@
 """
 Target following: solve the newest target pose, warm-started, and say what to publish.
 
-The subscription callback only drops the message into a `LatestSlot` (depth 1, as the
-subscription itself): a worker thread takes the newest target, so a stream faster than
-the solver overwrites old targets instead of queueing them, and the executor is never
-held up by a solve.
+The node subscribes with depth 1 on a thread of its own, so a stream faster than the
+solver drops old targets instead of queueing them: the newest target is always the one
+solved, and the service never waits on the stream.
 """
-
-import threading
 
 from ik_service.ros.service import target_in_base
 from ik_service.solvers import IKTarget
@@ -19,40 +16,6 @@ def limit_step(previous, theta, max_step):
     if previous is None or max_step <= 0:
         return theta
     return previous + np.clip(theta - previous, -max_step, max_step)
-
-
-class LatestSlot:
-    """A mailbox that keeps only the newest item; `take` blocks until one arrives."""
-
-    def __init__(self):
-        """Start empty and open."""
-        self._condition = threading.Condition()
-        self._item = None
-        self._closed = False
-        self.overwritten = 0
-
-    def put(self, item):
-        """Store `item`, replacing (and counting) one that was not taken yet."""
-        with self._condition:
-            if self._item is not None:
-                self.overwritten += 1
-            self._item = item
-            self._condition.notify()
-
-    def take(self):
-        """Return the newest item, waiting for one; None once the slot is closed."""
-        with self._condition:
-            while self._item is None and not self._closed:
-                self._condition.wait()
-            item, self._item = self._item, None
-            return item
-
-    def close(self):
-        """Wake the taker for good: `take` returns None from now on."""
-        with self._condition:
-            self._closed = True
-            self._item = None
-            self._condition.notify_all()
 
 
 class Follower:

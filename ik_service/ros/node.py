@@ -1,14 +1,17 @@
 """
 The ik_service node: the SolveIK service, target following and joint-state publishing.
 
-Callback groups and threads:
-- the service runs in a reentrant group: several calls are served at once;
-- target following runs in its own mutually exclusive group: one target at a time,
-  never blocking the service;
-- robot_description and the robot's joint states arrive in a third group.
-A MultiThreadedExecutor runs them. Shared state is an immutable RobotSession and a
-parameter snapshot, both replaced by reference (atomic in Python); each thread has its
-own Pinocchio data (see RobotSession).
+Executors, callback groups and threads:
+- a MultiThreadedExecutor runs the service in a reentrant group (several calls are
+  served at once), the parameter services in the default group, and robot_description
+  and the robot's joint states in a third group;
+- target following runs on its own thread: a companion node `<name>_follower` (same
+  namespace, no parameters of its own) holds the target subscription (depth 1) and the
+  joint-state publisher, spun by a SingleThreadedExecutor. rclpy's MultiThreadedExecutor
+  delivered stream messages 2 ms to 1 s late here, its single-threaded one in about
+  1.5 ms; this way the stream and the service never wait on each other.
+Shared state is an immutable RobotSession and a settings snapshot, both replaced by
+reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
 """
 
 import collections
@@ -21,7 +24,7 @@ from geometry_msgs.msg import PoseStamped
 from ik_service.core import IKError
 from ik_service.ros import parameters
 from ik_service.ros.conversions import joint_state_message, RequestError
-from ik_service.ros.follower import Follower, LatestSlot
+from ik_service.ros.follower import Follower
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
 from ik_service.session import RobotSession
@@ -30,7 +33,11 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -57,7 +64,6 @@ class IKServiceNode(Node):
         self._last_solution = None
         self._solution_lock = threading.Lock()
         self._follower = Follower()
-        self._targets = LatestSlot()
         self._robot_joints = None
         try:
             self._settings = Settings(values, options_from_parameters(values))
@@ -68,20 +74,25 @@ class IKServiceNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         service_group = ReentrantCallbackGroup()
-        follow_group = MutuallyExclusiveCallbackGroup()
         input_group = MutuallyExclusiveCallbackGroup()
         self.create_service(SolveIK, '~/solve', self._on_solve, callback_group=service_group)
-        self._joint_states = self.create_publisher(
-            JointState, values['following.joint_states_output_topic'], 10)
-        self.create_subscription(PoseStamped, '~/target_pose', self._targets.put,
-                                 QoSProfile(depth=1), callback_group=follow_group)
+        self._follow_node = rclpy.create_node(
+            f'{self.get_name()}_follower', namespace=self.get_namespace(),
+            context=self.context, use_global_arguments=False, start_parameter_services=False)
+        self._joint_states = self._follow_node.create_publisher(
+            JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
+            10)
+        self._follow_node.create_subscription(
+            PoseStamped, self.resolve_topic_name('~/target_pose'), self._on_target,
+            QoSProfile(depth=1))
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, values['robot_description_topic'],
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
         self._subscribe_robot_joints(input_group, values)
-        self._follow_thread = threading.Thread(target=self._follow_loop, name='ik_follow',
+        self._follow_stop = threading.Event()
+        self._follow_thread = threading.Thread(target=self._spin_follower, name='ik_follow',
                                                daemon=True)
         self._follow_thread.start()
         if self._session is not None:
@@ -96,7 +107,7 @@ class IKServiceNode(Node):
         if not topic:
             return
         resolved_in = self.resolve_topic_name(topic)
-        resolved_out = self._joint_states.topic_name
+        resolved_out = self.resolve_topic_name(values['following.joint_states_output_topic'])
         if resolved_in == resolved_out:
             raise StartupError(
                 f"following.joint_states_input_topic '{resolved_in}' is the topic the node "
@@ -211,22 +222,28 @@ class IKServiceNode(Node):
                 self._last_solution = solution
         return answer
 
-    def _follow_loop(self):
-        """Take the newest target until the node is destroyed; nothing escapes the loop."""
-        while True:
-            message = self._targets.take()
-            if message is None:
-                return
-            try:
-                self._follow(message)
-            except Exception as exc:  # noqa: B902 - the boundary: the thread must not die
-                self.get_logger().error(f'following failed unexpectedly: {exc!r}')
+    def _spin_follower(self):
+        """Spin the follower node on this thread until the node is destroyed."""
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self._follow_node)
+        try:
+            spin_until(executor, self._follow_stop)
+        finally:
+            executor.shutdown(timeout_sec=1.0)
 
     def destroy_node(self):
-        """Stop the following thread, then destroy the node."""
-        self._targets.close()
+        """Stop the following thread and the follower node, then destroy the node."""
+        self._follow_stop.set()
         self._follow_thread.join(timeout=5.0)
+        self._follow_node.destroy_node()
         return super().destroy_node()
+
+    def _on_target(self, message):
+        """Follow one target pose; nothing escapes the callback (it would stop the spin)."""
+        try:
+            self._follow(message)
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'following failed unexpectedly: {exc!r}')
 
     def _follow(self, message):
         """Follow one target pose: solve it and publish joint states."""
