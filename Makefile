@@ -12,7 +12,7 @@ help:
 	@echo "make setup      create .venv, install the pinned requirements, build the interfaces"
 	@echo "make run        setup, then start ik_node on the bundled 2-link arm"
 	@echo "make test       setup, then run the whole test suite"
-	@echo "make benchmark  setup, then run every benchmark/*.py script"
+	@echo "make benchmark  setup, install the benchmark peers, run every benchmark/*.py"
 	@echo "make clean      remove .venv and colcon's build/ install/ log/"
 
 setup:
@@ -28,6 +28,7 @@ test: setup
 	exit $$rc
 
 benchmark: setup
+	$(VENV)/bin/pip install -q -r requirements-benchmark.txt
 	@set -e; found=0; for script in benchmark/*.py; do \
 	  [ -f "$$script" ] || continue; found=1; \
 	  echo "== $$script"; $(PYTHON) "$$script"; \
