@@ -22,6 +22,7 @@ from ik_service.ros.conversions import (
     seed_from_joint_state,
 )
 from ik_service.solvers import IKTarget, SolverOptions
+from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
 
 Response = SolveIK.Response
@@ -29,12 +30,12 @@ Response = SolveIK.Response
 # The request's "take the parameter" value of damping, timeout and orientation_weight.
 USE_PARAMETER = -1.0
 
-REASON_CODES = {
-    'converged': Response.SUCCESS,
-    'timed_out': Response.TIMED_OUT,
-    'unreachable': Response.NO_IK_SOLUTION,
-    'max_iterations': Response.NO_IK_SOLUTION,
-    'invalid_input': Response.INVALID_REQUEST,
+# The error code of a failed solve, by the result's reason; anything else is NO_IK_SOLUTION
+# (a loop that thinks it converged but fails the independent check is no solution).
+FAILURE_CODES = {
+    TIMED_OUT: Response.TIMED_OUT,
+    UNREACHABLE: Response.NO_IK_SOLUTION,
+    INVALID_INPUT: Response.INVALID_REQUEST,
 }
 
 
@@ -172,7 +173,7 @@ def handle(session, options, request, last_solution, stamp):
     response = Response()
     response.success = bool(result.success)
     response.error_code = (Response.SUCCESS if result.success
-                           else REASON_CODES.get(result.reason, Response.FAILURE))
+                           else FAILURE_CODES.get(result.reason, Response.NO_IK_SOLUTION))
     response.message = _message(result, options)
     response.solution = joint_state_message(model, result.theta, stamp)
     response.position_error = float(result.position_error)
