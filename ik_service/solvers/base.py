@@ -245,17 +245,31 @@ class IKMethod:
             if best is None or state.task_energy < best.task_energy:
                 best = state
             if converged:
-                candidate, checked = self.candidate(state.theta)
-                if checked[0]:
-                    if not closest:
-                        solution = (candidate, checked)
-                        break
-                    distance = float(np.linalg.norm(candidate - self.seed))
-                    if distance < solution_distance:
-                        solution, solution_distance = (candidate, checked), distance
+                solution, solution_distance, done = self.keep_solution(
+                    state.theta, solution, solution_distance, closest)
+                if done:
+                    break
             if timed_out:
                 break
         return self.result(start_time, solution, best.theta, iterations, restarts, timed_out)
+
+    def keep_solution(self, theta, solution, solution_distance, closest):
+        """
+        Verify a converged theta (m,) and keep it if it is the solution to return.
+
+        solution: the kept (candidate, checked) or None; solution_distance: its distance to
+        the seed; closest: solution_choice is 'closest'. Returns (solution, distance, done):
+        done once a verified solution ends the search ('first').
+        """
+        candidate, checked = self.candidate(theta)
+        if not checked[0]:
+            return solution, solution_distance, False
+        if not closest:
+            return (candidate, checked), solution_distance, True
+        distance = float(np.linalg.norm(candidate - self.seed))
+        if distance < solution_distance:
+            return (candidate, checked), distance, False
+        return solution, solution_distance, False
 
     def result(self, start_time, solution, best_theta, iterations, restarts, timed_out):
         """

@@ -145,14 +145,10 @@ class LevenbergMarquardt(IKMethod):
             if started and (best_theta is None or energy < best_energy):
                 best_theta, best_energy = out_best.copy(), energy
             if converged:
-                candidate, checked = self.candidate(out_theta.copy())
-                if checked[0]:
-                    if not closest:
-                        solution = (candidate, checked)
-                        break
-                    distance = float(np.linalg.norm(candidate - self.seed))
-                    if distance < solution_distance:
-                        solution, solution_distance = (candidate, checked), distance
+                solution, solution_distance, done = self.keep_solution(
+                    out_theta.copy(), solution, solution_distance, closest)
+                if done:
+                    break
         return self.result(start_time, solution, best_theta, iterations, restarts, timed_out)
 
     def reset(self, state):
