@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(1, 100)))
@@ -125,6 +126,20 @@ def ros_client():
     yield client
     client.close()
     rclpy.try_shutdown()
+
+
+def central_difference(function, theta, h):
+    """
+    Return the central finite difference of `function` at theta (m,), on a last axis.
+
+    (f(theta + h e_i) - f(theta - h e_i)) / 2h for each i: error O(h^2).
+    """
+    columns = []
+    for i in range(theta.size):
+        step = np.zeros_like(theta)
+        step[i] = h
+        columns.append((function(theta + step) - function(theta - step)) / (2 * h))
+    return np.stack(columns, axis=-1)
 
 
 def wait_for(predicate, timeout=20.0, interval=0.01):

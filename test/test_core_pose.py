@@ -1,5 +1,6 @@
 """Tests of pose errors, their Jacobian through the log map, and the Jacobian derivative."""
 
+from conftest import central_difference
 from ik_service.core import InvalidInputError
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import (
@@ -13,16 +14,6 @@ from ik_service.core.robots import load_example_robot
 import numpy as np
 import pinocchio as pin
 import pytest
-
-
-def central_difference(function, theta, h):
-    """Return the central finite difference of function at theta, stacked on a last axis."""
-    columns = []
-    for i in range(theta.size):
-        step = np.zeros_like(theta)
-        step[i] = h
-        columns.append((function(theta + step) - function(theta - step)) / (2 * h))
-    return np.stack(columns, axis=-1)
 
 
 def test_quaternion_round_trip_and_normalisation():

@@ -1,5 +1,6 @@
 """The regularised Newton method: analytic second-order term and descent of every step."""
 
+from conftest import central_difference
 from hypothesis import given, settings, strategies
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import load_example_robot
@@ -40,16 +41,6 @@ def gradient(problem, theta):
     """Return grad E (m,) = J_e^T W raw, from the problem's unweighted evaluation."""
     raw, e, jacobian = problem.evaluate(theta)
     return jacobian.T @ e
-
-
-def central_difference(function, theta, h):
-    """Return the (n, m) central difference of a vector function at theta."""
-    columns = []
-    for i in range(theta.size):
-        step = np.zeros_like(theta)
-        step[i] = h
-        columns.append((function(theta + step) - function(theta - step)) / (2 * h))
-    return np.stack(columns, axis=-1)
 
 
 @pytest.mark.parametrize('angle', [0.0, 1e-7, 1e-3, 0.05, 0.0999, 0.1001, 1.0, 2.5, 3.0])
