@@ -1,13 +1,13 @@
 """Damped least squares: a fixed damping lambda, the step of min |J d + e|^2 + lambda^2 |d|^2."""
 
 import eigenpy
-from ik_service.solvers.line_search import BacktrackingMethod
+from ik_service.solvers.line_search import LeastSquaresMethod
 import numpy as np
 
 _SUCCESS = eigenpy.ComputationInfo.Success
 
 
-class DampedLeastSquares(BacktrackingMethod):
+class DampedLeastSquares(LeastSquaresMethod):
     """
     d = -(J^T J + lambda^2 I)^-1 J^T e with lambda = damping, fixed for the whole solve.
 
@@ -32,19 +32,11 @@ class DampedLeastSquares(BacktrackingMethod):
         super().reset(state)
         self._llt = eigenpy.LLT(self.model.m)
 
-    def held_direction(self, state, gradient, held, held_step):
-        """Return the damped step of the free joints with the held ones on their limit."""
-        direction = np.empty(self.model.m)
-        direction[held] = held_step
-        free = ~held
-        if free.any():
-            jacobian = state.J
-            block = jacobian[:, free]
-            damped = block.T @ block
-            damped.flat[::damped.shape[0] + 1] += self.damping ** 2
-            rhs = -block.T @ (state.e + jacobian[:, held] @ held_step)
-            direction[free] = np.linalg.lstsq(damped, rhs, rcond=None)[0]
-        return direction
+    def free_step(self, block, residual):
+        """Return the damped step of the free joints: (B^T B + lambda^2 I)^-1 (-B^T r)."""
+        damped = block.T @ block
+        damped.flat[::damped.shape[0] + 1] += self.damping ** 2
+        return np.linalg.lstsq(damped, -block.T @ residual, rcond=None)[0]
 
     def direction(self, state, gradient):
         """Return the damped least-squares step."""

@@ -1,10 +1,10 @@
 """Gauss-Newton: the pseudo-inverse step, by least squares (SVD), with backtracking."""
 
-from ik_service.solvers.line_search import BacktrackingMethod
+from ik_service.solvers.line_search import LeastSquaresMethod
 import numpy as np
 
 
-class GaussNewton(BacktrackingMethod):
+class GaussNewton(LeastSquaresMethod):
     """
     The pseudo-inverse step d = -J^+ e, solved as least squares min |J d + e|.
 
@@ -20,16 +20,9 @@ class GaussNewton(BacktrackingMethod):
 
     name = 'gauss_newton'
 
-    def held_direction(self, state, gradient, held, held_step):
-        """Return the least-squares step of the free joints with the held ones on their limit."""
-        direction = np.empty(self.model.m)
-        direction[held] = held_step
-        free = ~held
-        if free.any():
-            jacobian = state.J
-            rhs = -state.e - jacobian[:, held] @ held_step
-            direction[free] = np.linalg.lstsq(jacobian[:, free], rhs, rcond=None)[0]
-        return direction
+    def free_step(self, block, residual):
+        """Return the least-squares step of the free joints: -B^+ r."""
+        return np.linalg.lstsq(block, -residual, rcond=None)[0]
 
     def direction(self, state, gradient):
         """Return -J^+ e by lstsq (rcond = machine precision)."""
