@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from reliability_support import CallingClient
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(1, 100)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -75,46 +76,24 @@ class NodeProcess:
         return code
 
 
-class RosClient:
-    """An rclpy node with a SingleThreadedExecutor spinning in a background thread."""
+class RosClient(CallingClient):
+    """A CallingClient on rclpy's default context whose calls fail the test if unanswered."""
 
     def __init__(self, name='ik_test_client'):
         """Initialise rclpy's default context if needed and start spinning a client node."""
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
 
         if not rclpy.ok():
             rclpy.init()
-        self.node = rclpy.create_node(name)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
-        self._clients = {}
-
-    def client(self, service_type, name):
-        """Return a cached service client."""
-        key = (service_type, name)
-        if key not in self._clients:
-            self._clients[key] = self.node.create_client(service_type, name)
-        return self._clients[key]
+        super().__init__(name)
 
     def call(self, service_type, name, request, timeout=20.0):
         """Call a service and return its response; fail the test if it does not answer."""
-        client = self.client(service_type, name)
-        assert client.wait_for_service(timeout_sec=timeout), f'{name} is not available'
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        assert future.done(), f'{name} did not answer within {timeout} s'
-        return future.result()
-
-    def close(self):
-        """Stop spinning, wait for the spinning thread, and destroy the node."""
-        self.executor.shutdown()
-        self._thread.join(timeout=5.0)
-        self.node.destroy_node()
+        assert self.client(service_type, name).wait_for_service(timeout_sec=timeout), \
+            f'{name} is not available'
+        response = super().call(service_type, name, request, timeout)
+        assert response is not None, f'{name} did not answer within {timeout} s'
+        return response
 
 
 @pytest.fixture(scope='session')
