@@ -14,18 +14,21 @@
 
 // ik_service.solvers._lm_native: the compiled attempt loop of levenberg_marquardt.
 //
-// A port of ik_service/solvers/levenberg_marquardt.py and of the attempt loop of
-// ik_service/solvers/base.py (without the rest-posture pull), on a copy of the Python
-// side's reduced Pinocchio model. Python keeps everything else: it builds the start
-// configurations (the seed, then the restarts of its seeded RNG), unwraps continuous
-// joints and verifies every candidate with its own FK. Arrays cross the boundary as
-// C-contiguous float64 buffers; the GIL is released while the attempts run.
+// A port of ik_service/solvers/levenberg_marquardt.py and of the search of
+// ik_service/solvers/base.py (without the rest-posture pull): the attempts, the unwrapping
+// of continuous joints toward the seed, and the verification of every candidate
+// (ik_service/solvers/result.py's `verify`) by a fresh forward-kinematics pass on a Data of
+// its own, never the loop's. It runs on a copy of the Python side's reduced Pinocchio model.
+// Python draws the start configurations (the restarts of its seeded RNG) and builds the
+// result. Arrays cross the boundary as C-contiguous float64 buffers; the GIL is released
+// while the attempts run.
 
 #include <Python.h>
 
 #include <boost/python.hpp>
 
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
@@ -39,6 +42,7 @@
 #include <mutex>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -114,9 +118,10 @@ std::vector<Index> to_indices(const bp::object & object, const char * name)
   return indices;
 }
 
-// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l (as Eigen's
-// LLT: false when a pivot is <= 0). Plain loops: at m <= ~20 they beat Eigen's blocked code.
-bool cholesky(const MatrixXd & a, MatrixXd & l)
+// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
+// reciprocals of its pivots into inverse_pivots (as Eigen's LLT: false when a pivot is <= 0).
+// Plain loops: at m <= ~20 they beat Eigen's blocked code.
+bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
 {
   const Index m = a.rows();
   for (Index j = 0; j < m; ++j) {
@@ -130,34 +135,40 @@ bool cholesky(const MatrixXd & a, MatrixXd & l)
     }
     pivot = std::sqrt(pivot);
     column[j] = pivot;
+    const double inverse = 1.0 / pivot;
+    inverse_pivots[j] = inverse;
     for (Index i = j + 1; i < m; ++i) {
       double value = a(i, j);
       for (Index k = 0; k < j; ++k) {
         value -= l(i, k) * l(j, k);
       }
-      column[i] = value / pivot;
+      column[i] = value * inverse;
     }
   }
   return true;
 }
 
-// x = (l l^T)^-1 b for the factor l of `cholesky`.
-void cholesky_solve(const MatrixXd & l, const VectorXd & b, VectorXd & x)
+// x = (l l^T)^-1 b for the factor of `cholesky`; both passes walk l by columns (contiguous).
+void cholesky_solve(
+  const MatrixXd & l, const VectorXd & inverse_pivots, const VectorXd & b, VectorXd & x)
 {
   const Index m = l.rows();
-  for (Index i = 0; i < m; ++i) {
-    double value = b[i];
-    for (Index k = 0; k < i; ++k) {
-      value -= l(i, k) * x[k];
+  x = b;
+  for (Index k = 0; k < m; ++k) {
+    const double * column = &l(0, k);
+    const double value = x[k] * inverse_pivots[k];
+    x[k] = value;
+    for (Index i = k + 1; i < m; ++i) {
+      x[i] -= column[i] * value;
     }
-    x[i] = value / l(i, i);
   }
   for (Index i = m - 1; i >= 0; --i) {
+    const double * column = &l(0, i);
     double value = x[i];
     for (Index k = i + 1; k < m; ++k) {
-      value -= l(k, i) * x[k];
+      value -= column[k] * x[k];
     }
-    x[i] = value / l(i, i);
+    x[i] = value * inverse_pivots[i];
   }
 }
 
@@ -178,7 +189,7 @@ public:
   // model: pinocchio.Model (the reduced model, copied); config: a dict of float64 arrays
   // and numbers built by ik_service.solvers.levenberg_marquardt (see _native_config).
   NativeLM(const bp::object & model, const bp::dict & config)
-  : model_(bp::extract<const pinocchio::Model &>(model)()), data_(model_)
+  : model_(bp::extract<const pinocchio::Model &>(model)()), data_(model_), check_data_(model_)
   {
     m_ = bp::extract<Index>(config["m"]);
     k_ = bp::extract<Index>(config["k"]);
@@ -218,10 +229,12 @@ public:
     mask_ = to_vector(config["mask"], 6 * k_, "mask");
     norm_tolerance2_ = to_vector(config["norm_tolerance2"], 2 * k_, "norm_tolerance2");
     axis_tolerance_ = to_vector(config["axis_tolerance"], 6 * k_, "axis_tolerance");
+    norm_tolerance_ = to_vector(config["norm_tolerance"], 2 * k_, "norm_tolerance");
     damping_ = bp::extract<double>(config["damping"]);
     max_iterations_ = bp::extract<long>(config["max_iterations"]);
     stall_window_ = bp::extract<long>(config["stall_window"]);
     stall_ratio_ = bp::extract<double>(config["stall_ratio"]);
+    closest_ = bp::extract<bool>(config["closest"]);
     if (static_cast<Index>(rows_.size()) != n_ || (unit_ && n_ != 6 * k_)) {
       throw std::invalid_argument("rows must have n values (6 k with unit weights)");
     }
@@ -246,35 +259,38 @@ public:
     penalty_ = VectorXd::Zero(m_);
     rhs_ = VectorXd::Zero(m_);
     factor_ = MatrixXd::Zero(m_, m_);
+    inverse_pivots_ = VectorXd::Zero(m_);
+    check_q_ = VectorXd::Zero(model_.nq);
+    check_raw_ = VectorXd::Zero(6 * k_);
+    seed_ = VectorXd::Zero(m_);
+    candidate_ = VectorXd::Zero(m_);
+    solution_ = VectorXd::Zero(m_);
+    best_ = VectorXd::Zero(m_);
   }
 
-  // poses: (k, 4, 4) target_in_base of the targets, in order.
-  void set_targets(const bp::object & poses)
+  // Pinocchio's q (nq,) of theta (m,): a continuous joint is (cos, sin).
+  void to_q(const VectorXd & theta, VectorXd & q) const
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    Buffer buffer(poses, 16 * k_, false, "poses");
-    for (Index t = 0; t < k_; ++t) {
-      Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> pose(buffer.data() + 16 * t);
-      positions_[t] = pose.topRightCorner<3, 1>();
-      rotations_t_[t] = pose.topLeftCorner<3, 3>().transpose();
+    for (std::size_t i = 0; i < scalar_theta_.size(); ++i) {
+      q[scalar_q_[i]] = theta[scalar_theta_[i]];
+    }
+    for (std::size_t i = 0; i < cont_theta_.size(); ++i) {
+      double angle = theta[cont_theta_[i]];
+      q[cont_q_[i]] = std::cos(angle);
+      q[cont_q_[i] + 1] = std::sin(angle);
     }
   }
 
   // Evaluate the stacked error of theta (m,) into raw (6k,), its Jacobian (6k, m).
   void kinematics(const VectorXd & theta, VectorXd & raw, MatrixXd & stacked)
   {
-    for (std::size_t i = 0; i < scalar_theta_.size(); ++i) {
-      q_[scalar_q_[i]] = theta[scalar_theta_[i]];
-    }
-    for (std::size_t i = 0; i < cont_theta_.size(); ++i) {
-      double angle = theta[cont_theta_[i]];
-      q_[cont_q_[i]] = std::cos(angle);
-      q_[cont_q_[i] + 1] = std::sin(angle);
-    }
+    to_q(theta, q_);
     pinocchio::computeJointJacobians(model_, data_, q_);
     for (Index t = 0; t < k_; ++t) {
       pinocchio::SE3 placement = pinocchio::updateFramePlacement(model_, data_, frame_ids_[t]);
-      frame_jacobian_.setZero();
+      if (k_ > 1) {  // the columns a frame's joints leave unwritten stay zero
+        frame_jacobian_.setZero();
+      }
       pinocchio::getFrameJacobian(
         model_, data_, frame_ids_[t], pinocchio::LOCAL_WORLD_ALIGNED, frame_jacobian_);
       if (transform_) {
@@ -288,10 +304,12 @@ public:
       block.topRows<3>() = frame_jacobian_.topRows<3>();
       if (has_rotation_[t] != 0.0) {
         Eigen::Matrix3d rotation_error = placement.rotation() * rotations_t_[t];
-        raw.segment<3>(6 * t + 3) = pinocchio::log3(rotation_error);
+        double angle;
+        Eigen::Vector3d log = pinocchio::log3(rotation_error, angle);
+        raw.segment<3>(6 * t + 3) = log;
         Eigen::Matrix3d jlog;
-        pinocchio::Jlog3(rotation_error, jlog);
-        block.bottomRows<3>() = jlog.transpose() * frame_jacobian_.bottomRows<3>();
+        pinocchio::Jlog3(angle, log, jlog);  // from log3's angle: no second log3
+        block.bottomRows<3>().noalias() = jlog.transpose() * frame_jacobian_.bottomRows<3>();
       } else {
         raw.segment<3>(6 * t + 3).setZero();
         block.bottomRows<3>() = frame_jacobian_.bottomRows<3>();
@@ -339,12 +357,35 @@ public:
     return true;
   }
 
+  // normal_ = J^T J and gradient_ = J^T e, by dot products of J's contiguous columns (the
+  // lower triangle, mirrored): at n <= 12 rows this beats Eigen's general product.
+  void normal_equations(const MatrixXd & jacobian, const VectorXd & e)
+  {
+    const Index n = jacobian.rows();
+    for (Index j = 0; j < m_; ++j) {
+      const double * column_j = jacobian.data() + j * n;
+      for (Index i = j; i < m_; ++i) {
+        const double * column_i = jacobian.data() + i * n;
+        double value = 0.0;
+        for (Index r = 0; r < n; ++r) {
+          value += column_i[r] * column_j[r];
+        }
+        normal_(i, j) = value;
+        normal_(j, i) = value;
+      }
+      double value = 0.0;
+      for (Index r = 0; r < n; ++r) {
+        value += column_j[r] * e[r];
+      }
+      gradient_[j] = value;
+    }
+  }
+
   // The trial theta from current_ into trial_.theta; false once lambda > 1e12.
   bool propose()
   {
     if (!normal_valid_) {
-      normal_.noalias() = current_.J.transpose().lazyProduct(current_.J);
-      gradient_.noalias() = current_.J.transpose().lazyProduct(current_.e);
+      normal_equations(current_.J, current_.e);
       scale_ = 1.0 + normal_.diagonal().maxCoeff();
       normal_valid_ = true;
     }
@@ -355,14 +396,14 @@ public:
       lambda_ = std::max(lambda_, 1e-12 * scale_);
       damped_ = normal_;
       damped_.diagonal().array() += lambda_;
-      if (cholesky(damped_, factor_)) {
+      if (cholesky(damped_, factor_, inverse_pivots_)) {
         break;
       }
       lambda_ *= 10.0;
     }
     const VectorXd & theta = current_.theta;
     VectorXd & trial = trial_.theta;
-    cholesky_solve(factor_, gradient_, step_);
+    cholesky_solve(factor_, inverse_pivots_, gradient_, step_);
     trial = theta - step_;
     if (has_limits_) {
       clamped_ = trial.cwiseMax(lower_).cwiseMin(upper_);
@@ -373,9 +414,9 @@ public:
       }
       if (any_held) {
         damped_.diagonal() += penalty_;
-        cholesky(damped_, factor_);
+        cholesky(damped_, factor_, inverse_pivots_);
         rhs_ = penalty_.cwiseProduct(clamped_ - theta) - gradient_;
-        cholesky_solve(factor_, rhs_, step_);
+        cholesky_solve(factor_, inverse_pivots_, rhs_, step_);
         trial = (theta + step_).cwiseMax(lower_).cwiseMin(upper_);
       }
     }
@@ -441,15 +482,117 @@ public:
     }
   }
 
-  // Run attempts from the rows of starts (a, m) until one converges, the rows run out or
-  // the deadline (remaining [s] from now) passes; before a row other than the first (or
-  // the first too when check_first) the deadline is checked, as base.py does before a
-  // restart. Writes the final theta of the converged attempt into out_theta (m,) and the
-  // theta of the smallest energy over the attempts run into out_best (m,). Returns
-  // (attempts started, converged, iterations, timed_out, smallest energy).
-  bp::tuple solve(
-    const bp::object & starts, bool check_first, double remaining, const bp::object & out_theta,
-    const bp::object & out_best)
+  // Continuous joints of theta (m,) moved within pi of the seed, as base.py's `unwrap`
+  // does it (Python's float modulo: the remainder takes the divisor's sign).
+  void unwrap(VectorXd & theta) const
+  {
+    const double two_pi = 2.0 * M_PI;
+    for (Index i : cont_theta_) {
+      double remainder = std::fmod(theta[i] - seed_[i] + M_PI, two_pi);
+      if (remainder != 0.0) {
+        if (remainder < 0.0) {
+          remainder += two_pi;
+        }
+      } else {
+        remainder = std::copysign(0.0, two_pi);
+      }
+      theta[i] = seed_[i] + remainder - M_PI;
+    }
+  }
+
+  // result.py's `verify`: theta (m,) within the limits, and a fresh FK on check_data_ (not
+  // the loop's Data) meeting every target's tolerances on its weighted axes. Writes the raw
+  // error twists (6k,) into raw; returns (success, position error [m], orientation error
+  // [rad]), the errors the largest over the targets of the norms over weighted axes.
+  std::tuple<bool, double, double> verify(const VectorXd & theta, VectorXd & raw)
+  {
+    bool success = true;
+    for (Index j = 0; j < m_; ++j) {
+      success = success && lower_[j] <= theta[j] && theta[j] <= upper_[j];
+    }
+    to_q(theta, check_q_);
+    pinocchio::forwardKinematics(model_, check_data_, check_q_);
+    double position_error = 0.0, orientation_error = 0.0;
+    for (Index t = 0; t < k_; ++t) {
+      pinocchio::SE3 placement = pinocchio::updateFramePlacement(
+        model_, check_data_, frame_ids_[t]);
+      if (transform_) {
+        placement = world_in_base_.act(placement);
+      }
+      raw.segment<3>(6 * t) = placement.translation() - positions_[t];
+      raw.segment<3>(6 * t + 3) = pinocchio::log3(
+        (placement.rotation() * rotations_t_[t]).eval());
+      double position = 0.0, rotation = 0.0;
+      for (Index i = 0; i < 6; ++i) {
+        double masked = raw[6 * t + i] * mask_[6 * t + i];
+        success = success && std::abs(masked) <= axis_tolerance_[6 * t + i];
+        (i < 3 ? position : rotation) += masked * masked;
+      }
+      position = std::sqrt(position);
+      rotation = std::sqrt(rotation);
+      success = success && position <= norm_tolerance_[2 * t] &&
+        rotation <= norm_tolerance_[2 * t + 1];
+      position_error = std::max(position_error, position);
+      orientation_error = std::max(orientation_error, rotation);
+    }
+    return {success, position_error, orientation_error};
+  }
+
+  // base.py's `keep_solution` for the converged attempt's theta: unwrap, verify, keep it if
+  // it is the first verified one or (closest) nearer the seed. Returns whether to stop.
+  bool keep_solution(const VectorXd & theta)
+  {
+    candidate_ = theta;
+    unwrap(candidate_);
+    if (!std::get<0>(verify(candidate_, check_raw_))) {
+      return false;
+    }
+    double distance = (candidate_ - seed_).norm();
+    if (!found_ || (closest_ && distance < solution_distance_)) {
+      found_ = true;
+      solution_ = candidate_;
+      solution_distance_ = distance;
+    }
+    return !closest_;
+  }
+
+  // Search: aim at poses (k, 4, 4) [target_in_base, in order], then run attempts from
+  // seed (m,) and from the rows of starts (a, m), of at most `attempts` in all, until a
+  // verified solution ends the search (the first one, or with solution_choice 'closest'
+  // none does), the starts run out or the deadline (remaining [s] from now) passes. The
+  // seed is clamped to the limits; the deadline is checked before every start but the
+  // seed, as base.py checks it before a restart. When the search is complete (ended, or
+  // every attempt allowed ran) the theta to return is written into out_theta (m,): the
+  // verified solution, else the unwrapped best effort (smallest energy), with its
+  // verification's raw error twists into out_errors (6k,). Returns (attempts started,
+  // iterations, timed_out, complete, found, success, position error [m], orientation error
+  // [rad]); found: a verified solution was kept; the last three are those of out_theta
+  // (NaN until complete). `resume` goes on from more starts.
+  bp::tuple search(
+    const bp::object & poses, const bp::object & seed, const bp::object & starts,
+    long attempts, double remaining, const bp::object & out_theta, const bp::object & out_errors)
+  {
+    Buffer pose_buffer(poses, 16 * k_, false, "poses");
+    Buffer seed_buffer(seed, m_, false, "seed");
+    if (!Eigen::Map<const VectorXd>(seed_buffer.data(), m_).allFinite()) {
+      throw std::invalid_argument("seed must be finite");
+    }
+    return run(&pose_buffer, &seed_buffer, attempts, starts, remaining, out_theta, out_errors);
+  }
+
+  // Go on with a search that is not complete, from the rows of starts (a, m); as `search`.
+  bp::tuple resume(
+    const bp::object & starts, double remaining, const bp::object & out_theta,
+    const bp::object & out_errors)
+  {
+    return run(nullptr, nullptr, 0, starts, remaining, out_theta, out_errors);
+  }
+
+private:
+  // The body of `search` (poses and seed given: a new search) and of `resume` (null).
+  bp::tuple run(
+    Buffer * poses, Buffer * seed, long attempts, const bp::object & starts, double remaining,
+    const bp::object & out_theta, const bp::object & out_errors)
   {
     Py_ssize_t size = PyObject_Size(starts.ptr());
     if (size < 0) {
@@ -457,45 +600,110 @@ public:
     }
     Buffer start_buffer(starts, size * m_, false, "starts");
     Buffer theta_buffer(out_theta, m_, true, "out_theta");
-    Buffer best_buffer(out_best, m_, true, "out_best");
-    Py_ssize_t started = 0;
-    bool converged = false, timed_out = false;
-    long total_iterations = 0;
-    double best_energy = std::numeric_limits<double>::infinity();
+    Buffer errors_buffer(out_errors, 6 * k_, true, "out_errors");
+    bool done = false, timed_out = false, complete = false;
+    double nan = std::numeric_limits<double>::quiet_NaN();
+    std::tuple<bool, double, double> checked{false, nan, nan};
+    long started = 0, iterations = 0;
+    bool found = false;
     {
-      GilRelease released;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(std::min(remaining, 1e9)));
-        Eigen::Map<VectorXd> out(theta_buffer.data(), m_), best(best_buffer.data(), m_);
-        for (Py_ssize_t a = 0; a < size; ++a) {
-          if ((a > 0 || check_first) && Clock::now() >= deadline) {
-            timed_out = true;
-            break;
-          }
-          ++started;
+      GilRelease released;  // declared first: the lock is released before the GIL returns
+      std::lock_guard<std::mutex> lock(mutex_);
+      Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(std::min(remaining, 1e9)));
+      if (poses != nullptr) {
+        aim(poses->data(), Eigen::Map<const VectorXd>(seed->data(), m_), attempts);
+      } else if (started_ == 0 || searched_) {
+        throw std::invalid_argument("resume needs a search that is not complete");
+      }
+      for (Py_ssize_t a = poses != nullptr ? -1 : 0; a < size && started_ < attempts_; ++a) {
+        if (a >= 0 && Clock::now() >= deadline) {
+          timed_out = true;
+          break;
+        }
+        ++started_;
+        if (a < 0) {
+          current_.theta = seed_;
+        } else {
           current_.theta = Eigen::Map<const VectorXd>(start_buffer.data() + a * m_, m_);
-          long iterations = 0;
-          std::pair<bool, bool> outcome = attempt(deadline, iterations);
-          total_iterations += iterations;
-          if (started == 1 || current_.energy < best_energy) {
-            best_energy = current_.energy;
-            best = current_.theta;
-          }
-          if (outcome.first) {
-            converged = true;
-            out = current_.theta;
-            break;
-          }
-          if (outcome.second) {
-            timed_out = true;
-            break;
-          }
+        }
+        long attempt_iterations = 0;
+        std::pair<bool, bool> outcome = attempt(deadline, attempt_iterations);
+        iterations_ += attempt_iterations;
+        if (!has_best_ || current_.energy < best_energy_) {
+          has_best_ = true;
+          best_energy_ = current_.energy;
+          best_ = current_.theta;
+        }
+        if (outcome.first && keep_solution(current_.theta)) {
+          done = true;
+          break;
+        }
+        if (outcome.second) {
+          timed_out = true;
+          break;
         }
       }
+      complete = done || timed_out || started_ >= attempts_;
+      if (complete) {
+        checked = finish(theta_buffer.data(), errors_buffer.data());
+        searched_ = true;
+      }
+      started = started_;
+      iterations = iterations_;
+      found = found_;
     }
-    return bp::make_tuple(started, converged, total_iterations, timed_out, best_energy);
+    return bp::make_tuple(
+      started, iterations, timed_out, complete, found, std::get<0>(checked),
+      std::get<1>(checked), std::get<2>(checked));
+  }
+
+  // Begin a search: aim at poses (16 k row-major values), clamp the seed to the limits and
+  // forget the last search's solution and best effort.
+  void aim(const double * poses, const Eigen::Map<const VectorXd> & seed, long attempts)
+  {
+    for (Index t = 0; t < k_; ++t) {
+      Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> pose(poses + 16 * t);
+      positions_[t] = pose.topRightCorner<3, 1>();
+      rotations_t_[t] = pose.topLeftCorner<3, 3>().transpose();
+    }
+    seed_ = seed.cwiseMax(lower_).cwiseMin(upper_);
+    attempts_ = attempts;
+    started_ = 0;
+    iterations_ = 0;
+    found_ = false;
+    has_best_ = false;
+    searched_ = false;
+    solution_distance_ = std::numeric_limits<double>::infinity();
+  }
+
+  // The theta to return (m,) into theta (the verified solution, else the unwrapped best
+  // effort) and its verification's raw error twists (6k,) into errors; verify's tuple.
+  std::tuple<bool, double, double> finish(double * theta, double * errors)
+  {
+    if (found_) {
+      candidate_ = solution_;
+    } else {
+      candidate_ = best_;
+      unwrap(candidate_);
+    }
+    std::tuple<bool, double, double> checked = verify(candidate_, check_raw_);
+    Eigen::Map<VectorXd>(theta, m_) = candidate_;
+    Eigen::Map<VectorXd>(errors, 6 * k_) = check_raw_;
+    return checked;
+  }
+
+public:
+  // `verify` of theta (m,) for the tests, with out_errors (6k,) the raw error twists.
+  bp::tuple check(const bp::object & theta, const bp::object & out_errors)
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    VectorXd values = to_vector(theta, m_, "theta");
+    Buffer errors_buffer(out_errors, 6 * k_, true, "out_errors");
+    VectorXd raw(6 * k_);
+    std::tuple<bool, double, double> checked = verify(values, raw);
+    Eigen::Map<VectorXd>(errors_buffer.data(), 6 * k_) = raw;
+    return bp::make_tuple(std::get<0>(checked), std::get<1>(checked), std::get<2>(checked));
   }
 
   // The kinematics of theta (m,) for the tests: (raw (6k,), stacked Jacobian (6k, m)),
@@ -541,12 +749,13 @@ public:
 
 private:
   pinocchio::Model model_;
-  pinocchio::Data data_;
+  pinocchio::Data data_, check_data_;
   std::mutex mutex_;
   Index m_ = 0, k_ = 0, n_ = 0;
   std::vector<pinocchio::FrameIndex> frame_ids_;
   std::vector<Index> scalar_theta_, scalar_q_, cont_theta_, cont_q_, rows_;
-  VectorXd lower_, upper_, scale_rows_, mask_, norm_tolerance2_, axis_tolerance_;
+  VectorXd lower_, upper_, scale_rows_, mask_, norm_tolerance2_, axis_tolerance_,
+    norm_tolerance_;
   bool has_limits_ = false, transform_ = false, unit_ = true;
   pinocchio::SE3 world_in_base_ = pinocchio::SE3::Identity();
   RowMatrixXd supports_;
@@ -561,8 +770,14 @@ private:
   MatrixXd normal_, damped_;
   VectorXd gradient_, step_, clamped_, penalty_, rhs_, normal_step_;
   MatrixXd factor_;
+  VectorXd inverse_pivots_;
   double lambda_ = 0.0, nu_ = 2.0, scale_ = 1.0;
   bool normal_valid_ = false;
+  // The search: seed, verification scratch, kept solution and best effort.
+  VectorXd check_q_, check_raw_, seed_, candidate_, solution_, best_;
+  double solution_distance_ = 0.0, best_energy_ = 0.0;
+  bool closest_ = false, found_ = false, has_best_ = false, searched_ = false;
+  long attempts_ = 0, started_ = 0, iterations_ = 0;
 };
 
 void translate_invalid_argument(const std::invalid_argument & error)
@@ -578,10 +793,14 @@ BOOST_PYTHON_MODULE(_lm_native)
   bp::class_<NativeLM, boost::noncopyable>(
     "NativeLM", "The compiled Levenberg-Marquardt attempt loop on one problem.",
     bp::init<bp::object, bp::dict>(bp::args("self", "model", "config")))
-  .def("set_targets", &NativeLM::set_targets, bp::args("self", "poses"))
   .def(
-    "solve", &NativeLM::solve,
-    bp::args("self", "starts", "check_first", "remaining", "out_theta", "out_best"))
+    "search", &NativeLM::search,
+    bp::args("self", "poses", "seed", "starts", "attempts", "remaining", "out_theta",
+    "out_errors"))
+  .def(
+    "resume", &NativeLM::resume,
+    bp::args("self", "starts", "remaining", "out_theta", "out_errors"))
+  .def("check", &NativeLM::check, bp::args("self", "theta", "out_errors"))
   .def(
     "stacked_kinematics", &NativeLM::stacked_kinematics,
     bp::args("self", "theta", "out_raw", "out_jacobian"))

@@ -18,6 +18,7 @@ from ik_service.core.robots import example_robot, load_example_robot
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers import levenberg_marquardt
 from ik_service.solvers.problem import Problem
+from ik_service.solvers.result import verify
 from ik_service.solvers.targets import as_targets
 import numpy as np
 import pinocchio as pin
@@ -298,12 +299,104 @@ def test_bad_buffers_raise_value_error():
     solver = Solver(backend, SolverOptions())
     solver.solve(targets_at(backend, backend.model.mid_configuration()))
     native = method_of(solver).native
-    good = np.zeros(backend.model.m)
-    with pytest.raises(ValueError, match='out_theta'):
-        native.solve(good.reshape(1, -1), False, 1.0, np.zeros(3), good.copy())
+    m = backend.model.m
+    pose, good, rows = np.eye(4), np.zeros(m), np.zeros((2, m))
+    theta, errors = np.empty(m), np.empty(6)
+    with pytest.raises(ValueError, match='resume needs a search'):
+        native.resume(rows, 1.0, theta, errors)
+    with pytest.raises(ValueError, match='seed'):
+        native.search(pose, np.zeros(3), rows, 3, 1.0, theta, errors)
+    with pytest.raises(ValueError, match='seed must be finite'):
+        native.search(pose, np.full(m, np.nan), rows, 3, 1.0, theta, errors)
     with pytest.raises(ValueError, match='starts'):
-        native.solve(good.astype(np.float32).reshape(1, -1), False, 1.0, good.copy(),
-                     good.copy())
+        native.search(pose, good, rows.astype(np.float32), 3, 1.0, theta, errors)
+    with pytest.raises(ValueError, match='out_theta'):
+        native.search(pose, good, rows, 3, 1.0, np.zeros(3), errors)
+    with pytest.raises(ValueError, match='out_errors'):
+        native.search(pose, good, rows, 3, 1.0, theta, np.zeros(5))
+    with pytest.raises(ValueError, match='poses'):
+        native.search(np.eye(3), good, rows, 3, 1.0, theta, errors)
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0.0, 0.0]  # unreachable: every attempt runs
+    started, _, _, complete = native.search(far, good, rows, 5, 1.0, theta, errors)[:4]
+    assert (started, complete) == (3, False)  # 2 rows for 5 attempts: more are needed
+    started, _, _, complete = native.resume(rows, 1.0, theta, errors)[:4]
+    assert (started, complete) == (5, True)
+    with pytest.raises(ValueError, match='resume needs a search'):
+        native.resume(rows, 1.0, theta, errors)
+
+
+VERIFY_CASES = [('ur5', None, None), ('panda_from_link2', None, None),
+                ('kinova', [1.0, 1.0, 1.0, 0.0, 0.0, 0.0], None),
+                ('xarm7', [1.0, 0.0, 1.0, 2.0, 2.0, 0.0], [1e-4, 1.0, 1e-4, 1e-3, 1e-3, 1.0]),
+                ('talos_arms', None, None)]
+
+
+@pytest.mark.parametrize('robot,weights,tolerances', VERIFY_CASES)
+def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
+    """
+    The compiled search decides success with its own FK: it must be `verify`, exactly.
+
+    Checked near the tolerance boundary (targets a few tolerances away from a
+    configuration), on configurations outside the limits, and on a NaN joint.
+    """
+    backend = backend_of(robot)
+    model = backend.model
+    options = SolverOptions(position_tolerance=1e-4, orientation_tolerance=1e-3)
+    solver = Solver(backend, options)
+    rng = np.random.default_rng(8)
+    base = targets_at(backend, model.mid_configuration(), weights=weights)
+    targets = [IKTarget(t.frame, t.target_in_base, t.weights, tolerances) for t in base]
+    solver.solve(targets)
+    method = method_of(solver)
+    native = method.native
+    outcomes = set()
+    for case in range(120):
+        theta = model.random_configuration(rng)
+        offset = rng.normal(size=model.m) * 10.0 ** rng.uniform(-6, -3)
+        aimed = targets_at(backend, theta + offset, weights=weights)
+        aimed = tuple(IKTarget(t.frame, t.target_in_base, t.weights, tolerances)
+                      for t in aimed)
+        if case % 10 == 0:
+            theta = theta * 1.5  # mostly outside the limits
+        if case == 7:
+            theta[0] = np.nan
+        solver.solve(aimed)  # aims the compiled loop and the problem at these targets
+        errors = np.empty(6 * len(aimed))
+        success, position, orientation = native.check(theta, errors)
+        if np.isnan(theta).any():
+            assert not success
+            continue
+        expected = verify(backend, aimed, method.problem.weights, theta,
+                          options.position_tolerance, options.orientation_tolerance)
+        assert success == expected[0]
+        np.testing.assert_allclose([position, orientation], expected[1:3], rtol=1e-12,
+                                   atol=1e-15)
+        np.testing.assert_allclose(errors.reshape(-1, 6), expected[3], rtol=0, atol=1e-12)
+        outcomes.add(success)
+    assert outcomes == {True, False}  # both sides of the boundary were checked
+
+
+def test_results_carry_the_errors_of_their_own_theta():
+    """Success, residuals and tip errors of a compiled solve are those of the returned theta."""
+    backend = backend_of('panda')
+    model = backend.model
+    solver = Solver(backend, SolverOptions(max_restarts=2))
+    rng = np.random.default_rng(9)
+    unreachable = np.eye(4)
+    unreachable[:3, 3] = [2.0, 0.0, 0.5]
+    cases = [targets_at(backend, model.random_configuration(rng)) for _ in range(20)]
+    cases.append([IKTarget(model.tip_frames[0], unreachable)])
+    for targets in cases:
+        result = solver.solve(targets)
+        problem = method_of(solver).problem
+        expected = verify(backend, tuple(targets), problem.weights, result.theta,
+                          solver.options.position_tolerance,
+                          solver.options.orientation_tolerance)
+        assert result.success == expected[0]
+        assert result.position_error == pytest.approx(expected[1], rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(result.tip_errors, expected[3], rtol=0, atol=1e-12)
+    assert not result.success and result.position_error > 0.5
 
 
 @pytest.mark.parametrize('method', ['levenberg_marquardt', 'damped_least_squares', 'newton'])

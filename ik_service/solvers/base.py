@@ -85,8 +85,18 @@ class IKMethod:
         self._prepare_criterion()
 
     def start(self, seed):
-        """Set the seed (m,) within the limits of the next `solve`, and the rest posture."""
-        self.seed = seed
+        """
+        Set the seed of the next `solve`, and the rest posture.
+
+        seed: (m,) float64, not written to; kept clamped to the limits (a fresh array).
+        Raises InvalidInputError if it is not finite.
+        """
+        values = seed.tolist()
+        total = sum(values)
+        if total - total != 0.0:  # a NaN or an infinity makes it NaN
+            self.model.check_joint_vector(seed)
+        seed = np.minimum(seed, self._upper)
+        self.seed = np.maximum(seed, self._lower, out=seed)
         if self._rest_weight > 0:
             posture = self.options.rest_posture
             self._rest_posture = seed if posture is None else np.array(posture)
@@ -283,20 +293,28 @@ class IKMethod:
         problem, options = self.problem, self.options
         if solution is not None:
             theta, checked = solution
-            reason = CONVERGED
         else:
             theta = self.unwrap(best_theta)
             checked = verify(problem.backend, problem.targets, problem.weights, theta,
                              options.position_tolerance, options.orientation_tolerance)
-            reason = TIMED_OUT if timed_out else UNREACHABLE
+        return self.report(start_time, theta, checked, solution is not None, timed_out,
+                           iterations, restarts)
+
+    def report(self, start_time, theta, checked, found, timed_out, iterations, restarts):
+        """
+        Return the `IKResult` of theta (m,) and its verification.
+
+        checked: verify's (success, position_error, orientation_error, tip_errors) of theta;
+        found: theta is a verified solution of the search (else its best effort);
+        timed_out, iterations, restarts: as for `result`.
+        """
         success, position_error, orientation_error, tip_errors = checked
-        if success:
+        if found or success:
             reason = CONVERGED
-        message = (f'{reason}: position error {position_error:.3g} m, orientation error '
-                   f'{orientation_error:.3g} rad after {iterations} iterations and '
-                   f'{restarts} restarts')
+        else:
+            reason = TIMED_OUT if timed_out else UNREACHABLE
         return IKResult(success=success, theta=theta,
                         position_error=position_error, orientation_error=orientation_error,
                         iterations=iterations, restarts=restarts,
                         elapsed=time.perf_counter() - start_time, reason=reason,
-                        method=self.name, tip_errors=tip_errors, message=message)
+                        method=self.name, tip_errors=tip_errors)

@@ -18,13 +18,16 @@ Reference: K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least 
 problems", 2004, section 3.2.
 
 Two implementations of the same loop: this module's pure-Python one (`propose`, `accept` and
-the attempt loop of `ik_service.solvers.base`), and the compiled one of src/lm_native.cpp
-(`ik_service.solvers._lm_native`, built by setup.py), which runs the attempts of a solve in
-C++ on a copy of the reduced Pinocchio model with the GIL released. The compiled loop is used
-when `options.native` is True (the default), the backend is a `PinocchioBackend` and there is
-no rest-posture pull (`rest_weight` > 0 runs in Python); `SolverOptions(native=False)` forces
-the Python loop. Either way Python draws the restart configurations (the same seeded RNG),
-unwraps continuous joints and verifies every candidate with its own FK.
+the search of `ik_service.solvers.base`), and the compiled one of src/lm_native.cpp
+(`ik_service.solvers._lm_native`, built by setup.py), which runs the whole search of a solve
+in C++ on a copy of the reduced Pinocchio model with the GIL released: the attempts, the
+unwrapping of continuous joints toward the seed and the verification of every candidate by
+a fresh FK on a Pinocchio Data of its own (`verify`'s rule, which the tests check it
+against). The compiled search is used when `options.native` is True (the default), the
+backend is a `PinocchioBackend` and there is no rest-posture pull (`rest_weight` > 0 runs in
+Python); `SolverOptions(native=False)` forces the Python loop. Either way Python draws the
+restart configurations (the same seeded RNG: the first 256 are drawn once per method and
+handed over together) and builds the `IKResult`.
 """
 
 import time
@@ -65,11 +68,10 @@ class LevenbergMarquardt(IKMethod):
         self._eye = np.eye(self.model.m)
         self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
         self.native = None
+        self._kept = None
         if (options.native and _lm_native is not None and options.rest_weight == 0
                 and isinstance(problem.backend, PinocchioBackend)):
             self.native = _lm_native.NativeLM(self.model.pinocchio_model, self._native_config())
-            self._native_theta = np.empty(self.model.m)
-            self._native_best = np.empty(self.model.m)
 
     def _native_config(self):
         """Return the constants of the compiled loop: model maps, weights, tolerances."""
@@ -100,56 +102,54 @@ class LevenbergMarquardt(IKMethod):
             'scale': floats(problem._scale, dtype=float),
             'mask': floats(self._mask),
             'norm_tolerance2': floats(self._norm_tolerance2),
+            'norm_tolerance': floats(np.sqrt(self._norm_tolerance2)),
             'axis_tolerance': floats(self._axis_tolerance),
             'damping': float(self.damping),
+            'closest': self.options.solution_choice == 'closest',
             'max_iterations': int(self.options.max_iterations),
             'stall_window': int(self.stall_window),
             'stall_ratio': float(self.stall_ratio),
         }
 
-    def _native_starts(self, attempt, attempts):
-        """Return the start rows (a, m) of attempts attempt.. (0 = the seed), C-contiguous."""
-        if attempt == 0:
-            return self.seed.reshape(1, -1)
-        restart = attempt - 1
-        if restart < _KEPT_RESTARTS:
-            self.restart_configuration(min(attempts - 1, _KEPT_RESTARTS) - 1)
-            return self._restart_rows[restart:attempts - 1]
-        return self.restart_configuration(restart).reshape(1, -1)
+    def _kept_starts(self):
+        """Return the kept restart rows (r, m) of a search, C-contiguous (drawn once)."""
+        if self._kept is None:
+            count = min(self.options.max_restarts, _KEPT_RESTARTS)
+            if count > 0:
+                self.restart_configuration(count - 1)
+            self._kept = self._restart_rows[:count]
+        return self._kept
+
+    def start(self, seed):
+        """Set the seed (m,); the compiled search checks and clamps it itself."""
+        if self.native is None:
+            super().start(seed)
+        else:
+            self.seed = seed
 
     def solve(self, start_time):
-        """Run the attempts (compiled when `native` is set) and return the `IKResult`."""
-        if self.native is None:
+        """Run the search (compiled when `native` is set) and return the `IKResult`."""
+        native = self.native
+        if native is None:
             return super().solve(start_time)
-        options, problem, native = self.options, self.problem, self.native
-        targets = problem.targets
-        native.set_targets(targets[0].target_in_base if len(targets) == 1
-                           else np.stack([t.target_in_base for t in targets]))
+        options, targets = self.options, self.problem.targets
+        poses = (targets[0].target_in_base if len(targets) == 1
+                 else np.stack([t.target_in_base for t in targets]))
         deadline = start_time + options.timeout
-        closest = options.solution_choice == 'closest'
-        out_theta, out_best = self._native_theta, self._native_best
-        best_theta, best_energy = None, 0.0
-        solution, solution_distance = None, float('inf')
-        iterations = restarts = 0
-        timed_out = False
-        attempt, attempts = 0, options.max_restarts + 1
+        theta, errors = np.empty(self.model.m), np.empty((len(targets), 6))
         clock = time.perf_counter
-        while attempt < attempts and not timed_out:
-            starts = self._native_starts(attempt, attempts)
-            started, converged, run_iterations, timed_out, energy = native.solve(
-                starts, attempt > 0, deadline - clock(), out_theta, out_best)
-            iterations += run_iterations
-            if attempt > 0:
-                restarts += started
-            attempt += started
-            if started and (best_theta is None or energy < best_energy):
-                best_theta, best_energy = out_best.copy(), energy
-            if converged:
-                solution, solution_distance, done = self.keep_solution(
-                    out_theta.copy(), solution, solution_distance, closest)
-                if done:
-                    break
-        return self.result(start_time, solution, best_theta, iterations, restarts, timed_out)
+        try:
+            outcome = native.search(poses, self.seed, self._kept_starts(),
+                                    options.max_restarts + 1, deadline - clock(), theta, errors)
+        except ValueError:
+            self.model.check_joint_vector(self.seed)  # InvalidInputError for a NaN seed
+            raise
+        while not outcome[3]:  # past the kept rows: one restart at a time
+            outcome = native.resume(self.restart_configuration(outcome[0] - 1).reshape(1, -1),
+                                    deadline - clock(), theta, errors)
+        started, iterations, timed_out, _, found, success, position, orientation = outcome
+        return self.report(start_time, theta, (success, position, orientation, errors),
+                           found, timed_out, iterations, started - 1)
 
     def reset(self, state):
         """Start with lambda = damping, nu = 2, and forget the cached normal equations."""

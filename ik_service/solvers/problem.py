@@ -87,8 +87,24 @@ class Problem:
     def set_targets(self, targets):
         """Aim at new target poses with the same frames, weights and tolerances (in order)."""
         self.targets = targets
-        self.positions = [t.target_in_base[:3, 3] for t in targets]
-        self.rotations_t = [t.target_in_base[:3, :3].T.copy() for t in targets]
+        self._aim = None
+
+    def _aimed(self):
+        """Return (positions [(3,)], rotations_t [(3, 3)]) of the targets, built on first use."""
+        if self._aim is None:
+            self._aim = ([t.target_in_base[:3, 3] for t in self.targets],
+                         [t.target_in_base[:3, :3].T.copy() for t in self.targets])
+        return self._aim
+
+    @property
+    def positions(self):
+        """Return the target positions [(3,)] in the base frame [m]."""
+        return self._aimed()[0]
+
+    @property
+    def rotations_t(self):
+        """Return the transposed target rotations [(3, 3)] in the base frame."""
+        return self._aimed()[1]
 
     def _pinocchio_kinematics(self, theta):
         """Yield (position (3,), rotation (3, 3), jacobian (6, m)) per target, via Pinocchio."""
@@ -122,12 +138,13 @@ class Problem:
         """
         self.evaluations += 1
         kinematics = self._kinematics(theta)
+        positions, rotations_t = self._aimed()
         if self.k == 1:
             position, rotation, jacobian = kinematics[0]
             raw = np.empty(6)
-            raw[:3] = position - self.positions[0]
+            raw[:3] = position - positions[0]
             if self.has_rotation[0]:
-                rotation_error = rotation @ self.rotations_t[0]
+                rotation_error = rotation @ rotations_t[0]
                 raw[3:] = pin.log3(rotation_error)
                 jacobian[3:] = pin.Jlog3(rotation_error).T @ jacobian[3:]
             else:
@@ -138,11 +155,11 @@ class Problem:
             stacked = np.empty((6 * self.k, self.m))
             for t, (position, rotation, jacobian) in enumerate(kinematics):
                 rows = slice(6 * t, 6 * t + 6)
-                raw[6 * t:6 * t + 3] = position - self.positions[t]
+                raw[6 * t:6 * t + 3] = position - positions[t]
                 block = stacked[rows]
                 block[:3] = jacobian[:3]
                 if self.has_rotation[t]:
-                    rotation_error = rotation @ self.rotations_t[t]
+                    rotation_error = rotation @ rotations_t[t]
                     raw[6 * t + 3:6 * t + 6] = pin.log3(rotation_error)
                     block[3:] = pin.Jlog3(rotation_error).T @ jacobian[3:]
                 else:

@@ -1,7 +1,7 @@
 """The named result of a solve, and the independent verification that decides success."""
 
-import dataclasses
 import math
+import typing
 import weakref
 
 from ik_service.core.pinocchio_backend import PinocchioBackend
@@ -19,10 +19,12 @@ INVALID_INPUT = 'invalid_input'
 REASONS = (CONVERGED, UNREACHABLE, TIMED_OUT, INVALID_INPUT)
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class IKResult:
+class IKResult(typing.NamedTuple):
     """
     What a solve returns; failure to converge is data, not an exception.
+
+    An immutable named tuple (cheaper to build than a frozen dataclass: it is made on
+    every solve of a 1 kHz stream); read it by field name.
 
     success: True only if an independent FK of `theta` meets every target's tolerances
         and theta is within the joint limits (see `verify`).
@@ -41,7 +43,8 @@ class IKResult:
     method: the method's name.
     tip_errors: (k, 6) raw error twists [m, m, m, rad, rad, rad] of the verification FK,
         one row per target, in the order given.
-    message: a human-readable summary.
+    detail: what was wrong with the input ('invalid_input'), else ''.
+    `message` is the human-readable summary, built when it is read.
     """
 
     success: bool
@@ -54,7 +57,16 @@ class IKResult:
     reason: str
     method: str
     tip_errors: np.ndarray
-    message: str = ''
+    detail: str = ''
+
+    @property
+    def message(self):
+        """Return a one-line summary: the reason, the residuals and the search's counts."""
+        if self.detail:
+            return f'{self.reason}: {self.detail}'
+        return (f'{self.reason}: position error {self.position_error:.3g} m, orientation '
+                f'error {self.orientation_error:.3g} rad after {self.iterations} iterations '
+                f'and {self.restarts} restarts')
 
 
 class _PinocchioVerifier:

@@ -31,6 +31,8 @@ class Solver:
         self.model = backend.model
         self.options = options or SolverOptions()
         self._methods = {}
+        self._mid = self.model.mid_configuration()
+        self._mid.flags.writeable = False
 
     def solve(self, targets, seed=None, options=None):
         """
@@ -39,7 +41,8 @@ class Solver:
         targets: an IKTarget, a sequence of IKTarget (several tips at once), or a (4, 4)
             tip_in_base pose of the model's first tip frame.
         seed: (m,) [rad | m] start of the first attempt; None = the mid-range configuration.
-            It is clamped to the limits; continuous joints of the result unwrap toward it.
+            It must be finite; it is clamped to the limits (by the method, which never
+            writes to it); continuous joints of the result unwrap toward it.
         options: SolverOptions for this call; None = the solver's.
         Raises InvalidInputError (malformed targets, seed or options), UnknownFrameError.
         """
@@ -50,9 +53,10 @@ class Solver:
         model = self.model
         targets = as_targets(model, targets)
         if seed is None:
-            seed = model.mid_configuration()
-        else:
-            seed = self._clamped_seed(seed)
+            seed = self._mid
+        elif not (isinstance(seed, np.ndarray) and seed.shape == (model.m,)
+                  and seed.dtype == np.float64):
+            seed = model.check_joint_vector(seed)
         if options.rest_posture is not None and len(options.rest_posture) != model.m:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
@@ -60,17 +64,6 @@ class Solver:
         method = self._method(targets, options)
         method.start(seed)
         return method.solve(start)
-
-    def _clamped_seed(self, seed):
-        """Return the seed as a fresh (m,) float64 array clamped to the limits, or raise."""
-        model = self.model
-        if isinstance(seed, np.ndarray) and seed.shape == (model.m,) and seed.dtype == np.float64:
-            values = seed.tolist()
-            total = sum(values)
-            if total - total == 0.0:  # finite: a NaN or an infinity makes it NaN
-                theta = np.minimum(seed, model.upper)
-                return np.maximum(theta, model.lower, out=theta)
-        return model.clamp(model.check_joint_vector(seed))
 
     def _method(self, targets, options):
         """Return the method instance for these target frames, weights and options (cached)."""
@@ -104,7 +97,7 @@ class Solver:
             return IKResult(success=False, theta=np.zeros(0), position_error=float('nan'),
                             orientation_error=float('nan'), iterations=0, restarts=0,
                             elapsed=time.perf_counter() - start, reason=INVALID_INPUT,
-                            method=method, tip_errors=np.zeros((0, 6)), message=str(error))
+                            method=method, tip_errors=np.zeros((0, 6)), detail=str(error))
 
 
 def solve(backend, targets, seed=None, options=None):
