@@ -3,11 +3,12 @@ Benchmark of the ik_service node over real ROS: service round trip and target fo
 
 Protocol (issue 5):
 - Round trip: a sync-style client (call_async, then wait on an event set by the future;
-  its node spins in a MultiThreadedExecutor in a background thread) calls the node's
+  its node spins in a SingleThreadedExecutor in a background thread) calls the node's
   /ik_service/solve on the bundled 2-link arm and on Panda (a second node under /panda),
   and an empty std_srvs/srv/Empty service served by a tiny separate rclpy process with the
-  same executor kind as the node. Targets are FK of random configurations, seeds empty.
-  Calls run in interleaved blocks, after a warm-up, all in the same run.
+  executor kind that serves the node's solve service (a SingleThreadedExecutor). Targets
+  are FK of random configurations, seeds empty. Calls run in interleaved blocks, after a
+  warm-up, all in the same run.
 - Following: one unique reachable target at a time on ~/target_pose, latency until the
   JointState whose FK matches it arrives (ping-pong); then streams at 100, 500, 1000 and
   2000 Hz for a few seconds each: published vs answered, answered rate, and the latency of
@@ -38,12 +39,7 @@ from ik_service.ros.conversions import matrix_to_pose
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Empty
 
@@ -57,20 +53,14 @@ RATES = (100, 500, 1000, 2000)
 MATCH_TOLERANCE = 1e-5  # [m] FK of a published solution vs its target (solver: 1e-6)
 
 
-def executor_threads():
-    """Return the node's executor size, used by the empty server too."""
-    return max(4, os.cpu_count() or 1)
-
-
 def run_empty_server():
-    """Serve std_srvs/srv/Empty until SIGINT, with the node's executor kind and size."""
+    """Serve std_srvs/srv/Empty until SIGINT, spun like the node's solve service."""
     rclpy.init()
     node = None
     try:
         node = rclpy.create_node('empty_service')
-        node.create_service(Empty, EMPTY_SERVICE, lambda request, response: response,
-                            callback_group=ReentrantCallbackGroup())
-        executor = MultiThreadedExecutor(num_threads=executor_threads())
+        node.create_service(Empty, EMPTY_SERVICE, lambda request, response: response)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -395,11 +385,11 @@ RMW {machine['rmw']}, commit {machine['commit']}, load average at start
 {machine['load_average_at_start']}. Loopback discovery, private ROS domain.
 
 Round trip: a sync-style client (call_async, wait on the future; its node spun by a
-MultiThreadedExecutor in a thread), {results['parameters']['calls']} calls per service after
+SingleThreadedExecutor in a thread), {results['parameters']['calls']} calls per service after
 {results['parameters']['warmup']} warm-up calls, interleaved in blocks of 100. Targets are
 FK of random configurations; seeds are empty (the node starts from its last solution).
-The empty service is std_srvs/srv/Empty in a separate rclpy process with the node's executor
-({executor_threads()}-thread MultiThreadedExecutor, reentrant group).
+The empty service is std_srvs/srv/Empty in a separate rclpy process, spun as the node spins
+its solve service (a SingleThreadedExecutor, no wait timeout).
 
 Following: ping-pong = one target at a time, latency from publish to the JointState whose FK
 matches it (within {MATCH_TOLERANCE} m). Streams of random reachable targets for

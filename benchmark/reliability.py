@@ -229,7 +229,7 @@ def parameter_rejections(client, service, node_name):
 
     def answer():
         response = client.call(SolveIK, service, reference_request(), timeout=30.0)
-        return response and (response.message, tuple(response.solution.position),
+        return response and (response.message, tuple(response.positions),
                              response.iterations)
 
     before = answer()

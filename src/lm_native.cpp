@@ -20,8 +20,8 @@
 // (ik_service/solvers/result.py's `verify`) by a fresh forward-kinematics pass on a Data of
 // its own, never the loop's. It runs on a copy of the Python side's reduced Pinocchio model.
 // Python draws the start configurations (the restarts of its seeded RNG) and builds the
-// result. Arrays cross the boundary as C-contiguous float64 buffers; the GIL is released
-// while the attempts run.
+// result. Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL
+// for its first millisecond (kGilHold) and releases it after that.
 
 #include <Python.h>
 
@@ -87,19 +87,36 @@ private:
   Py_buffer view_;
 };
 
-// Releases the GIL for its lifetime (restored on any exit, exceptions included).
+// Holds the GIL until `release`, then lets it go for the rest of its lifetime (restored on
+// any exit, exceptions included).
 class GilRelease
 {
 public:
-  GilRelease()
-  : state_(PyEval_SaveThread()) {}
-  ~GilRelease() {PyEval_RestoreThread(state_);}
+  GilRelease() = default;
+  ~GilRelease()
+  {
+    if (state_ != nullptr) {
+      PyEval_RestoreThread(state_);
+    }
+  }
   GilRelease(const GilRelease &) = delete;
   GilRelease & operator=(const GilRelease &) = delete;
+  void release()
+  {
+    if (state_ == nullptr) {
+      state_ = PyEval_SaveThread();
+    }
+  }
 
 private:
-  PyThreadState * state_;
+  PyThreadState * state_ = nullptr;
 };
+
+// How long a search keeps the GIL before it lets other Python threads run. Most solves end
+// well within it, and giving the GIL away and taking it back costs a busy process (a node
+// whose executor threads wait on it) more than such a solve; a long search (restarts, a
+// timeout of seconds) releases it after this and runs beside the other threads.
+constexpr auto kGilHold = std::chrono::milliseconds(1);
 
 VectorXd to_vector(const bp::object & object, Py_ssize_t size, const char * name)
 {
@@ -461,8 +478,12 @@ public:
       if (iterations >= max_iterations_) {
         return {false, false};
       }
-      if (Clock::now() >= deadline) {
+      Clock::time_point now = Clock::now();
+      if (now >= deadline) {
         return {false, true};
+      }
+      if (gil_ != nullptr && now >= gil_until_) {
+        gil_->release();
       }
       if (!propose()) {
         return {false, false};
@@ -607,15 +628,22 @@ private:
     long started = 0, iterations = 0;
     bool found = false;
     {
-      GilRelease released;  // declared first: the lock is released before the GIL returns
-      std::lock_guard<std::mutex> lock(mutex_);
-      Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+      GilRelease gil;  // declared first: the lock is released before the GIL returns
+      if (!mutex_.try_lock()) {  // never wait on the lock while holding the GIL
+        gil.release();
+        mutex_.lock();
+      }
+      std::lock_guard<std::mutex> lock(mutex_, std::adopt_lock);
+      Clock::time_point now = Clock::now();
+      Clock::time_point deadline = now + std::chrono::duration_cast<Clock::duration>(
         std::chrono::duration<double>(std::min(remaining, 1e9)));
       if (poses != nullptr) {
         aim(poses->data(), Eigen::Map<const VectorXd>(seed->data(), m_), attempts);
       } else if (started_ == 0 || searched_) {
         throw std::invalid_argument("resume needs a search that is not complete");
       }
+      gil_ = &gil;
+      gil_until_ = now + kGilHold;
       for (Py_ssize_t a = poses != nullptr ? -1 : 0; a < size && started_ < attempts_; ++a) {
         if (a >= 0 && Clock::now() >= deadline) {
           timed_out = true;
@@ -644,6 +672,7 @@ private:
           break;
         }
       }
+      gil_ = nullptr;
       complete = done || timed_out || started_ >= attempts_;
       if (complete) {
         checked = finish(theta_buffer.data(), errors_buffer.data());
@@ -778,6 +807,8 @@ private:
   double solution_distance_ = 0.0, best_energy_ = 0.0;
   bool closest_ = false, found_ = false, has_best_ = false, searched_ = false;
   long attempts_ = 0, started_ = 0, iterations_ = 0;
+  GilRelease * gil_ = nullptr;  // the running search's, to release after kGilHold
+  Clock::time_point gil_until_;
 };
 
 void translate_invalid_argument(const std::invalid_argument & error)

@@ -214,8 +214,8 @@ class Case:
         return (f'Case({self.label} position=({p.x!r}, {p.y!r}, {p.z!r}) quaternion=('
                 f'{o.x!r}, {o.y!r}, {o.z!r}, {o.w!r}) frame_id={r.target.header.frame_id!r} '
                 f'tip={r.tip_frame!r} extra_tips={list(r.extra_tip_frames)} '
-                f'extra_targets={len(r.extra_targets)} seed={list(r.seed.name)}='
-                f'{list(r.seed.position)} method={r.method!r} damping={r.damping!r} '
+                f'extra_targets={len(r.extra_targets)} seed={list(r.seed_names)}='
+                f'{list(r.seed_positions)} method={r.method!r} damping={r.damping!r} '
                 f'timeout={r.timeout!r} orientation_weight={r.orientation_weight!r} '
                 f'invalid={self.invalid} ambiguous={self.ambiguous})')
 
@@ -362,7 +362,7 @@ def solve_cases(draw, check):
     if frame and frame not in check.frame_names:
         invalid['frame'] = Response.FRAME_TRANSFORM_FAILURE
     request.target = _pose_stamped(position, quaternion, frame)
-    request.seed = JointState(name=names, position=seed_positions)
+    request.seed_names, request.seed_positions = names, seed_positions
     method = draw(st.one_of(st.just(''), st.just(''), st.sampled_from(METHODS),
                             st.sampled_from(('simplex', 'NEWTON', ' newton', 'lm', 'newton\t',
                                              'é' * 3))))
@@ -428,7 +428,7 @@ def judge(check, case, response):
         problems.append(f'code {ERROR_CODES.get(response.error_code)} for a valid request: '
                         f'{response.message}')
     if response.success:
-        why = check.reaches(response.solution.name, response.solution.position,
+        why = check.reaches(response.joint_names, response.positions,
                             case.targets(check), case.seed, case.weight)
         if why:
             problems.append(f'false success: {why}')
@@ -510,8 +510,8 @@ def reachable_request(check, rng, seeded=True):
     request.target = _pose_stamped(tip[:3, 3], matrix_quaternion(tip[:3, :3]))
     if seeded:
         seed = check.model.clamp(theta + rng.uniform(-0.5, 0.5, theta.shape))
-        request.seed = JointState(name=list(check.joint_names),
-                                  position=[float(v) for v in seed])
+        request.seed_names = list(check.joint_names)
+        request.seed_positions = [float(v) for v in seed]
     return request, Case(request)
 
 

@@ -65,8 +65,8 @@ def assert_two_link_solution(response, x, y):
     """Check a response by the closed-form FK of the 2-link arm (l1 = l2 = 1 m)."""
     assert response.success, response.message
     assert response.error_code == Response.SUCCESS
-    assert list(response.solution.name) == ['joint1', 'joint2']
-    t1, t2 = response.solution.position
+    assert list(response.joint_names) == ['joint1', 'joint2']
+    t1, t2 = response.positions
     reached = (math.cos(t1) + math.cos(t1 + t2), math.sin(t1) + math.sin(t1 + t2))
     assert math.dist(reached, (x, y)) < 1e-5
     assert response.position_error < 1e-5
@@ -77,14 +77,14 @@ def test_minimal_request_on_the_default_robot(two_link_node, ros_client):
     response = solve(ros_client, request_at(1.2, 0.5))
     assert_two_link_solution(response, 1.2, 0.5)
     model, backend = two_link_model()
-    tip = backend.tip_poses(np.array(response.solution.position))[0]
+    tip = backend.tip_poses(np.array(response.positions))[0]
     assert np.linalg.norm(tip[:3, 3] - [1.2, 0.5, 0.0]) < 1e-5
 
 
 @pytest.mark.parametrize('method', METHODS)
 def test_every_method_through_the_service(two_link_node, ros_client, method):
     request = request_at(0.3, -1.1, method=method)
-    request.seed.name, request.seed.position = ['joint1', 'joint2'], [0.5, 0.5]
+    request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.5, 0.5]
     response = solve(ros_client, request)
     assert_two_link_solution(response, 0.3, -1.1)
     assert response.iterations > 0
@@ -93,19 +93,19 @@ def test_every_method_through_the_service(two_link_node, ros_client, method):
 
 def test_seed_damping_and_timeout_overrides(two_link_node, ros_client):
     request = request_at(1.0, 1.0, method='damped_least_squares', damping=0.05, timeout=1.0)
-    request.seed.name = ['joint2', 'joint1']
-    request.seed.position = [-1.0, 1.0]
+    request.seed_names = ['joint2', 'joint1']
+    request.seed_positions = [-1.0, 1.0]
     response = solve(ros_client, request)
     assert_two_link_solution(response, 1.0, 1.0)
-    t1, t2 = response.solution.position
+    t1, t2 = response.positions
     assert t2 < 0, 'the elbow-down seed leads to the elbow-down solution'
 
 
 def test_target_in_another_link_frame(two_link_node, ros_client):
     request = request_at(1.5, 0.0)
     request.target.header.frame_id = 'link1'
-    request.seed.name = ['joint1', 'joint2']
-    request.seed.position = [0.5, 0.3]
+    request.seed_names = ['joint1', 'joint2']
+    request.seed_positions = [0.5, 0.3]
     response = solve(ros_client, request)
     expected = (1.5 * math.cos(0.5), 1.5 * math.sin(0.5))
     assert_two_link_solution(response, *expected)
@@ -140,7 +140,7 @@ def test_bad_requests_get_their_error_code_and_the_node_keeps_serving(
                          quaternion=fields.pop('quaternion', (0.0, 0.0, 0.0, 1.0)))
     request.target.header.frame_id = fields.pop('frame_id', '')
     if 'seed' in fields:
-        request.seed.name, request.seed.position = fields.pop('seed')
+        request.seed_names, request.seed_positions = fields.pop('seed')
     for name, value in fields.items():
         setattr(request, name, value)
     response = solve(ros_client, request)
@@ -155,7 +155,7 @@ def test_unreachable_target_is_a_failure_with_its_residual(two_link_node, ros_cl
     assert not response.success
     assert response.error_code in (Response.NO_IK_SOLUTION, Response.TIMED_OUT)
     assert response.position_error == pytest.approx(1.0, abs=1e-3)
-    assert len(response.solution.position) == 2
+    assert len(response.positions) == 2
 
 
 def test_seven_dof_arm_reaches_poses_made_by_fk(panda_node, ros_client):
@@ -169,8 +169,8 @@ def test_seven_dof_arm_reaches_poses_made_by_fk(panda_node, ros_client):
                              timeout=5.0)
         response = solve(ros_client, request, '/panda/ik_service/solve')
         assert response.success, response.message
-        assert list(response.solution.name) == list(model.joint_names)
-        theta = np.array(response.solution.position)
+        assert list(response.joint_names) == list(model.joint_names)
+        theta = np.array(response.positions)
         assert model.within_limits(theta)
         error = pose_error(backend.tip_poses(theta)[0], target)
         assert np.linalg.norm(error[:3]) < 1e-5 and np.linalg.norm(error[3:]) < 1e-5

@@ -97,7 +97,7 @@ def test_valid_parameters_apply_live(node, ros_client):
     assert set_parameter(ros_client, '/params/ik_service', 'tip_frame', 'link2').successful
     response = solve_at(ros_client, '/params/ik_service/solve', 0.8, 0.6)
     assert response.success
-    t1 = response.solution.position[0]
+    t1 = response.positions[0]
     assert math.dist((math.cos(t1), math.sin(t1)), (0.8, 0.6)) < 1e-5, 'link2 starts at 1 m'
     for name, value in (('solver.method', 'levenberg_marquardt'), ('tip_frame', '')):
         assert set_parameter(ros_client, '/params/ik_service', name, value).successful
@@ -130,6 +130,48 @@ def test_a_stream_of_targets_is_answered_by_matching_joint_states(node, ros_clie
     finally:
         ros_client.node.destroy_subscription(subscription)
         ros_client.node.destroy_publisher(publisher)
+
+
+def test_a_long_solve_holds_up_neither_parameters_nor_the_stream(node, ros_client):
+    """The service, the parameters and following each have a thread: none waits on another."""
+    long_call = SolveIK.Request()
+    long_call.target.pose.position.x = 5.0  # out of reach: the solve runs its full timeout
+    long_call.timeout = 3.0
+    long_call.method = 'newton'  # pure Python: the GIL is shared by switching, not released
+    assert set_parameter(ros_client, '/params/ik_service', 'solver.max_restarts',
+                         100000).successful
+    client = ros_client.client(SolveIK, '/params/ik_service/solve')
+    assert client.wait_for_service(timeout_sec=20.0)
+    received = []
+    subscription = ros_client.node.create_subscription(
+        JointState, '/params/joint_states', lambda message: received.append(message), 10)
+    publisher = ros_client.node.create_publisher(PoseStamped, '/params/ik_service/target_pose',
+                                                 1)
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        started = time.monotonic()
+        future = client.call_async(long_call)
+        time.sleep(0.2)  # the long solve is running
+        assert get_parameter(ros_client, '/params/ik_service',
+                             'solver.method').string_value == 'levenberg_marquardt'
+        assert set_parameter(ros_client, '/params/ik_service', 'solver.damping', 0.02).successful
+        message = PoseStamped()
+        message.pose.position.x, message.pose.position.y = 0.3, 1.6
+        publisher.publish(message)
+        assert wait_for(lambda: received, timeout=10.0), 'no joint states during the solve'
+        answered = time.monotonic() - started
+        assert not future.done(), 'the long solve ended first: the test proves nothing'
+        assert answered < 2.5
+        assert math.dist(two_link_reach(received[-1].position), (0.3, 1.6)) < 1e-5
+        assert wait_for(future.done, timeout=20.0)
+        response = future.result()
+        assert response.error_code == Response.TIMED_OUT and not response.success
+        assert time.monotonic() - started >= 3.0
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(publisher)
+        set_parameter(ros_client, '/params/ik_service', 'solver.damping', 0.01)
+        set_parameter(ros_client, '/params/ik_service', 'solver.max_restarts', 10)
 
 
 def test_unreachable_target_publishes_nothing_by_default(node, ros_client):
@@ -191,10 +233,10 @@ def test_robot_description_from_the_topic_and_its_swap(ros_client):
 
         def swapped():
             answer = solve_at(ros_client, '/topic/ik_service/solve', 0.6, 0.9)
-            return answer if list(answer.solution.name) == ['a', 'b', 'c'] else None
+            return answer if list(answer.joint_names) == ['a', 'b', 'c'] else None
         response = wait_for(swapped, timeout=20.0)
         assert response and response.success, process.output
-        a, b, c = response.solution.position
+        a, b, c = response.positions
         reach = (0.5 * (math.cos(a) + math.cos(a + b) + math.cos(a + b + c)),
                  0.5 * (math.sin(a) + math.sin(a + b) + math.sin(a + b + c)))
         assert math.dist(reach, (0.6, 0.9)) < 1e-5

@@ -76,12 +76,11 @@ def test_interface_package_xml_is_a_rosidl_interface_package():
     assert package.get_build_type() == 'ament_cmake'
     assert [group.name for group in package.member_of_groups] == ['rosidl_interface_packages']
     assert {'ament_cmake', 'rosidl_default_generators'} <= _names(package.buildtool_depends)
-    assert {'geometry_msgs', 'sensor_msgs'} <= _names(package.build_depends)
-    assert {'geometry_msgs', 'sensor_msgs', 'rosidl_default_runtime'} <= \
-        _names(package.exec_depends)
+    assert 'geometry_msgs' in _names(package.build_depends)
+    assert {'geometry_msgs', 'rosidl_default_runtime'} <= _names(package.exec_depends)
     cmake = (INTERFACES / 'CMakeLists.txt').read_text()
     assert '"srv/SolveIK.srv"' in cmake
-    assert 'DEPENDENCIES geometry_msgs sensor_msgs' in cmake
+    assert 'DEPENDENCIES geometry_msgs' in cmake
 
 
 def test_urdf_is_the_planar_two_link_arm():
@@ -207,7 +206,8 @@ def test_generated_solve_ik_type_matches_the_contract():
         'tip_frame': 'string',
         'extra_targets': 'sequence<geometry_msgs/PoseStamped>',
         'extra_tip_frames': 'sequence<string>',
-        'seed': 'sensor_msgs/JointState',
+        'seed_names': 'sequence<string>',
+        'seed_positions': 'sequence<double>',
         'method': 'string',
         'damping': 'double',
         'timeout': 'double',
@@ -220,7 +220,8 @@ def test_generated_solve_ik_type_matches_the_contract():
         'success': 'boolean',
         'error_code': 'int32',
         'message': 'string',
-        'solution': 'sensor_msgs/JointState',
+        'joint_names': 'sequence<string>',
+        'positions': 'sequence<double>',
         'position_error': 'double',
         'orientation_error': 'double',
         'iterations': 'int32',

@@ -43,7 +43,7 @@ def reference_request():
     """Return a request with an explicit seed: the same request gives the same answer."""
     request = SolveIK.Request()
     request.target.pose.position.x, request.target.pose.position.y = 0.7, -1.1
-    request.seed.name, request.seed.position = ['joint1', 'joint2'], [0.3, 0.4]
+    request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.3, 0.4]
     return request
 
 
@@ -51,7 +51,7 @@ def answer_of(ros_client):
     """Return what the node answers to the reference request, as comparable values."""
     response = ros_client.call(SolveIK, SERVICE, reference_request())
     assert response.success, response.message
-    return (response.message, tuple(response.solution.position), response.iterations)
+    return (response.message, tuple(response.positions), response.iterations)
 
 
 def raw_value(kind, **field):
@@ -209,5 +209,5 @@ def test_the_fault_node_still_solves_like_before(node, ros_client):
     request.target.pose.position.x, request.target.pose.position.y = tip[0], tip[1]
     response = ros_client.call(SolveIK, SERVICE, request)
     assert response.success, response.message
-    assert not TWO_LINK.reaches(response.solution.name, response.solution.position,
+    assert not TWO_LINK.reaches(response.joint_names, response.positions,
                                 [('tool0', request.target)])

@@ -174,7 +174,7 @@ def test_a_one_joint_chain_is_served_by_every_method(fuzz_node, ros_client, meth
     else:
         # position only, 0.7 m above the plane the one joint moves link1 in
         case = hand_picked(position=(-0.9, 1.0, 0.7), tip_frame='link1', method=method)
-    case.request.seed.name, case.request.seed.position = ['joint1', 'joint2'], [0.0, 0.0]
+    case.request.seed_names, case.request.seed_positions = ['joint1', 'joint2'], [0.0, 0.0]
     case.seed = {'joint1': 0.0, 'joint2': 0.0}
     response = ask(ros_client, SERVICE, case)
     assert not judge(TWO_LINK, case, response), response.message

@@ -7,6 +7,7 @@ import time
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import InvalidInputError, UnknownFrameError, UnknownMethodError
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import pose_matrix
 from ik_service.core.robots import load_example_robot
 from ik_service.solvers import (
     IKTarget,
@@ -316,3 +317,25 @@ def test_solvers_import_no_ros():
             'or m.split(".")[0].endswith("_msgs")]; '
             'assert not bad, bad')
     subprocess.run([sys.executable, '-c', code], check=True)
+
+
+def test_a_target_from_position_and_quaternion_is_the_matrix_target():
+    backend = backend_of('panda')
+    frame = backend.model.tip_frames[0]
+    quaternion = (0.3, -0.2, 0.5, 0.7)  # not unit: normalised
+    made = IKTarget.from_pose(frame, [0.4, 0.1, 0.5], quaternion)
+    expected = IKTarget(frame, pose_matrix([0.4, 0.1, 0.5], quaternion))
+    np.testing.assert_array_equal(made.target_in_base, expected.target_in_base)
+    assert made.frame == frame and made.weights is None and made.tolerances is None
+    assert not made.target_in_base.flags.writeable
+    weighted = IKTarget.from_pose(frame, [0.4, 0.1, 0.5], quaternion, weights=[1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(weighted.weights, [1, 1, 1, 0, 0, 0])
+    assert Solver(backend).solve(made).success
+    for position, rotation, message in (([0.4, np.nan, 0.5], quaternion, 'position'),
+                                        ([0.4, 0.5], quaternion, 'position'),
+                                        ([0.4, 0.1, 0.5], (0, 0, 0, 0), 'zero'),
+                                        ([0.4, 0.1, 0.5], (0, np.inf, 0, 1), 'not finite')):
+        with pytest.raises(InvalidInputError, match=message):
+            IKTarget.from_pose(frame, position, rotation)
+    with pytest.raises(InvalidInputError, match='non-empty string'):
+        IKTarget.from_pose('', [0.4, 0.1, 0.5], quaternion)

@@ -412,3 +412,29 @@ def test_a_one_joint_chain_solves_on_both_loops(method):
         assert a.iterations == b.iterations
         np.testing.assert_allclose(a.theta, [angle], atol=1e-5)
         np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-9)
+
+
+def test_threads_with_their_own_solvers_search_side_by_side():
+    """Two long compiled searches on two threads (one solver each) both end, timed out."""
+    backend = backend_of('panda')
+    model = backend.model
+    unreachable = np.eye(4)
+    unreachable[:3, 3] = [3.0, 0.0, 0.0]
+    target = IKTarget(model.tip_frames[0], unreachable)
+    results = []
+
+    def search():
+        solver = Solver(PinocchioBackend(model), SolverOptions(timeout=0.3,
+                                                               max_restarts=10 ** 6))
+        results.append(solver.solve(target))
+
+    threads = [threading.Thread(target=search) for _ in range(2)]
+    start = time.perf_counter()
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=30.0)
+    assert not any(thread.is_alive() for thread in threads), 'a search never ended'
+    assert len(results) == 2
+    assert all(r.reason == 'timed_out' and not r.success and r.restarts > 10 for r in results)
+    assert time.perf_counter() - start >= 0.3

@@ -17,17 +17,19 @@ import numpy as np
 import pinocchio as pin
 
 
-def quaternion_to_matrix(x, y, z, w):
+def quaternion_rows(x, y, z, w):
     """
-    Return the (3, 3) rotation of quaternion (x, y, z, w); a non-unit one is normalised.
+    Return the rows ((3,), (3,), (3,)) of the rotation of quaternion (x, y, z, w), as floats.
 
+    A non-unit quaternion is normalised. Plain Python: a service converts one per request,
+    and numpy costs more than it saves at this size.
     Raises InvalidInputError for a zero or non-finite quaternion.
     """
     try:
         x, y, z, w = float(x), float(y), float(z), float(w)
     except (TypeError, ValueError):
         raise InvalidInputError('the quaternion is not 4 numbers') from None
-    if not all(math.isfinite(v) for v in (x, y, z, w)):
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
         raise InvalidInputError(f'the quaternion {[x, y, z, w]} is not finite')
     largest = max(abs(x), abs(y), abs(z), abs(w))
     if largest < 1e-9:
@@ -35,11 +37,18 @@ def quaternion_to_matrix(x, y, z, w):
     x, y, z, w = x / largest, y / largest, z / largest, w / largest
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+            (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+            (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+
+
+def quaternion_to_matrix(x, y, z, w):
+    """
+    Return the (3, 3) rotation of quaternion (x, y, z, w); a non-unit one is normalised.
+
+    Raises InvalidInputError for a zero or non-finite quaternion.
+    """
+    return np.array(quaternion_rows(x, y, z, w))
 
 
 def matrix_to_quaternion(rotation):
@@ -53,15 +62,16 @@ def pose_matrix(position, quaternion):
     """
     Return the (4, 4) pose of a position (3,) [m] and a quaternion (x, y, z, w).
 
-    Raises InvalidInputError for a non-finite position or a bad quaternion.
+    Raises InvalidInputError for a position that is not 3 finite numbers or a bad quaternion.
     """
-    position = np.array(position, dtype=np.float64).reshape(-1)
-    if position.shape != (3,) or not np.all(np.isfinite(position)):
-        raise InvalidInputError(f'the position {position.tolist()} is not 3 finite numbers')
-    pose = np.eye(4)
-    pose[:3, :3] = quaternion_to_matrix(*quaternion)
-    pose[:3, 3] = position
-    return pose
+    try:
+        x, y, z = (float(value) for value in position)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'the position {position!r} is not 3 finite numbers') from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise InvalidInputError(f'the position {[x, y, z]} is not 3 finite numbers')
+    (a, b, c), (d, e, f), (g, h, i) = quaternion_rows(*quaternion)
+    return np.array((a, b, c, x, d, e, f, y, g, h, i, z, 0.0, 0.0, 0.0, 1.0)).reshape(4, 4)
 
 
 def pose_error(tip_in_base, target_in_base):

@@ -74,8 +74,8 @@ def build_request(arguments):
     request.method = arguments.method
     request.damping = arguments.damping
     request.timeout = arguments.timeout
-    request.seed.name = [name for name, _ in arguments.seed]
-    request.seed.position = [value for _, value in arguments.seed]
+    request.seed_names = [name for name, _ in arguments.seed]
+    request.seed_positions = [value for _, value in arguments.seed]
     return request
 
 
@@ -83,7 +83,7 @@ def format_response(response):
     """Return the answer as readable lines."""
     code = CODE_NAMES.get(response.error_code, str(response.error_code))
     lines = [f"{'solved' if response.success else 'not solved'} ({code}): {response.message}"]
-    for name, value in zip(response.solution.name, response.solution.position):
+    for name, value in zip(response.joint_names, response.positions):
         lines.append(f'  {name:<24} {value: .6f}   ({math.degrees(value): .3f} deg)')
     lines.append(f'position error {response.position_error:.3g} m, orientation error '
                  f'{response.orientation_error:.3g} rad, {response.iterations} iterations, '

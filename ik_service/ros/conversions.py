@@ -24,9 +24,9 @@ class RequestError(Exception):
 
 def pose_to_matrix(pose, what='target'):
     """Return the (4, 4) matrix of a geometry_msgs/Pose; RequestError if not finite or zero."""
-    position = (pose.position.x, pose.position.y, pose.position.z)
-    orientation = (pose.orientation.x, pose.orientation.y, pose.orientation.z,
-                   pose.orientation.w)
+    position, orientation = pose.position, pose.orientation
+    position = (position.x, position.y, position.z)
+    orientation = (orientation.x, orientation.y, orientation.z, orientation.w)
     try:
         return pose_matrix(position, orientation)
     except InvalidInputError as exc:
@@ -43,16 +43,16 @@ def matrix_to_pose(matrix):
     return pose
 
 
-def seed_from_joint_state(joint_state, model, all_joint_names):
+def seed_from_names(names, positions, model, all_joint_names):
     """
-    Return theta (m,) from a sensor_msgs/JointState given by joint name.
+    Return theta (m,) from joint names and their positions (two sequences) [rad | m].
 
     Every active joint of `model` must be named once. Joints of the URDF that are not
     active (locked, such as grippers) are accepted and ignored; any other name is an error.
     Raises RequestError(INVALID_ROBOT_STATE) otherwise.
     """
     code = SolveIK.Response.INVALID_ROBOT_STATE
-    names, positions = list(joint_state.name), list(joint_state.position)
+    names, positions = list(names), list(positions)
     if len(names) != len(positions):
         raise RequestError(code, f'seed: {len(names)} names but {len(positions)} positions')
     if len(set(names)) != len(names):
@@ -68,7 +68,8 @@ def seed_from_joint_state(joint_state, model, all_joint_names):
         raise RequestError(code, f'seed: missing joints {missing}')
     theta = np.array([by_name[n] for n in model.joint_names], dtype=np.float64)
     if not np.all(np.isfinite(theta)):
-        raise RequestError(code, 'seed: joint positions must be finite')
+        bad = [n for n, value in zip(model.joint_names, theta) if not np.isfinite(value)]
+        raise RequestError(code, f'seed: joint positions must be finite, not at {bad}')
     return theta
 
 
@@ -77,5 +78,5 @@ def joint_state_message(model, theta, stamp):
     message = JointState()
     message.header.stamp = stamp
     message.name = list(model.joint_names)
-    message.position = [float(v) for v in theta]
+    message.position = theta.tolist()
     return message

@@ -6,8 +6,7 @@ solver drops old targets instead of queueing them: the newest target is always t
 solved, and the service never waits on the stream.
 """
 
-from ik_service.ros.service import target_in_base
-from ik_service.solvers import IKTarget
+from ik_service.ros.service import target_of
 import numpy as np
 
 
@@ -44,9 +43,9 @@ class Follower:
         """
         model = session.model
         start = self.start_configuration(session, robot_theta)
-        target = target_in_base(session, model, start, pose_stamped, 'target_pose')
-        result = session.solver_for(model).solve(IKTarget(session.tip_frame, target),
-                                                 seed=start, options=options)
+        target = target_of(session, model, start, session.tip_frame, pose_stamped,
+                           'target_pose')
+        result = session.solver_for(model).solve(target, seed=start, options=options)
         if not result.success and not values['following.publish_best_effort']:
             return None, result
         previous = self._last if self._session is session else None

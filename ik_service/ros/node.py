@@ -1,15 +1,19 @@
 """
 The ik_service node: the SolveIK service, target following and joint-state publishing.
 
-Executors, callback groups and threads:
-- a MultiThreadedExecutor runs the service in a reentrant group (several calls are
-  served at once), the parameter services in the default group, and robot_description
-  and the robot's joint states in a third group;
-- target following runs on its own thread: a companion node `<name>_follower` (same
-  namespace, no parameters of its own) holds the target subscription (depth 1) and the
-  joint-state publisher, spun by a SingleThreadedExecutor. rclpy's MultiThreadedExecutor
-  delivered stream messages 2 ms to 1 s late here, its single-threaded one in about
-  1.5 ms; this way the stream and the service never wait on each other.
+Executors, callback groups and threads (three, so that service calls, parameter changes and
+the target stream never wait on one another):
+- a MultiThreadedExecutor runs the node itself: the parameter services in the default
+  callback group, robot_description and the robot's joint states in a second group;
+- the solve service runs on its own thread: a companion node `<name>_solver` (same
+  namespace, no parameters of its own) holds `~/solve` (the node's name, resolved with
+  its remappings), spun by a SingleThreadedExecutor. Calls are answered one at a time, in
+  order, each within its timeout: the solver holds the GIL for its first millisecond
+  anyway, so concurrent calls would not run faster, and handing each call from the
+  MultiThreadedExecutor's waiting thread to a worker cost 0.2 ms of a 1 ms round trip here;
+- target following runs on a third thread: a companion node `<name>_follower` holds the
+  target subscription (depth 1) and the joint-state publisher, spun the same way.
+  rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here.
 Shared state is an immutable RobotSession and a settings snapshot, both replaced by
 reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
 """
@@ -32,7 +36,7 @@ from ik_service_interfaces.srv import SolveIK
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import (
     ExternalShutdownException,
     MultiThreadedExecutor,
@@ -73,16 +77,15 @@ class IKServiceNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        service_group = ReentrantCallbackGroup()
         input_group = MutuallyExclusiveCallbackGroup()
-        self.create_service(SolveIK, '~/solve', self._on_solve, callback_group=service_group)
-        self._follow_node = rclpy.create_node(
-            f'{self.get_name()}_follower', namespace=self.get_namespace(),
-            context=self.context, use_global_arguments=False, start_parameter_services=False)
-        self._joint_states = self._follow_node.create_publisher(
+        self._companions = []
+        self._companion('solver').create_service(
+            SolveIK, self.resolve_service_name('~/solve'), self._on_solve)
+        follow_node = self._companion('follower')
+        self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
             10)
-        self._follow_node.create_subscription(
+        follow_node.create_subscription(
             PoseStamped, self.resolve_topic_name('~/target_pose'), self._on_target,
             QoSProfile(depth=1))
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -91,15 +94,30 @@ class IKServiceNode(Node):
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
         self._subscribe_robot_joints(input_group, values)
-        self._follow_stop = threading.Event()
-        self._follow_thread = threading.Thread(target=self._spin_follower, name='ik_follow',
-                                               daemon=True)
-        self._follow_thread.start()
+        for _, _, thread in self._companions:
+            thread.start()
         if self._session is not None:
             self._log_model('loaded')
         else:
             topic = values['robot_description_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
+
+    def _companion(self, role):
+        """
+        Return a companion node `<name>_<role>` with a SingleThreadedExecutor and a thread.
+
+        Same namespace and context, no parameters and no global arguments of its own (names
+        are resolved by this node, remappings included). The thread starts at the end of
+        __init__; `destroy_node` stops it.
+        """
+        node = rclpy.create_node(
+            f'{self.get_name()}_{role}', namespace=self.get_namespace(), context=self.context,
+            use_global_arguments=False, start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(node)
+        thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
+        self._companions.append((node, executor, thread))
+        return node
 
     def _subscribe_robot_joints(self, group, values):
         """Subscribe to the real robot's joint states, refusing a feedback loop."""
@@ -209,11 +227,10 @@ class IKServiceNode(Node):
         try:
             with self._solution_lock:
                 last = self._last_solution
-            answer, solution = handle(session, options, request, last,
-                                      self.get_clock().now().to_msg())
+            answer, solution = handle(session, options, request, response, last)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'solve failed unexpectedly: {exc!r}')
-            answer, solution = response, None
+            answer, solution = SolveIK.Response(), None  # nothing half-filled goes out
             answer.success = False
             answer.error_code = SolveIK.Response.FAILURE
             answer.message = f'internal error: {exc!r}'
@@ -222,20 +239,14 @@ class IKServiceNode(Node):
                 self._last_solution = solution
         return answer
 
-    def _spin_follower(self):
-        """Spin the follower node on this thread until the node is destroyed."""
-        executor = SingleThreadedExecutor(context=self.context)
-        executor.add_node(self._follow_node)
-        try:
-            spin_until(executor, self._follow_stop)
-        finally:
-            executor.shutdown(timeout_sec=1.0)
-
     def destroy_node(self):
-        """Stop the following thread and the follower node, then destroy the node."""
-        self._follow_stop.set()
-        self._follow_thread.join(timeout=5.0)
-        self._follow_node.destroy_node()
+        """Stop the companion threads and destroy their nodes, then destroy the node."""
+        for _, executor, _ in self._companions:
+            executor.shutdown(timeout_sec=1.0)
+        for node, _, thread in self._companions:
+            if thread.is_alive():
+                thread.join(timeout=5.0)
+            node.destroy_node()
         return super().destroy_node()
 
     def _on_target(self, message):
@@ -269,17 +280,17 @@ class IKServiceNode(Node):
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
 
 
-def spin_until(executor, stop):
+def spin(executor):
     """
-    Spin until `stop` is set (by SIGINT or SIGTERM) or the context is shut down.
+    Spin `executor` until it is shut down (or its context is).
 
-    The node handles both signals itself, in Python: the executor wakes at least every
-    0.1 s, so a signal is acted on within that time whatever the executor was waiting
-    for (rclpy's own handler could leave a waiting MultiThreadedExecutor asleep).
+    No timeout: with one, rclpy's executors create and destroy a timer for every wait,
+    which costs each callback tens of microseconds. The node handles SIGINT and SIGTERM
+    itself, on the main thread, and stops the executors by shutting them down (which wakes
+    them), so a signal is acted on at once whatever an executor was waiting for.
     """
     try:
-        while not stop.is_set() and rclpy.ok(context=executor.context):
-            executor.spin_once(timeout_sec=0.1)
+        executor.spin()
     except ExternalShutdownException:
         pass
 
@@ -290,18 +301,24 @@ def main(args=None):
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: stop.set())
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = spinner = None
     executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
     code = 0
     try:
         node = IKServiceNode()
         executor.add_node(node)
-        spin_until(executor, stop)
+        spinner = threading.Thread(target=spin, args=(executor,), name='ik_executor',
+                                   daemon=True)
+        spinner.start()
+        while not stop.wait(0.1) and spinner.is_alive():
+            pass
     except StartupError as exc:
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1
     finally:
         executor.shutdown(timeout_sec=5.0)
+        if spinner is not None:
+            spinner.join(timeout=5.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -15,12 +15,7 @@ from ik_service.core import (
     UnknownFrameError,
     UnknownMethodError,
 )
-from ik_service.ros.conversions import (
-    joint_state_message,
-    pose_to_matrix,
-    RequestError,
-    seed_from_joint_state,
-)
+from ik_service.ros.conversions import pose_to_matrix, RequestError, seed_from_names
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
@@ -94,6 +89,20 @@ def target_in_base(session, model, theta, pose_stamped, what):
     return frame_in_base @ target_in_frame
 
 
+def target_of(session, model, theta, tip, pose_stamped, what):
+    """Return the IKTarget of `tip` at a PoseStamped; RequestError for a bad pose or frame."""
+    if pose_stamped.header.frame_id in ('', session.base_frame):
+        pose = pose_stamped.pose
+        position, orientation = pose.position, pose.orientation
+        try:
+            return IKTarget.from_pose(tip, (position.x, position.y, position.z),
+                                      (orientation.x, orientation.y, orientation.z,
+                                       orientation.w))
+        except InvalidInputError as exc:
+            raise RequestError(Response.INVALID_REQUEST, f'{what}: {exc}') from None
+    return IKTarget(tip, target_in_base(session, model, theta, pose_stamped, what))
+
+
 def _tip_frames(session, request):
     """Return the tuple of tip frames of a request; RequestError for bad names."""
     if len(request.extra_tip_frames) != len(request.extra_targets):
@@ -123,16 +132,16 @@ def _model(session, tips):
 
 def _seed(session, model, request, last_solution):
     """Return the seed theta: the request's, else the last solution, else mid-range."""
-    if request.seed.name or request.seed.position:
-        return seed_from_joint_state(request.seed, model, session.all_joint_names)
+    if request.seed_names or request.seed_positions:
+        return seed_from_names(request.seed_names, request.seed_positions, model,
+                               session.all_joint_names)
     if last_solution is not None and last_solution[0] is model:
         return last_solution[1]
     return model.mid_configuration()
 
 
-def error_response(code, message, started):
-    """Return a failed SolveIK response with `code`, `message` and the time spent."""
-    response = Response()
+def error_response(response, code, message, started):
+    """Fill `response` as a failure with `code`, `message` and the time spent; return it."""
     response.success = False
     response.error_code = code
     response.message = message
@@ -140,17 +149,27 @@ def error_response(code, message, started):
     return response
 
 
-def handle(session, options, request, last_solution, stamp):
+def _targets(session, model, seed, request, tips):
+    """Return the IKTargets of a request (its target, then its extra targets) in the base."""
+    if not request.extra_targets:
+        return target_of(session, model, seed, tips[0], request.target, 'target')
+    poses = [request.target] + list(request.extra_targets)
+    names = ['target'] + [f'extra_targets[{i}]' for i in range(len(poses) - 1)]
+    return [target_of(session, model, seed, tip, pose, name)
+            for tip, pose, name in zip(tips, poses, names)]
+
+
+def handle(session, options, request, response, last_solution):
     """
-    Answer one SolveIK request.
+    Answer one SolveIK request by filling `response` (a fresh SolveIK.Response).
 
     session: the RobotSession or None; options: the SolverOptions of the node's
-    parameters; last_solution: (model, theta) of the previous success or None;
-    stamp: builtin_interfaces/Time. Returns (response, (model, theta) or None).
+    parameters; last_solution: (model, theta) of the previous success or None.
+    Returns (response, (model, theta) or None).
     """
     started = time.perf_counter()
     if session is None:
-        return error_response(Response.NO_ROBOT_MODEL,
+        return error_response(response, Response.NO_ROBOT_MODEL,
                               'no robot model is loaded yet: set robot_description or '
                               'robot_description_file, or publish on the robot_description '
                               'topic', started), None
@@ -158,30 +177,28 @@ def handle(session, options, request, last_solution, stamp):
         tips = _tip_frames(session, request)
         model = _model(session, tips)
         seed = _seed(session, model, request, last_solution)
-        poses = [request.target] + list(request.extra_targets)
-        names = ['target'] + [f'extra_targets[{i}]' for i in range(len(poses) - 1)]
-        targets = [IKTarget(tip, target_in_base(session, model, seed, pose, name))
-                   for tip, pose, name in zip(tips, poses, names)]
+        targets = _targets(session, model, seed, request, tips)
         options = request_options(options, request)
         result = session.solver_for(model).solve(targets, seed=seed, options=options)
     except RequestError as exc:
-        return error_response(exc.code, str(exc), started), None
+        return error_response(response, exc.code, str(exc), started), None
     except UnknownMethodError as exc:
-        return error_response(Response.UNKNOWN_METHOD, str(exc), started), None
+        return error_response(response, Response.UNKNOWN_METHOD, str(exc), started), None
     except InvalidInputError as exc:
-        return error_response(Response.INVALID_REQUEST, str(exc), started), None
-    response = Response()
-    response.success = bool(result.success)
-    response.error_code = (Response.SUCCESS if result.success
+        return error_response(response, Response.INVALID_REQUEST, str(exc), started), None
+    success = bool(result.success)
+    response.success = success
+    response.error_code = (Response.SUCCESS if success
                            else FAILURE_CODES.get(result.reason, Response.NO_IK_SOLUTION))
     response.message = _message(result, options)
-    response.solution = joint_state_message(model, result.theta, stamp)
+    response.joint_names = list(model.joint_names)
+    response.positions = result.theta.tolist()
     response.position_error = float(result.position_error)
     response.orientation_error = float(result.orientation_error)
     response.iterations = int(result.iterations)
     response.restarts = int(result.restarts)
     response.solve_time = time.perf_counter() - started
-    return response, ((model, result.theta) if result.success else None)
+    return response, ((model, result.theta) if success else None)
 
 
 def _message(result, options):

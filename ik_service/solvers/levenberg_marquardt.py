@@ -20,7 +20,8 @@ problems", 2004, section 3.2.
 Two implementations of the same loop: this module's pure-Python one (`propose`, `accept` and
 the search of `ik_service.solvers.base`), and the compiled one of src/lm_native.cpp
 (`ik_service.solvers._lm_native`, built by setup.py), which runs the whole search of a solve
-in C++ on a copy of the reduced Pinocchio model with the GIL released: the attempts, the
+in C++ on a copy of the reduced Pinocchio model (holding the GIL for its first millisecond,
+then releasing it, so a long search runs beside other threads): the attempts, the
 unwrapping of continuous joints toward the seed and the verification of every candidate by
 a fresh FK on a Pinocchio Data of its own (`verify`'s rule, which the tests check it
 against). The compiled search is used when `options.native` is True (the default), the

@@ -10,6 +10,7 @@ an axis of weight 0 is free: it is neither minimised nor checked.
 import math
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
+from ik_service.core.pose import pose_matrix
 import numpy as np
 
 
@@ -92,6 +93,28 @@ class IKTarget:
             self.tolerances = _vector6('tolerances', tolerances, frame)
             if np.any(self.tolerances <= 0):
                 raise InvalidInputError(f"tolerances of target '{frame}' must be > 0")
+
+    @classmethod
+    def from_pose(cls, frame, position, quaternion, weights=None, tolerances=None):
+        """
+        Return the target of `frame` at a position (3,) [m] and a quaternion (x, y, z, w).
+
+        The quaternion is normalised (`ik_service.core.pose.pose_matrix`), so the rotation is
+        rigid by construction and is not checked again. Raises InvalidInputError for a
+        position that is not 3 finite numbers, a zero or non-finite quaternion, or bad
+        weights or tolerances.
+        """
+        if weights is not None or tolerances is not None or not isinstance(frame, str):
+            return cls(frame, pose_matrix(position, quaternion), weights, tolerances)
+        if not frame:
+            raise InvalidInputError(f'the frame of a target must be a non-empty string, '
+                                    f'got {frame!r}')
+        target = cls.__new__(cls)
+        pose = pose_matrix(position, quaternion)
+        pose.flags.writeable = False
+        target.frame, target.target_in_base = frame, pose
+        target.weights = target.tolerances = None
+        return target
 
     def resolved_weights(self, orientation_weight):
         """Return the (6,) weights, with the options' orientation weight if none were given."""
