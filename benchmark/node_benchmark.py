@@ -194,9 +194,11 @@ def round_trips(client, robots, calls, warmup, rng):
     block = 100
     for start in range(-warmup, calls, block):
         for name, service, robot in services:
-            for _ in range(min(block, calls - start)):
-                request = Empty.Request() if robot is None else ik_request(
-                    robot.random_tip_pose(rng))
+            count = min(block, calls - start)
+            # built before the block, so every timed call has the same loop around it
+            requests = [Empty.Request() if robot is None else ik_request(
+                robot.random_tip_pose(rng)) for _ in range(count)]
+            for request in requests:
                 begin = time.perf_counter()
                 response = client.call(service, request)
                 elapsed = time.perf_counter() - begin
@@ -386,7 +388,8 @@ RMW {machine['rmw']}, commit {machine['commit']}, load average at start
 
 Round trip: a sync-style client (call_async, wait on the future; its node spun by a
 SingleThreadedExecutor in a thread), {results['parameters']['calls']} calls per service after
-{results['parameters']['warmup']} warm-up calls, interleaved in blocks of 100. Targets are
+{results['parameters']['warmup']} warm-up calls, interleaved in blocks of 100 (a block's requests
+are built before it is timed). Targets are
 FK of random configurations; seeds are empty (the node starts from its last solution).
 The empty service is std_srvs/srv/Empty in a separate rclpy process, spun as the node spins
 its solve service (a SingleThreadedExecutor, no wait timeout).
