@@ -474,10 +474,19 @@ class CallingClient:
         self._clients = {}
 
     def client(self, service_type, name):
-        """Return a cached service client."""
+        """
+        Return a cached service client, with a reply queue of 100.
+
+        rmw_fastrtps hands every reply of a service to the reader of every client, each
+        keeping its own when it takes them; with the services default (keep last 10), a
+        client whose thread waits on the GIL behind other busy clients can find its reply
+        pushed out (measured: about 1 in 2000 calls with 4 clients in one process, none in
+        12000 with depth 100).
+        """
         key = (service_type, name)
         if key not in self._clients:
-            self._clients[key] = self.node.create_client(service_type, name)
+            self._clients[key] = self.node.create_client(
+                service_type, name, qos_profile=QoSProfile(depth=100))
         return self._clients[key]
 
     def call(self, service_type, name, request, timeout=10.0):

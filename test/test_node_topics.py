@@ -1,6 +1,7 @@
 """The node's parameters, target following and robot_description topic, over real ROS."""
 
 import math
+import os
 import signal
 import threading
 import time
@@ -12,6 +13,7 @@ import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from reliability_support import CallingClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -172,6 +174,44 @@ def test_a_long_solve_holds_up_neither_parameters_nor_the_stream(node, ros_clien
         ros_client.node.destroy_publisher(publisher)
         set_parameter(ros_client, '/params/ik_service', 'solver.damping', 0.01)
         set_parameter(ros_client, '/params/ik_service', 'solver.max_restarts', 10)
+
+
+def test_callers_queued_behind_a_long_solve_are_all_answered(node, ros_client):
+    """Calls wait in line, one at a time: 15 behind a long one (more than the default 10)."""
+    assert set_parameter(ros_client, '/params/ik_service', 'solver.max_restarts',
+                         100000).successful
+    long_call = SolveIK.Request()
+    long_call.target.pose.position.x = 5.0
+    long_call.timeout, long_call.method = 1.0, 'newton'
+    callers = [CallingClient(f'queued_caller_{os.getpid()}_{k}') for k in range(16)]
+    answers = [None] * len(callers)
+
+    def call(index):
+        request = long_call
+        if index:
+            request = SolveIK.Request()
+            request.target.pose.position.x = request.target.pose.position.y = 1.0
+        answers[index] = callers[index].call(SolveIK, '/params/ik_service/solve', request,
+                                             timeout=20.0)
+
+    threads = [threading.Thread(target=call, args=(k,)) for k in range(len(callers))]
+    try:
+        for caller in callers:
+            assert caller.client(SolveIK, '/params/ik_service/solve').wait_for_service(
+                timeout_sec=20.0)
+        threads[0].start()
+        time.sleep(0.3)  # the long solve holds the service
+        for thread in threads[1:]:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=60.0)
+    finally:
+        for caller in callers:
+            caller.close()
+        set_parameter(ros_client, '/params/ik_service', 'solver.max_restarts', 10)
+    assert answers[0] is not None and answers[0].error_code == Response.TIMED_OUT
+    assert all(a is not None and a.success for a in answers[1:]), [
+        a and a.error_code for a in answers]
 
 
 def test_unreachable_target_publishes_nothing_by_default(node, ros_client):

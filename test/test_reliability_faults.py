@@ -131,11 +131,15 @@ def test_several_parameters_at_once_with_one_bad_apply_none(node, ros_client):
         assert answer_of(ros_client) == before_answer
 
 
-def test_concurrent_clients_get_every_reply(node, ros_client):
-    figures = concurrent_calls(TWO_LINK, SERVICE, clients=4, calls_per_client=75,
-                               timeout=30.0, time_limit=120.0)
-    assert figures['calls'] == 300, figures
-    assert figures['replies'] == 300 and figures['lost'] == 0, figures
+@pytest.mark.parametrize('clients, calls_per_client', [(4, 75), (16, 15)])
+def test_concurrent_clients_get_every_reply(node, ros_client, clients, calls_per_client):
+    """Calls are answered one at a time: more callers than the default queue (10) all wait."""
+    figures = concurrent_calls(TWO_LINK, SERVICE, clients=clients,
+                               calls_per_client=calls_per_client, timeout=30.0,
+                               time_limit=120.0)
+    calls = clients * calls_per_client
+    assert figures['calls'] == calls, figures
+    assert figures['replies'] == calls and figures['lost'] == 0, figures
     assert figures['false_successes'] == 0 and not figures['problems'], figures['problems'][:3]
     assert figures['successes'] >= 0.95 * figures['calls'], figures
     assert node.process.poll() is None, node.output

@@ -51,6 +51,10 @@ from std_msgs.msg import String
 
 Settings = collections.namedtuple('Settings', 'values options')
 
+# Calls are answered one at a time: up to 100 requests (and replies) wait in line, where the
+# services default (keep last 10) would drop requests of an eleventh concurrent caller.
+SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
 
 class StartupError(Exception):
     """The node cannot start: a bad URDF, an unknown frame, a feedback loop."""
@@ -80,7 +84,8 @@ class IKServiceNode(Node):
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
         self._companion('solver').create_service(
-            SolveIK, self.resolve_service_name('~/solve'), self._on_solve)
+            SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
+            qos_profile=SERVICE_QOS)
         follow_node = self._companion('follower')
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
