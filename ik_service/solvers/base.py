@@ -313,8 +313,7 @@ class IKMethod:
             reason = CONVERGED
         else:
             reason = TIMED_OUT if timed_out else UNREACHABLE
-        return IKResult(success=success, theta=theta,
-                        position_error=position_error, orientation_error=orientation_error,
-                        iterations=iterations, restarts=restarts,
-                        elapsed=time.perf_counter() - start_time, reason=reason,
-                        method=self.name, tip_errors=tip_errors)
+        # positional: in IKResult's field order (half the cost of keywords, on every solve)
+        return IKResult(success, theta, position_error, orientation_error, iterations,
+                        restarts, time.perf_counter() - start_time, reason, self.name,
+                        tip_errors)
