@@ -22,7 +22,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import random
 import signal
 import subprocess
@@ -41,6 +40,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from shared import machine_notes
 from std_srvs.srv import Empty
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -309,23 +309,6 @@ def following(client, robot, pings, stream_seconds, rng):
         client.node.destroy_subscription(subscription)
         client.node.destroy_publisher(publisher)
     return figures
-
-
-def machine_notes():
-    """Return a short description of this machine and software."""
-    cpu = platform.processor()
-    try:
-        with open('/proc/cpuinfo') as cpuinfo:
-            cpu = next(line.split(':', 1)[1].strip() for line in cpuinfo
-                       if line.startswith('model name'))
-    except (OSError, StopIteration):
-        pass
-    commit = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short', 'HEAD'],
-                            capture_output=True, text=True).stdout.strip()
-    return {'cpu': cpu, 'cores': os.cpu_count(), 'python': platform.python_version(),
-            'system': platform.platform(), 'rmw': os.environ.get(
-                'RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'), 'commit': commit,
-            'load_average_at_start': [round(value, 2) for value in os.getloadavg()]}
 
 
 def table(results):

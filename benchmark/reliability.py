@@ -26,10 +26,8 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import random
 import signal
-import subprocess
 import sys
 import time
 
@@ -45,6 +43,7 @@ from rcl_interfaces.msg import Parameter  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 import rclpy  # noqa: E402
 import reliability_support as support  # noqa: E402
+from shared import machine_notes  # noqa: E402
 from test_node_topics import three_link_urdf  # noqa: E402
 from test_reliability_faults import BAD_PARAMETERS, reference_request  # noqa: E402
 
@@ -264,22 +263,6 @@ def run_phase(tally, results, name, function):
     results[name] = figures
     print(json.dumps({k: v for k, v in figures.items() if k not in ('problems', 'output')},
                      default=str)[:600], flush=True)
-
-
-def machine_notes():
-    """Return a short description of this machine and software."""
-    cpu = platform.processor()
-    try:
-        with open('/proc/cpuinfo') as cpuinfo:
-            cpu = next(line.split(':', 1)[1].strip() for line in cpuinfo
-                       if line.startswith('model name'))
-    except (OSError, StopIteration):
-        pass
-    commit = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short', 'HEAD'],
-                            capture_output=True, text=True).stdout.strip()
-    return {'cpu': cpu, 'cores': os.cpu_count(), 'python': platform.python_version(),
-            'commit': commit, 'ros_domain_id': os.environ['ROS_DOMAIN_ID'],
-            'load_average_at_start': [round(v, 2) for v in os.getloadavg()]}
 
 
 def main():

@@ -1,0 +1,30 @@
+"""
+Helpers shared by the benchmark scripts.
+
+A package, so `make benchmark` (which runs benchmark/*.py) does not run it; the scripts are
+run as `python benchmark/<name>.py`, which puts benchmark/ on the path.
+"""
+
+import os
+import platform
+import subprocess
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def machine_notes():
+    """Return a short description of this machine, the software and the ROS set-up."""
+    cpu = platform.processor()
+    try:
+        with open('/proc/cpuinfo') as cpuinfo:
+            cpu = next(line.split(':', 1)[1].strip() for line in cpuinfo
+                       if line.startswith('model name'))
+    except (OSError, StopIteration):
+        pass
+    commit = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short', 'HEAD'],
+                            capture_output=True, text=True).stdout.strip()
+    return {'cpu': cpu, 'cores': os.cpu_count(), 'python': platform.python_version(),
+            'system': platform.platform(),
+            'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
+            'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0'), 'commit': commit,
+            'load_average_at_start': [round(value, 2) for value in os.getloadavg()]}
