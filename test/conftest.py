@@ -75,6 +75,11 @@ class NodeProcess:
         self._reader.join(timeout=5.0)
         return code
 
+    def assert_stops_cleanly(self, sig=signal.SIGINT):
+        """Stop with `sig`; fail the test unless the node exits 0 without a traceback."""
+        assert self.stop(sig) == 0, self.output
+        assert 'Traceback' not in self.output, self.output
+
 
 class RosClient(CallingClient):
     """A CallingClient on rclpy's default context whose calls fail the test if unanswered."""

@@ -16,7 +16,7 @@ def node():
     """Start ik_node on the bundled robot in the /client namespace."""
     process = NodeProcess(['-r', '__ns:=/client'])
     yield process
-    assert process.stop(signal.SIGINT) == 0, process.output
+    process.assert_stops_cleanly(signal.SIGINT)
 
 
 def run_client(*arguments):

@@ -22,8 +22,7 @@ def two_link_node():
     """Start ik_node on the bundled robot with the bundled YAML, as `make run` does."""
     node = NodeProcess()
     yield node
-    assert node.stop(signal.SIGINT) == 0, node.output
-    assert 'Traceback' not in node.output, node.output
+    node.assert_stops_cleanly(signal.SIGINT)
 
 
 @pytest.fixture(scope='module')
@@ -34,8 +33,7 @@ def panda_node():
                         '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
                         '-p', 'solver.orientation_weight:=1.0'])
     yield node
-    assert node.stop(signal.SIGTERM) == 0, node.output
-    assert 'Traceback' not in node.output, node.output
+    node.assert_stops_cleanly(signal.SIGTERM)
 
 
 def two_link_model():

@@ -62,8 +62,7 @@ def node():
     """Start ik_node on the bundled robot in the /params namespace."""
     process = NodeProcess(['-r', '__ns:=/params'])
     yield process
-    assert process.stop(signal.SIGINT) == 0, process.output
-    assert 'Traceback' not in process.output, process.output
+    process.assert_stops_cleanly(signal.SIGINT)
 
 
 @pytest.mark.parametrize('name, value, reason', [
@@ -282,8 +281,7 @@ def test_robot_description_from_the_topic_and_its_swap(ros_client):
         assert math.dist(reach, (0.6, 0.9)) < 1e-5
     finally:
         ros_client.node.destroy_publisher(publisher)
-        assert process.stop(signal.SIGTERM) == 0, process.output
-    assert 'Traceback' not in process.output
+        process.assert_stops_cleanly(signal.SIGTERM)
 
 
 def test_beside_a_real_robot_the_output_is_remapped_and_warm_started(ros_client):
@@ -317,7 +315,7 @@ def test_beside_a_real_robot_the_output_is_remapped_and_warm_started(ros_client)
         for entity in (robot, target):
             ros_client.node.destroy_publisher(entity)
         ros_client.node.destroy_subscription(subscription)
-        assert process.stop(signal.SIGINT) == 0, process.output
+        process.assert_stops_cleanly(signal.SIGINT)
 
 
 def follow_once(ros_client, namespace, position, timeout=10.0):

@@ -35,8 +35,7 @@ def node():
     """Start ik_node on the bundled robot in /rfaults."""
     process = NodeProcess(['-r', f'__ns:={NAMESPACE}'])
     yield process
-    assert process.stop(signal.SIGINT) == 0, process.output
-    assert 'Traceback' not in process.output, process.output
+    process.assert_stops_cleanly(signal.SIGINT)
 
 
 def reference_request():

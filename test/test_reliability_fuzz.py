@@ -54,8 +54,7 @@ def fuzz_node():
     """Start ik_node on the bundled 2-link arm with the bundled YAML in /rfuzz."""
     node = NodeProcess(['-r', f'__ns:={NAMESPACE}'])
     yield node
-    assert node.stop(signal.SIGINT) == 0, node.output
-    assert 'Traceback' not in node.output, node.output
+    node.assert_stops_cleanly(signal.SIGINT)
 
 
 @pytest.fixture(scope='module')
@@ -66,8 +65,7 @@ def panda_node():
                         '-p', f'base_frame:={PANDA_BASE}', '-p', f'tip_frame:={PANDA_TIPS[0]}',
                         '-p', 'solver.orientation_weight:=1.0'])
     yield node
-    assert node.stop(signal.SIGINT) == 0, node.output
-    assert 'Traceback' not in node.output, node.output
+    node.assert_stops_cleanly(signal.SIGINT)
 
 
 def ask(ros_client, service, case):
