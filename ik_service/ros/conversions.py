@@ -22,13 +22,17 @@ class RequestError(Exception):
         self.code = code
 
 
+def pose_values(pose):
+    """Return (position (x, y, z) [m], quaternion (x, y, z, w)) of a geometry_msgs/Pose."""
+    position, orientation = pose.position, pose.orientation
+    return ((position.x, position.y, position.z),
+            (orientation.x, orientation.y, orientation.z, orientation.w))
+
+
 def pose_to_matrix(pose, what='target'):
     """Return the (4, 4) matrix of a geometry_msgs/Pose; RequestError if not finite or zero."""
-    position, orientation = pose.position, pose.orientation
-    position = (position.x, position.y, position.z)
-    orientation = (orientation.x, orientation.y, orientation.z, orientation.w)
     try:
-        return pose_matrix(position, orientation)
+        return pose_matrix(*pose_values(pose))
     except InvalidInputError as exc:
         raise RequestError(SolveIK.Response.INVALID_REQUEST, f'{what}: {exc}') from None
 

@@ -15,7 +15,12 @@ from ik_service.core import (
     UnknownFrameError,
     UnknownMethodError,
 )
-from ik_service.ros.conversions import pose_to_matrix, RequestError, seed_from_names
+from ik_service.ros.conversions import (
+    pose_to_matrix,
+    pose_values,
+    RequestError,
+    seed_from_names,
+)
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
@@ -75,32 +80,26 @@ def _override(value, name, positive=False):
     return value
 
 
-def target_in_base(session, model, theta, pose_stamped, what):
-    """Return the (4, 4) target in the base frame; RequestError for an unknown frame."""
-    target_in_frame = pose_to_matrix(pose_stamped.pose, what)
+def target_of(session, model, theta, tip, pose_stamped, what):
+    """
+    Return the IKTarget of `tip` at a PoseStamped, in the base frame.
+
+    An empty frame_id or the base frame is used as given; any other frame of the model is
+    placed by the FK of theta (m,). RequestError for a bad pose or an unknown frame.
+    """
     frame = pose_stamped.header.frame_id
     if frame in ('', session.base_frame):
-        return target_in_frame
+        try:
+            return IKTarget.from_pose(tip, *pose_values(pose_stamped.pose))
+        except InvalidInputError as exc:
+            raise RequestError(Response.INVALID_REQUEST, f'{what}: {exc}') from None
+    target_in_frame = pose_to_matrix(pose_stamped.pose, what)
     if frame not in model.frame_names:
         raise RequestError(Response.FRAME_TRANSFORM_FAILURE,
                            f"{what}: unknown frame_id '{frame}'; frames are: "
                            f"{', '.join(model.frame_names)}")
     frame_in_base = session.solver_for(model).backend.frame_pose(theta, frame)
-    return frame_in_base @ target_in_frame
-
-
-def target_of(session, model, theta, tip, pose_stamped, what):
-    """Return the IKTarget of `tip` at a PoseStamped; RequestError for a bad pose or frame."""
-    if pose_stamped.header.frame_id in ('', session.base_frame):
-        pose = pose_stamped.pose
-        position, orientation = pose.position, pose.orientation
-        try:
-            return IKTarget.from_pose(tip, (position.x, position.y, position.z),
-                                      (orientation.x, orientation.y, orientation.z,
-                                       orientation.w))
-        except InvalidInputError as exc:
-            raise RequestError(Response.INVALID_REQUEST, f'{what}: {exc}') from None
-    return IKTarget(tip, target_in_base(session, model, theta, pose_stamped, what))
+    return IKTarget(tip, frame_in_base @ target_in_frame)
 
 
 def _tip_frames(session, request):
