@@ -97,11 +97,6 @@ class Problem:
         return self._aim
 
     @property
-    def positions(self):
-        """Return the target positions [(3,)] in the base frame [m]."""
-        return self._aimed()[0]
-
-    @property
     def rotations_t(self):
         """Return the transposed target rotations [(3, 3)] in the base frame."""
         return self._aimed()[1]

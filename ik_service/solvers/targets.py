@@ -30,6 +30,13 @@ def _vector6(name, value, frame):
     return array
 
 
+def _check_frame(frame):
+    """Raise InvalidInputError unless `frame` is a non-empty string."""
+    if not isinstance(frame, str) or not frame:
+        raise InvalidInputError(f'the frame of a target must be a non-empty string, '
+                                f'got {frame!r}')
+
+
 def _is_rigid(pose):
     """
     Return whether a (4, 4) pose is finite with an orthonormal, proper rotation (to 1e-6).
@@ -68,9 +75,7 @@ class IKTarget:
 
     def __init__(self, frame, target_in_base, weights=None, tolerances=None):
         """Validate and keep read-only copies of the arrays."""
-        if not isinstance(frame, str) or not frame:
-            raise InvalidInputError(f'the frame of a target must be a non-empty string, '
-                                    f'got {frame!r}')
+        _check_frame(frame)
         try:
             pose = np.array(target_in_base, dtype=np.float64)
         except (TypeError, ValueError):
@@ -104,11 +109,9 @@ class IKTarget:
         position that is not 3 finite numbers, a zero or non-finite quaternion, or bad
         weights or tolerances.
         """
-        if weights is not None or tolerances is not None or not isinstance(frame, str):
+        if weights is not None or tolerances is not None:
             return cls(frame, pose_matrix(position, quaternion), weights, tolerances)
-        if not frame:
-            raise InvalidInputError(f'the frame of a target must be a non-empty string, '
-                                    f'got {frame!r}')
+        _check_frame(frame)
         target = cls.__new__(cls)
         pose = pose_matrix(position, quaternion)
         pose.flags.writeable = False
