@@ -12,7 +12,7 @@
 // See the License for the specific language governing permissions and
 // limitations under the License.
 
-// ik_service.solvers._lm_native: the compiled attempt loop of levenberg_marquardt.
+// ik_service.solvers._lm_native: the compiled search of levenberg_marquardt.
 //
 // A port of ik_service/solvers/levenberg_marquardt.py and of the search of
 // ik_service/solvers/base.py (without the rest-posture pull): the attempts, the unwrapping
@@ -244,9 +244,9 @@ public:
     rows_ = to_indices(config["rows"], "rows");
     scale_rows_ = to_vector(config["scale"], n_, "scale");
     mask_ = to_vector(config["mask"], 6 * k_, "mask");
-    norm_tolerance2_ = to_vector(config["norm_tolerance2"], 2 * k_, "norm_tolerance2");
     axis_tolerance_ = to_vector(config["axis_tolerance"], 6 * k_, "axis_tolerance");
     norm_tolerance_ = to_vector(config["norm_tolerance"], 2 * k_, "norm_tolerance");
+    norm_tolerance2_ = norm_tolerance_.cwiseProduct(norm_tolerance_);  // the loop's squares
     damping_ = bp::extract<double>(config["damping"]);
     max_iterations_ = bp::extract<long>(config["max_iterations"]);
     stall_window_ = bp::extract<long>(config["stall_window"]);
@@ -282,6 +282,7 @@ public:
     seed_ = VectorXd::Zero(m_);
     candidate_ = VectorXd::Zero(m_);
     solution_ = VectorXd::Zero(m_);
+    solution_raw_ = VectorXd::Zero(6 * k_);
     best_ = VectorXd::Zero(m_);
   }
 
@@ -565,13 +566,16 @@ public:
   {
     candidate_ = theta;
     unwrap(candidate_);
-    if (!std::get<0>(verify(candidate_, check_raw_))) {
+    std::tuple<bool, double, double> checked = verify(candidate_, check_raw_);
+    if (!std::get<0>(checked)) {
       return false;
     }
     double distance = (candidate_ - seed_).norm();
     if (!found_ || (closest_ && distance < solution_distance_)) {
       found_ = true;
       solution_ = candidate_;
+      solution_raw_ = check_raw_;
+      solution_checked_ = checked;
       solution_distance_ = distance;
     }
     return !closest_;
@@ -707,15 +711,17 @@ private:
   }
 
   // The theta to return (m,) into theta (the verified solution, else the unwrapped best
-  // effort) and its verification's raw error twists (6k,) into errors; verify's tuple.
+  // effort, verified here) and its verification's raw error twists (6k,) into errors;
+  // verify's tuple.
   std::tuple<bool, double, double> finish(double * theta, double * errors)
   {
     if (found_) {
-      candidate_ = solution_;
-    } else {
-      candidate_ = best_;
-      unwrap(candidate_);
+      Eigen::Map<VectorXd>(theta, m_) = solution_;
+      Eigen::Map<VectorXd>(errors, 6 * k_) = solution_raw_;
+      return solution_checked_;
     }
+    candidate_ = best_;
+    unwrap(candidate_);
     std::tuple<bool, double, double> checked = verify(candidate_, check_raw_);
     Eigen::Map<VectorXd>(theta, m_) = candidate_;
     Eigen::Map<VectorXd>(errors, 6 * k_) = check_raw_;
@@ -803,7 +809,8 @@ private:
   double lambda_ = 0.0, nu_ = 2.0, scale_ = 1.0;
   bool normal_valid_ = false;
   // The search: seed, verification scratch, kept solution and best effort.
-  VectorXd check_q_, check_raw_, seed_, candidate_, solution_, best_;
+  VectorXd check_q_, check_raw_, seed_, candidate_, solution_, solution_raw_, best_;
+  std::tuple<bool, double, double> solution_checked_{false, 0.0, 0.0};
   double solution_distance_ = 0.0, best_energy_ = 0.0;
   bool closest_ = false, found_ = false, has_best_ = false, searched_ = false;
   long attempts_ = 0, started_ = 0, iterations_ = 0;

@@ -109,15 +109,16 @@ class IKMethod:
                         and bool(np.all(constrained)))
         self._position_tolerance2 = options.position_tolerance ** 2
         self._orientation_tolerance2 = options.orientation_tolerance ** 2
-        norm_tolerance2 = np.full((problem.k, 2), np.inf)
+        norm_tolerance = np.full((problem.k, 2), np.inf)  # [m], [rad] per target
         axis_tolerance = np.full((problem.k, 6), np.inf)
         for t, target in enumerate(problem.targets):
             if target.tolerances is None:
-                norm_tolerance2[t] = (self._position_tolerance2, self._orientation_tolerance2)
+                norm_tolerance[t] = (options.position_tolerance, options.orientation_tolerance)
             else:
                 axis_tolerance[t] = target.tolerances
         self._mask = constrained.reshape(-1).astype(float)
-        self._norm_tolerance2 = norm_tolerance2
+        self._norm_tolerance = norm_tolerance
+        self._norm_tolerance2 = norm_tolerance ** 2
         self._axis_tolerance = np.where(constrained, axis_tolerance, np.inf).reshape(-1)
 
     def converged(self, raw):
