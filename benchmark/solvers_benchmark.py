@@ -191,19 +191,19 @@ def convergence_traces(robot='panda', seed=3):
     for method in METHOD_NAMES:
         solver = Solver(backend, SolverOptions(method=method, max_restarts=0, native=False,
                                                max_iterations=300, timeout=10.0))
-        solver.solve(IKTarget(model.tip_frames[0], target))
-        instance = next(iter(solver._methods.values()))
+        target_of = IKTarget(model.tip_frames[0], target)
+        search = solver.search_for(target_of)
         trace = []
-        accept = instance.accept
+        accept = search.step.accept
 
         def recording(state, trial, accept=accept, trace=trace):
             accepted = accept(state, trial)
             trace.append(np.sqrt(2 * (trial.task_energy if accepted else state.task_energy)))
             return accepted
 
-        instance.accept = recording
-        result = solver.solve(IKTarget(model.tip_frames[0], target))
-        first = np.sqrt(2 * instance.evaluate(model.mid_configuration()).task_energy)
+        search.step.accept = recording
+        result = solver.solve(target_of)
+        first = np.sqrt(2 * search.evaluate(model.mid_configuration()).task_energy)
         traces[method] = {'errors': [float(first)] + [float(v) for v in trace],
                           'success': result.success}
     return robot, traces

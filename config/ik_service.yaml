@@ -2,7 +2,8 @@
 #   ik_node --ros-args --params-file config/ik_service.yaml
 # Every parameter but the read-only ones can be set live:
 #   ros2 param set /ik_service solver.method newton
-# An invalid value is rejected with a reason and the old value kept.
+# An invalid value is rejected with a reason and the old value kept. The valid ranges
+# are those of `ros2 param describe` (ik_service/solvers/options.py's table).
 /**/ik_service:
   ros__parameters:
     # URDF XML of the robot. Takes precedence over robot_description_file and the topic.
@@ -21,23 +22,23 @@
       # jacobian_transpose | gauss_newton | damped_least_squares |
       # levenberg_marquardt | newton
       method: levenberg_marquardt
-      # The method's one knob, >= 0: the initial lambda of levenberg_marquardt, the fixed
+      # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt, the fixed
       # lambda of damped_least_squares, the initial shift r of newton, the step bound mu
       # of jacobian_transpose; gauss_newton ignores it.
       damping: 0.01
-      # Iterations (kinematics passes) per attempt, >= 1.
+      # Iterations (kinematics passes) per attempt, in [1, 100000].
       max_iterations: 100
-      # Success: every tip's position error norm below this [m], > 0.
+      # Success: every tip's position error norm below this [m], in [1e-12, 1].
       position_tolerance: 1.0e-6
-      # Success: every tip's orientation error norm below this [rad], > 0.
+      # Success: every tip's orientation error norm below this [rad], in [1e-12, pi].
       orientation_tolerance: 1.0e-6
-      # Wall-clock budget of one solve, restarts included [s], > 0.
+      # Wall-clock budget of one solve, restarts included [s], in [1e-6, 3600].
       timeout: 0.05
-      # Attempts from random configurations after the seeded one, >= 0.
+      # Attempts from random configurations after the seeded one, in [0, 1e9].
       max_restarts: 10
       # Seed of the restarts: the same request gives the same answer.
       random_seed: 42
-      # Weight of the orientation error [m/rad], >= 0. 0 = position only, since a
+      # Weight of the orientation error [m/rad], in [0, 1000]. 0 = position only, since a
       # planar arm cannot take an arbitrary orientation.
       orientation_weight: 0.0
       # first: the first solution found; closest: the closest to the seed found

@@ -14,14 +14,26 @@
 
 // ik_service.solvers._lm_native: the compiled search of levenberg_marquardt.
 //
-// A port of ik_service/solvers/levenberg_marquardt.py and of the search of
-// ik_service/solvers/base.py (without the rest-posture pull): the attempts, the unwrapping
-// of continuous joints toward the seed, and the verification of every candidate
-// (ik_service/solvers/result.py's `verify`) by a fresh forward-kinematics pass on a Data of
-// its own, never the loop's. It runs on a copy of the Python side's reduced Pinocchio model.
-// Python draws the start configurations (the restarts of its seeded RNG) and builds the
-// result. Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL
-// for its first millisecond (kGilHold) and releases it after that.
+// A second implementation of the reference search, ik_service/solvers/search.py with the
+// step of ik_service/solvers/levenberg_marquardt.py (no rest-posture pull), used through
+// ik_service/solvers/compiled.py. What each part mirrors:
+//   LMSearch(model, spec)       CompiledSearchSpec.of (compiled.py): every constant, read
+//                               by field name from the spec; the model is copied
+//   to_q                        RobotModel.to_pinocchio_q (core/model.py)
+//   kinematics, evaluate        PinocchioBackend.solve_kinematics (core/pinocchio_backend.py)
+//                               and Problem.evaluate (solvers/problem.py)
+//   converged                   Criterion.met (search.py)
+//   normal_equations, propose   LevenbergMarquardt.propose
+//   accept                      LevenbergMarquardt.accept
+//   attempt                     Search.attempt (LevenbergMarquardt.reset at its start)
+//   unwrap                      Search.unwrap
+//   verify                      result.verify, on PinocchioBackend.verification_poses' FK
+//                               (a Data of its own, never the loop's)
+//   keep_solution               Search.keep_solution
+//   search, resume, run, finish Search.run (the restart rows come from Python's
+//                               RestartSequence); the answer is a SearchOutcome
+// Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL for its
+// first millisecond (kGilHold) and releases it after that.
 
 #include <Python.h>
 
@@ -124,16 +136,30 @@ VectorXd to_vector(const bp::object & object, Py_ssize_t size, const char * name
   return Eigen::Map<VectorXd>(buffer.data(), size);
 }
 
-std::vector<Index> to_indices(const bp::object & object, const char * name)
+// The integers of a Python sequence (a tuple of ints).
+std::vector<Index> to_indices(const bp::object & sequence)
 {
-  Py_ssize_t size = bp::len(object);
-  VectorXd values = to_vector(object, size, name);
+  Py_ssize_t size = bp::len(sequence);
   std::vector<Index> indices(size);
   for (Py_ssize_t i = 0; i < size; ++i) {
-    indices[i] = static_cast<Index>(values[i]);
+    indices[i] = bp::extract<long>(sequence[i]);
   }
   return indices;
 }
+
+// Why the search gave its answer, and the verification of the theta it returned; the
+// Python side's name is SearchOutcome (attributes read by name).
+struct SearchOutcome
+{
+  long attempts_started = 0;  // the seed's attempt included
+  long iterations = 0;  // trial evaluations over every attempt
+  bool timed_out = false;  // the deadline stopped the search
+  bool complete = false;  // ended, or every attempt allowed ran: out_theta is written
+  bool found = false;  // a verified solution was kept (else out_theta is the best effort)
+  bool success = false;  // out_theta's verification (meaningful once complete)
+  double position_error = std::numeric_limits<double>::quiet_NaN();  // [m]
+  double orientation_error = std::numeric_limits<double>::quiet_NaN();  // [rad]
+};
 
 // Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
 // reciprocals of its pivots into inverse_pivots (as Eigen's LLT: false when a pivot is <= 0).
@@ -199,23 +225,23 @@ struct State
   double energy = 0.0;
 };
 
-// The compiled Levenberg-Marquardt attempts on one Problem (one set of tips and weights).
-class NativeLM
+// The compiled search of one Problem (one set of tips and weights) with the LM step.
+class LMSearch
 {
 public:
-  // model: pinocchio.Model (the reduced model, copied); config: a dict of float64 arrays
-  // and numbers built by ik_service.solvers.levenberg_marquardt (see _native_config).
-  NativeLM(const bp::object & model, const bp::dict & config)
+  // model: pinocchio.Model (the reduced model, copied); spec: a CompiledSearchSpec
+  // (ik_service/solvers/compiled.py), read by field name.
+  LMSearch(const bp::object & model, const bp::object & spec)
   : model_(bp::extract<const pinocchio::Model &>(model)()), data_(model_), check_data_(model_)
   {
-    m_ = bp::extract<Index>(config["m"]);
-    k_ = bp::extract<Index>(config["k"]);
-    n_ = bp::extract<Index>(config["n"]);
+    m_ = bp::extract<Index>(spec.attr("m"));
+    k_ = bp::extract<Index>(spec.attr("k"));
+    n_ = bp::extract<Index>(spec.attr("n"));
     if (model_.nv != m_) {
       throw std::invalid_argument("the model's nv differs from m");
     }
     frame_ids_.clear();
-    for (Index id : to_indices(config["frame_ids"], "frame_ids")) {
+    for (Index id : to_indices(spec.attr("frame_ids"))) {
       if (id < 0 || id >= static_cast<Index>(model_.nframes)) {
         throw std::invalid_argument("frame id out of range");
       }
@@ -224,34 +250,47 @@ public:
     if (static_cast<Index>(frame_ids_.size()) != k_) {
       throw std::invalid_argument("frame_ids must have k values");
     }
-    scalar_theta_ = to_indices(config["scalar_theta"], "scalar_theta");
-    scalar_q_ = to_indices(config["scalar_q"], "scalar_q");
-    cont_theta_ = to_indices(config["cont_theta"], "cont_theta");
-    cont_q_ = to_indices(config["cont_q"], "cont_q");
-    lower_ = to_vector(config["lower"], m_, "lower");
-    upper_ = to_vector(config["upper"], m_, "upper");
-    has_limits_ = bp::extract<bool>(config["has_limits"]);
-    VectorXd world_in_base = to_vector(config["world_in_base"], 16, "world_in_base");
-    transform_ = bp::extract<bool>(config["transform"]);
-    Eigen::Matrix4d h = Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(
-      world_in_base.data());
-    world_in_base_ = pinocchio::SE3(h.topLeftCorner<3, 3>(), h.topRightCorner<3, 1>());
-    VectorXd supports = to_vector(config["supports"], k_ * m_, "supports");
+    std::vector<Index> q_index = to_indices(spec.attr("q_index"));
+    bp::object continuous = spec.attr("continuous");
+    if (static_cast<Index>(q_index.size()) != m_ || bp::len(continuous) != m_) {
+      throw std::invalid_argument("q_index and continuous must have m values");
+    }
+    for (Index j = 0; j < m_; ++j) {
+      if (bp::extract<bool>(continuous[j])) {
+        cont_theta_.push_back(j);
+        cont_q_.push_back(q_index[j]);
+      } else {
+        scalar_theta_.push_back(j);
+        scalar_q_.push_back(q_index[j]);
+      }
+    }
+    lower_ = to_vector(spec.attr("lower"), m_, "lower");
+    upper_ = to_vector(spec.attr("upper"), m_, "upper");
+    has_limits_ = (lower_.array().isFinite() || upper_.array().isFinite()).any();
+    bp::object world_in_base = spec.attr("world_in_base");
+    transform_ = !world_in_base.is_none();
+    if (transform_) {
+      VectorXd values = to_vector(world_in_base, 16, "world_in_base");
+      Eigen::Matrix4d h = Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(
+        values.data());
+      world_in_base_ = pinocchio::SE3(h.topLeftCorner<3, 3>(), h.topRightCorner<3, 1>());
+    }
+    VectorXd supports = to_vector(spec.attr("supports"), k_ * m_, "supports");
     supports_ = Eigen::Map<RowMatrixXd>(supports.data(), k_, m_);
-    VectorXd has_rotation = to_vector(config["has_rotation"], k_, "has_rotation");
+    VectorXd has_rotation = to_vector(spec.attr("has_rotation"), k_, "has_rotation");
     has_rotation_.assign(has_rotation.data(), has_rotation.data() + k_);
-    unit_ = bp::extract<bool>(config["unit"]);
-    rows_ = to_indices(config["rows"], "rows");
-    scale_rows_ = to_vector(config["scale"], n_, "scale");
-    mask_ = to_vector(config["mask"], 6 * k_, "mask");
-    axis_tolerance_ = to_vector(config["axis_tolerance"], 6 * k_, "axis_tolerance");
-    norm_tolerance_ = to_vector(config["norm_tolerance"], 2 * k_, "norm_tolerance");
+    unit_ = bp::extract<bool>(spec.attr("unit_weights"));
+    rows_ = to_indices(spec.attr("rows"));
+    scale_rows_ = to_vector(spec.attr("row_scale"), n_, "row_scale");
+    mask_ = to_vector(spec.attr("mask"), 6 * k_, "mask");
+    axis_tolerance_ = to_vector(spec.attr("axis_tolerance"), 6 * k_, "axis_tolerance");
+    norm_tolerance_ = to_vector(spec.attr("norm_tolerance"), 2 * k_, "norm_tolerance");
     norm_tolerance2_ = norm_tolerance_.cwiseProduct(norm_tolerance_);  // the loop's squares
-    damping_ = bp::extract<double>(config["damping"]);
-    max_iterations_ = bp::extract<long>(config["max_iterations"]);
-    stall_window_ = bp::extract<long>(config["stall_window"]);
-    stall_ratio_ = bp::extract<double>(config["stall_ratio"]);
-    closest_ = bp::extract<bool>(config["closest"]);
+    damping_ = bp::extract<double>(spec.attr("damping"));
+    max_iterations_ = bp::extract<long>(spec.attr("max_iterations"));
+    stall_window_ = bp::extract<long>(spec.attr("stall_window"));
+    stall_ratio_ = bp::extract<double>(spec.attr("stall_ratio"));
+    closest_ = bp::extract<bool>(spec.attr("closest"));
     if (static_cast<Index>(rows_.size()) != n_ || (unit_ && n_ != 6 * k_)) {
       throw std::invalid_argument("rows must have n values (6 k with unit weights)");
     }
@@ -504,8 +543,7 @@ public:
     }
   }
 
-  // Continuous joints of theta (m,) moved within pi of the seed, as base.py's `unwrap`
-  // does it (Python's float modulo: the remainder takes the divisor's sign).
+  // Continuous joints of theta (m,) moved within pi of the seed, as Search.unwrap does it (Python's float modulo: the remainder takes the divisor's sign).
   void unwrap(VectorXd & theta) const
   {
     const double two_pi = 2.0 * M_PI;
@@ -560,7 +598,7 @@ public:
     return {success, position_error, orientation_error};
   }
 
-  // base.py's `keep_solution` for the converged attempt's theta: unwrap, verify, keep it if
+  // Search.keep_solution for the converged attempt's theta: unwrap, verify, keep it if
   // it is the first verified one or (closest) nearer the seed. Returns whether to stop.
   bool keep_solution(const VectorXd & theta)
   {
@@ -586,14 +624,12 @@ public:
   // verified solution ends the search (the first one, or with solution_choice 'closest'
   // none does), the starts run out or the deadline (remaining [s] from now) passes. The
   // seed is clamped to the limits; the deadline is checked before every start but the
-  // seed, as base.py checks it before a restart. When the search is complete (ended, or
+  // seed, as Search.run checks it before a restart. When the search is complete (ended, or
   // every attempt allowed ran) the theta to return is written into out_theta (m,): the
   // verified solution, else the unwrapped best effort (smallest energy), with its
-  // verification's raw error twists into out_errors (6k,). Returns (attempts started,
-  // iterations, timed_out, complete, found, success, position error [m], orientation error
-  // [rad]); found: a verified solution was kept; the last three are those of out_theta
-  // (NaN until complete). `resume` goes on from more starts.
-  bp::tuple search(
+  // verification's raw error twists into out_errors (6k,). Returns the SearchOutcome;
+  // `resume` goes on from more starts while it is not complete.
+  SearchOutcome search(
     const bp::object & poses, const bp::object & seed, const bp::object & starts,
     long attempts, double remaining, const bp::object & out_theta, const bp::object & out_errors)
   {
@@ -606,7 +642,7 @@ public:
   }
 
   // Go on with a search that is not complete, from the rows of starts (a, m); as `search`.
-  bp::tuple resume(
+  SearchOutcome resume(
     const bp::object & starts, double remaining, const bp::object & out_theta,
     const bp::object & out_errors)
   {
@@ -615,7 +651,7 @@ public:
 
 private:
   // The body of `search` (poses and seed given: a new search) and of `resume` (null).
-  bp::tuple run(
+  SearchOutcome run(
     Buffer * poses, Buffer * seed, long attempts, const bp::object & starts, double remaining,
     const bp::object & out_theta, const bp::object & out_errors)
   {
@@ -626,11 +662,8 @@ private:
     Buffer start_buffer(starts, size * m_, false, "starts");
     Buffer theta_buffer(out_theta, m_, true, "out_theta");
     Buffer errors_buffer(out_errors, 6 * k_, true, "out_errors");
-    bool done = false, timed_out = false, complete = false;
-    double nan = std::numeric_limits<double>::quiet_NaN();
-    std::tuple<bool, double, double> checked{false, nan, nan};
-    long started = 0, iterations = 0;
-    bool found = false;
+    bool done = false;
+    SearchOutcome outcome;
     {
       GilRelease gil;  // declared first: the lock is released before the GIL returns
       if (!mutex_.try_lock()) {  // never wait on the lock while holding the GIL
@@ -650,7 +683,7 @@ private:
       gil_until_ = now + kGilHold;
       for (Py_ssize_t a = poses != nullptr ? -1 : 0; a < size && started_ < attempts_; ++a) {
         if (a >= 0 && Clock::now() >= deadline) {
-          timed_out = true;
+          outcome.timed_out = true;
           break;
         }
         ++started_;
@@ -660,35 +693,34 @@ private:
           current_.theta = Eigen::Map<const VectorXd>(start_buffer.data() + a * m_, m_);
         }
         long attempt_iterations = 0;
-        std::pair<bool, bool> outcome = attempt(deadline, attempt_iterations);
+        std::pair<bool, bool> ended = attempt(deadline, attempt_iterations);
         iterations_ += attempt_iterations;
         if (!has_best_ || current_.energy < best_energy_) {
           has_best_ = true;
           best_energy_ = current_.energy;
           best_ = current_.theta;
         }
-        if (outcome.first && keep_solution(current_.theta)) {
+        if (ended.first && keep_solution(current_.theta)) {
           done = true;
           break;
         }
-        if (outcome.second) {
-          timed_out = true;
+        if (ended.second) {
+          outcome.timed_out = true;
           break;
         }
       }
       gil_ = nullptr;
-      complete = done || timed_out || started_ >= attempts_;
-      if (complete) {
-        checked = finish(theta_buffer.data(), errors_buffer.data());
+      outcome.complete = done || outcome.timed_out || started_ >= attempts_;
+      if (outcome.complete) {
+        std::tie(outcome.success, outcome.position_error, outcome.orientation_error) =
+          finish(theta_buffer.data(), errors_buffer.data());
         searched_ = true;
       }
-      started = started_;
-      iterations = iterations_;
-      found = found_;
+      outcome.attempts_started = started_;
+      outcome.iterations = iterations_;
+      outcome.found = found_;
     }
-    return bp::make_tuple(
-      started, iterations, timed_out, complete, found, std::get<0>(checked),
-      std::get<1>(checked), std::get<2>(checked));
+    return outcome;
   }
 
   // Begin a search: aim at poses (16 k row-major values), clamp the seed to the limits and
@@ -828,21 +860,32 @@ void translate_invalid_argument(const std::invalid_argument & error)
 BOOST_PYTHON_MODULE(_lm_native)
 {
   bp::register_exception_translator<std::invalid_argument>(&translate_invalid_argument);
-  bp::class_<NativeLM, boost::noncopyable>(
-    "NativeLM", "The compiled Levenberg-Marquardt attempt loop on one problem.",
-    bp::init<bp::object, bp::dict>(bp::args("self", "model", "config")))
+  bp::class_<SearchOutcome>(
+    "SearchOutcome", "How a compiled search ended, and the verification of its answer.",
+    bp::no_init)
+  .def_readonly("attempts_started", &SearchOutcome::attempts_started)
+  .def_readonly("iterations", &SearchOutcome::iterations)
+  .def_readonly("timed_out", &SearchOutcome::timed_out)
+  .def_readonly("complete", &SearchOutcome::complete)
+  .def_readonly("found", &SearchOutcome::found)
+  .def_readonly("success", &SearchOutcome::success)
+  .def_readonly("position_error", &SearchOutcome::position_error)
+  .def_readonly("orientation_error", &SearchOutcome::orientation_error);
+  bp::class_<LMSearch, boost::noncopyable>(
+    "LMSearch", "The compiled search with the Levenberg-Marquardt step, on one problem.",
+    bp::init<bp::object, bp::object>(bp::args("self", "model", "spec")))
   .def(
-    "search", &NativeLM::search,
+    "search", &LMSearch::search,
     bp::args("self", "poses", "seed", "starts", "attempts", "remaining", "out_theta",
     "out_errors"))
   .def(
-    "resume", &NativeLM::resume,
+    "resume", &LMSearch::resume,
     bp::args("self", "starts", "remaining", "out_theta", "out_errors"))
-  .def("check", &NativeLM::check, bp::args("self", "theta", "out_errors"))
+  .def("check", &LMSearch::check, bp::args("self", "theta", "out_errors"))
   .def(
-    "stacked_kinematics", &NativeLM::stacked_kinematics,
+    "stacked_kinematics", &LMSearch::stacked_kinematics,
     bp::args("self", "theta", "out_raw", "out_jacobian"))
   .def(
-    "frame_kinematics", &NativeLM::frame_kinematics,
+    "frame_kinematics", &LMSearch::frame_kinematics,
     bp::args("self", "q", "frame_id", "out_placement", "out_jacobian"));
 }

@@ -181,3 +181,11 @@ def test_core_imports_no_ros():
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == 'clean'
+
+
+def test_an_unknown_example_robot_names_the_robots():
+    from ik_service.core import UnknownRobotError
+    from ik_service.core.robots import example_robot
+
+    with pytest.raises(UnknownRobotError, match="unknown robot 'r2d2'; robots are: ur5, panda"):
+        example_robot('r2d2')

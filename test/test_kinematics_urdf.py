@@ -2,7 +2,12 @@
 
 import math
 
-from ik_service.core.errors import InvalidInputError, UnknownFrameError, URDFError
+from ik_service.core.errors import (
+    InvalidInputError,
+    UnknownFrameError,
+    UnknownJointError,
+    URDFError,
+)
 from ik_service.core.robots import example_robot, EXAMPLE_ROBOTS, load_example_robot
 from ik_service.core.urdf import (
     axis_angle_to_matrix,
@@ -153,7 +158,7 @@ def test_chain_from_ancestor_to_link():
         tree.chain('tool', 'finger')
     with pytest.raises(UnknownFrameError, match="unknown frame 'nope'; frames are: base, a, b"):
         tree.chain('nope')
-    with pytest.raises(UnknownFrameError, match="unknown joint 'nope'; joints are: j1, j2"):
+    with pytest.raises(UnknownJointError, match="unknown joint 'nope'; joints are: j1, j2"):
         tree.joint('nope')
 
 

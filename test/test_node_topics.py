@@ -11,7 +11,7 @@ from geometry_msgs.msg import PoseStamped
 from ik_service_interfaces.srv import SolveIK
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from reliability_support import CallingClient
 from sensor_msgs.msg import JointState
@@ -66,7 +66,9 @@ def node():
 
 
 @pytest.mark.parametrize('name, value, reason', [
-    ('solver.method', 'simplex', "'simplex' is not one of"),
+    ('solver.method', 'simplex', "unknown method 'simplex'; methods are: jacobian_transpose"),
+    ('solver.damping', 'x', 'solver.damping must be a float, not str'),
+    ('solver.damping', 2e6, 'out of range Min: 0.0, Max: 1000000.0'),
     ('solver.damping', -1.0, 'solver.damping'),
     ('solver.timeout', 0.0, 'solver.timeout'),
     ('solver.max_iterations', 0, 'solver.max_iterations'),
@@ -87,6 +89,46 @@ def test_invalid_parameters_are_rejected_with_a_reason_and_change_nothing(
     assert get_parameter(ros_client, '/params/ik_service', name) == before
     response = solve_at(ros_client, '/params/ik_service/solve', 1.2, 0.5)
     assert response.success and 'levenberg_marquardt' in response.message
+
+
+def test_an_integer_sets_a_float_parameter_as_a_float(node, ros_client):
+    """`ros2 param set /ik_service solver.damping 1` sends an integer: it is taken."""
+    before = get_parameter(ros_client, '/params/ik_service', 'solver.damping')
+    assert set_parameter(ros_client, '/params/ik_service', 'solver.damping', 1).successful
+    value = get_parameter(ros_client, '/params/ik_service', 'solver.damping')
+    assert value.type == ParameterType.PARAMETER_DOUBLE and value.double_value == 1.0
+    assert solve_at(ros_client, '/params/ik_service/solve', 1.2, 0.5).success
+    assert set_parameter(ros_client, '/params/ik_service', 'solver.damping',
+                         before.double_value).successful
+
+
+def test_descriptors_show_exactly_the_accepted_ranges(node, ros_client):
+    """Each range's ends are accepted and what lies just outside is refused, by the table."""
+    from ik_service.solvers.options import OPTIONS
+
+    ranged = [o for o in OPTIONS if o.parameter and o.low is not None]
+    names = ['solver.' + o.name for o in ranged]
+    descriptors = ros_client.call(DescribeParameters, '/params/ik_service/describe_parameters',
+                                  DescribeParameters.Request(names=names)).descriptors
+    for option, name, descriptor in zip(ranged, names, descriptors):
+        span = (descriptor.floating_point_range if option.kind is float
+                else descriptor.integer_range)
+        assert len(span) == 1, name
+        assert (span[0].from_value, span[0].to_value) == (option.low, option.high), name
+        assert option.description in descriptor.description
+        before = get_parameter(ros_client, '/params/ik_service', name)
+        if option.kind is float:
+            outside = (option.low - max(0.5 * abs(option.low), 1e-9),
+                       option.high + max(0.5 * abs(option.high), 1e-9))
+        else:
+            outside = (option.low - 1, option.high + 1)
+        for value in outside:
+            assert not set_parameter(ros_client, '/params/ik_service', name, value).successful
+        for value in (option.low, option.high):
+            assert set_parameter(ros_client, '/params/ik_service', name, value).successful
+        restored = before.double_value if option.kind is float else before.integer_value
+        assert set_parameter(ros_client, '/params/ik_service', name, restored).successful
+    assert solve_at(ros_client, '/params/ik_service/solve', 1.2, 0.5).success
 
 
 def test_valid_parameters_apply_live(node, ros_client):

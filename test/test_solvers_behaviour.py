@@ -1,5 +1,6 @@
 """Solver behaviour: failures as data, limits, determinism, timeout, multi-tip, bad input."""
 
+import re
 import subprocess
 import sys
 import time
@@ -253,26 +254,40 @@ def test_position_only_and_per_axis_tolerances():
 
 
 @pytest.mark.parametrize('field, value, words', [
-    ('damping', -1.0, 'damping must be a finite number >= 0'),
-    ('damping', float('nan'), '>= 0'),
-    ('max_iterations', 0, 'max_iterations must be an integer >= 1'),
-    ('max_iterations', 2.5, 'integer >= 1'),
-    ('max_iterations', True, 'integer >= 1'),
-    ('position_tolerance', 0.0, 'position_tolerance must be a finite number > 0'),
-    ('orientation_tolerance', float('inf'), '> 0'),
-    ('timeout', -0.1, 'timeout must be a finite number > 0'),
-    ('max_restarts', -1, 'max_restarts must be an integer >= 0'),
-    ('random_seed', -5, 'integer >= 0'),
-    ('orientation_weight', -1, 'orientation_weight must be a finite number >= 0'),
+    ('damping', -1.0, 'damping must be a finite number in [0, 1e+06], got -1.0'),
+    ('damping', float('nan'), 'in [0, 1e+06]'),
+    ('damping', 2e6, 'in [0, 1e+06]'),
+    ('max_iterations', 0, 'max_iterations must be an integer in [1, 100000]'),
+    ('max_iterations', 2.5, 'integer in [1, 100000]'),
+    ('max_iterations', True, 'integer in [1, 100000]'),
+    ('position_tolerance', 0.0, 'position_tolerance must be a finite number in [1e-12, 1] [m]'),
+    ('orientation_tolerance', float('inf'), 'in [1e-12, 3.14159] [rad]'),
+    ('timeout', -0.1, 'timeout must be a finite number in [1e-06, 3600] [s]'),
+    ('timeout', 0.0, 'in [1e-06, 3600]'),
+    ('max_restarts', -1, 'max_restarts must be an integer in [0, 1e+09]'),
+    ('random_seed', -5, 'integer in [0, 2.14748e+09]'),
+    ('orientation_weight', -1, 'orientation_weight must be a finite number in [0, 1000]'),
     ('solution_choice', 'best', 'first, closest'),
-    ('rest_weight', -1.0, '>= 0'),
+    ('rest_weight', -1.0, 'in [0, 1e+06]'),
     ('rest_posture', [0.0, float('nan')], 'finite'),
+    ('native', 1, 'True or False'),
 ])
 def test_bad_options_raise_invalid_input(field, value, words):
-    with pytest.raises(InvalidInputError, match=words.replace('(', r'\(')):
+    with pytest.raises(InvalidInputError, match=re.escape(words)):
         SolverOptions(**{field: value})
     with pytest.raises(InvalidInputError):
         SolverOptions().replace(**{field: value})
+
+
+def test_the_range_bounds_themselves_are_accepted():
+    """Every range is closed: its ends are valid values (the ROS descriptors show them)."""
+    from ik_service.solvers.options import OPTIONS
+
+    for option in OPTIONS:
+        if option.low is None:
+            continue
+        for value in (option.low, option.high):
+            assert getattr(SolverOptions(**{option.name: value}), option.name) == value
 
 
 def test_unknown_method_lists_the_methods():

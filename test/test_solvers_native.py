@@ -1,10 +1,13 @@
 """
-The compiled Levenberg-Marquardt loop (src/lm_native.cpp) against the pure-Python one.
+The compiled search (src/lm_native.cpp) against the reference search it mirrors.
 
-Both implement the algorithm of `ik_service.solvers.levenberg_marquardt`; on single attempts
-with no timeout cut they must agree on theta (to 1e-9) and on the iteration count, and over
-many solves on the success sets. The compiled module must be built (`pip install -e .`): a
-missing module fails these tests, it does not skip them.
+The reference is the Python search, `ik_service.solvers.search.Search` with the
+`ik_service.solvers.levenberg_marquardt` step; the compiled search
+(`ik_service.solvers.compiled.CompiledSearch`) is held to it: on single attempts with no
+timeout cut they must agree on theta (to 1e-9) and on the iteration count, over many solves
+on the success sets, and its verification must be `verify` exactly. The compiled module
+must be built (`pip install -e .`): a missing module fails these tests, it does not skip
+them.
 """
 
 import os
@@ -15,8 +18,9 @@ from ik_service.core.model import RobotModel
 from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.solvers import compiled
 from ik_service.solvers import IKTarget, Solver, SolverOptions
-from ik_service.solvers import levenberg_marquardt
+from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.result import verify
 from ik_service.solvers.targets import as_targets
@@ -58,22 +62,24 @@ def pair(backend, **changes):
     return (Solver(backend, options), Solver(backend, options.replace(native=False)))
 
 
-def method_of(solver):
-    """Return the solver's one cached method instance."""
-    (method,) = solver._methods.values()
-    return method
+def search_of(solver, targets):
+    """Return the search the solver runs for `targets`."""
+    return solver.search_for(targets)
+
+
+def is_compiled(solver, targets):
+    """Return whether the solver runs the compiled search for `targets`."""
+    return isinstance(search_of(solver, targets), CompiledSearch)
 
 
 def test_the_compiled_module_is_built_and_used_by_default():
-    assert levenberg_marquardt._lm_native is not None, (
+    assert compiled._lm_native is not None, (
         'ik_service.solvers._lm_native is not built: run scripts/setup.sh (pip install -e .)')
     backend = backend_of('ur5')
     native, python = pair(backend)
     target = targets_at(backend, backend.model.mid_configuration() + 0.1)
-    native.solve(target)
-    python.solve(target)
-    assert method_of(native).native is not None
-    assert method_of(python).native is None
+    assert is_compiled(native, target)
+    assert not is_compiled(python, target)
 
 
 def test_features_not_ported_run_in_python():
@@ -81,14 +87,14 @@ def test_features_not_ported_run_in_python():
     model = backend.model
     target = targets_at(backend, model.mid_configuration() + 0.2)
     rest = Solver(backend, SolverOptions(rest_weight=1e-3))
-    rest.solve(target)
-    assert method_of(rest).native is None
+    assert rest.solve(target).success
+    assert not is_compiled(rest, target)
     numpy_solver = Solver(NumpyBackend(model), SolverOptions())
     assert numpy_solver.solve(target).success
-    assert method_of(numpy_solver).native is None
+    assert not is_compiled(numpy_solver, target)
     other = Solver(backend, SolverOptions(method='gauss_newton'))
-    other.solve(target)
-    assert not hasattr(method_of(other), 'native')
+    assert other.solve(target).success
+    assert not is_compiled(other, target)
 
 
 @pytest.mark.parametrize('robot', ['two_link', 'ur5', 'panda', 'kinova', 'allegro',
@@ -101,9 +107,8 @@ def test_native_model_kinematics_equal_pinocchio_python(robot):
     targets = as_targets(model, targets_at(backend, model.random_configuration(rng),
                                            position_only))
     solver = Solver(backend, SolverOptions(orientation_weight=0.0 if position_only else 1.0))
-    solver.solve(targets)
-    method = method_of(solver)
-    native = method.native
+    solver.solve(targets)  # aims the compiled search at the targets
+    native = search_of(solver, targets).native
     pin_model = model.pinocchio_model
     data = pin_model.createData()
     k = len(targets)
@@ -254,14 +259,14 @@ def test_restart_configurations_are_the_seeded_rng_draws():
     backend = backend_of('kinova')
     model = backend.model
     solver = Solver(backend, SolverOptions(random_seed=7, max_restarts=300))
-    solver.solve(targets_at(backend, model.mid_configuration()))
-    method = method_of(solver)
+    restarts = search_of(solver, targets_at(backend, model.mid_configuration())).restarts
     rng = np.random.default_rng(7)
     expected = [model.random_configuration(rng) for _ in range(300)]
     for restart in range(300):  # past the kept rows too (256)
-        np.testing.assert_array_equal(method.restart_configuration(restart), expected[restart])
+        np.testing.assert_array_equal(restarts.row(restart), expected[restart])
     for restart in (280, 3, 290, 291):  # out of order: drawn again
-        np.testing.assert_array_equal(method.restart_configuration(restart), expected[restart])
+        np.testing.assert_array_equal(restarts.row(restart), expected[restart])
+    np.testing.assert_array_equal(restarts.first(300), expected[:256])  # the kept rows
 
 
 def test_timeout_is_honoured_and_the_gil_released():
@@ -286,7 +291,7 @@ def test_timeout_is_honoured_and_the_gil_released():
     end = time.perf_counter()
     done.set()
     counter.join()
-    assert method_of(solver).native is not None
+    assert is_compiled(solver, IKTarget(model.tip_frames[0], unreachable))
     assert not result.success and result.reason == 'timed_out'
     assert result.restarts > 10
     assert 0.5 <= end - start < 1.5
@@ -297,8 +302,7 @@ def test_timeout_is_honoured_and_the_gil_released():
 def test_bad_buffers_raise_value_error():
     backend = backend_of('ur5')
     solver = Solver(backend, SolverOptions())
-    solver.solve(targets_at(backend, backend.model.mid_configuration()))
-    native = method_of(solver).native
+    native = search_of(solver, targets_at(backend, backend.model.mid_configuration())).native
     m = backend.model.m
     pose, good, rows = np.eye(4), np.zeros(m), np.zeros((2, m))
     theta, errors = np.empty(m), np.empty(6)
@@ -318,10 +322,12 @@ def test_bad_buffers_raise_value_error():
         native.search(np.eye(3), good, rows, 3, 1.0, theta, errors)
     far = np.eye(4)
     far[:3, 3] = [5.0, 0.0, 0.0]  # unreachable: every attempt runs
-    started, _, _, complete = native.search(far, good, rows, 5, 1.0, theta, errors)[:4]
-    assert (started, complete) == (3, False)  # 2 rows for 5 attempts: more are needed
-    started, _, _, complete = native.resume(rows, 1.0, theta, errors)[:4]
-    assert (started, complete) == (5, True)
+    outcome = native.search(far, good, rows, 5, 1.0, theta, errors)
+    assert (outcome.attempts_started, outcome.complete) == (3, False)  # 2 rows, 5 attempts
+    assert not outcome.found and np.isnan(outcome.position_error)  # nothing written yet
+    outcome = native.resume(rows, 1.0, theta, errors)
+    assert (outcome.attempts_started, outcome.complete, outcome.found) == (5, True, False)
+    assert not outcome.success and outcome.position_error > 1.0
     with pytest.raises(ValueError, match='resume needs a search'):
         native.resume(rows, 1.0, theta, errors)
 
@@ -347,9 +353,8 @@ def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
     rng = np.random.default_rng(8)
     base = targets_at(backend, model.mid_configuration(), weights=weights)
     targets = [IKTarget(t.frame, t.target_in_base, t.weights, tolerances) for t in base]
-    solver.solve(targets)
-    method = method_of(solver)
-    native = method.native
+    search = search_of(solver, targets)
+    native = search.native
     outcomes = set()
     for case in range(120):
         theta = model.random_configuration(rng)
@@ -367,7 +372,7 @@ def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
         if np.isnan(theta).any():
             assert not success
             continue
-        expected = verify(backend, aimed, method.problem.weights, theta,
+        expected = verify(backend, aimed, search.problem.weights, theta,
                           options.position_tolerance, options.orientation_tolerance)
         assert success == expected[0]
         np.testing.assert_allclose([position, orientation], expected[1:3], rtol=1e-12,
@@ -389,7 +394,7 @@ def test_results_carry_the_errors_of_their_own_theta():
     cases.append([IKTarget(model.tip_frames[0], unreachable)])
     for targets in cases:
         result = solver.solve(targets)
-        problem = method_of(solver).problem
+        problem = search_of(solver, targets).problem
         expected = verify(backend, tuple(targets), problem.weights, result.theta,
                           solver.options.position_tolerance,
                           solver.options.orientation_tolerance)

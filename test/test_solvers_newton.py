@@ -7,6 +7,7 @@ from ik_service.core.robots import load_example_robot
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.newton import Newton
 from ik_service.solvers.problem import Problem
+from ik_service.solvers.search import Search
 from ik_service.solvers.second_order import (
     energy_hessian_term,
     left_jacobian_inverse,
@@ -84,9 +85,11 @@ def test_hessian_matches_central_differences_of_the_gradient(robot):
 def test_every_newton_step_descends(seed, robot, damping):
     rng = np.random.default_rng(seed)
     problem, theta = random_problem(robot, rng)
-    newton = Newton(problem, SolverOptions(method='newton', damping=damping))
-    newton.start(problem.model.clamp(theta))
-    state = newton.evaluate(problem.model.clamp(theta))
+    options = SolverOptions(method='newton', damping=damping)
+    newton = Newton(problem, options)
+    search = Search(problem, options, newton)
+    search.start(problem.model.clamp(theta))
+    state = search.evaluate(problem.model.clamp(theta))
     newton.reset(state)
     step, shift = newton.direction(state)
     hessian, grad = newton.hessian(state)

@@ -7,6 +7,7 @@ from ik_service.core.errors import (
     UnknownFrameError,
     UnknownJointError,
     UnknownMethodError,
+    UnknownRobotError,
     URDFError,
 )
 from ik_service.core.model import RobotModel
@@ -19,5 +20,6 @@ __all__ = [
     'UnknownFrameError',
     'UnknownJointError',
     'UnknownMethodError',
+    'UnknownRobotError',
     'URDFError',
 ]

@@ -16,7 +16,11 @@ class KinematicsBackend(abc.ABC):
       (Pinocchio's LOCAL_WORLD_ALIGNED, taken with the base as world); columns in the
       order of `model.joint_names`.
     An instance holds scratch data: use one instance per thread.
+    `compiled` says whether the compiled search can mirror this backend's kinematics (it
+    needs the Pinocchio model, frame ids and base transform that `PinocchioBackend` exposes).
     """
+
+    compiled = False
 
     def __init__(self, model):
         """Keep the `RobotModel` this backend computes for."""
@@ -37,6 +41,29 @@ class KinematicsBackend(abc.ABC):
     def tip_kinematics(self, theta):
         """Return (tip_poses (k, 4, 4), tip_jacobians (k, 6, m)); backends may share the work."""
         return self.tip_poses(theta), self.tip_jacobians(theta)
+
+    def solve_kinematics(self, theta, tips):
+        """
+        Return [(position (3,), rotation (3, 3), jacobian (6, m))] of tip indices `tips`.
+
+        The hot path of a solve: theta (m,) must be valid (finite, of the model's length)
+        and is not checked; positions [m] and rotations are tip_in_base, Jacobians in base
+        axes as `tip_jacobians` gives them. The arrays belong to the caller. Backends
+        override it with a faster pass; this one goes through `tip_kinematics`.
+        """
+        poses, jacobians = self.tip_kinematics(theta)
+        return [(poses[i, :3, 3], poses[i, :3, :3], jacobians[i]) for i in tips]
+
+    def verification_poses(self, theta, tips):
+        """
+        Return [(position (3,), rotation (3, 3))] tip_in_base of tip indices `tips`.
+
+        The forward kinematics that decides success (`ik_service.solvers.result.verify`): a
+        fresh pass at theta (m,, valid, not checked), on scratch data the solve loop never
+        uses. This one goes through `tip_poses`.
+        """
+        poses = self.tip_poses(theta)
+        return [(poses[i, :3, 3], poses[i, :3, :3]) for i in tips]
 
     def tip_jacobian_derivatives(self, theta):
         """

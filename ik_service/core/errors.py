@@ -22,35 +22,42 @@ class InvalidInputError(IKError, ValueError):
     """An argument has the wrong shape, is not finite, or is out of its valid range."""
 
 
-class UnknownFrameError(IKError):
+class UnknownNameError(IKError):
+    """A name (of a frame, joint, method, robot...) that is not one of the valid names."""
+
+    kind = 'name'
+
+    def __init__(self, name, valid, kind=None):
+        """Build the message from the unknown `name` and the `valid` names of that kind."""
+        kind = kind or self.kind
+        super().__init__(f"unknown {kind} '{name}'; {kind}s are: {_choices(valid)}")
+        self.name = name
+        self.valid = tuple(valid)
+
+
+class UnknownFrameError(UnknownNameError):
     """A frame (link) name is not in the robot model."""
 
-    def __init__(self, frame, valid, what='frame'):
-        """Build the message from the unknown `frame` and the `valid` frame names."""
-        super().__init__(f"unknown {what} '{frame}'; {what}s are: {_choices(valid)}")
-        self.frame = frame
-        self.valid = tuple(valid)
+    kind = 'frame'
 
 
-class UnknownJointError(IKError):
+class UnknownJointError(UnknownNameError):
     """A joint name is not one of the model's active joints."""
 
-    def __init__(self, joint, valid):
-        """Build the message from the unknown `joint` and the `valid` joint names."""
-        super().__init__(f"unknown joint '{joint}'; joints are: {_choices(valid)}")
-        self.joint = joint
-        self.valid = tuple(valid)
+    kind = 'joint'
 
 
 class NoMovableJointError(IKError):
     """No movable joint lies between the base frame and a tip frame."""
 
 
-class UnknownMethodError(IKError):
+class UnknownMethodError(UnknownNameError):
     """The requested solver method does not exist."""
 
-    def __init__(self, method, valid):
-        """Build the message from the unknown `method` and the `valid` method names."""
-        super().__init__(f"unknown method '{method}'; methods are: {_choices(valid)}")
-        self.method = method
-        self.valid = tuple(valid)
+    kind = 'method'
+
+
+class UnknownRobotError(UnknownNameError):
+    """A named example robot does not exist."""
+
+    kind = 'robot'

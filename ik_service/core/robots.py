@@ -8,7 +8,7 @@ example-robot-data is a test and benchmark dependency: the node itself never nee
 import importlib.metadata
 import os
 
-from ik_service.core.errors import UnknownFrameError, URDFError
+from ik_service.core.errors import UnknownRobotError, URDFError
 
 # name -> (URDF path inside example-robot-data's robots/ folder, base frame, tip frames)
 EXAMPLE_ROBOTS = {
@@ -41,7 +41,7 @@ def example_robot_data_dir():
 def example_robot(name):
     """Return (urdf_path, base_frame, tip_frames) of one of `EXAMPLE_ROBOTS`."""
     if name not in EXAMPLE_ROBOTS:
-        raise UnknownFrameError(name, EXAMPLE_ROBOTS, what='example robot')
+        raise UnknownRobotError(name, EXAMPLE_ROBOTS)
     relative, base_frame, tip_frames = EXAMPLE_ROBOTS[name]
     return os.path.join(example_robot_data_dir(), relative), base_frame, tip_frames
 

@@ -19,7 +19,12 @@ from dataclasses import dataclass
 import math
 import xml.etree.ElementTree as ET
 
-from ik_service.core.errors import InvalidInputError, UnknownFrameError, URDFError
+from ik_service.core.errors import (
+    InvalidInputError,
+    UnknownFrameError,
+    UnknownJointError,
+    URDFError,
+)
 import numpy as np
 
 #: Every joint type of the URDF specification.
@@ -117,7 +122,7 @@ class URDFModel:
         try:
             return self.joints[name]
         except KeyError:
-            raise UnknownFrameError(name, self.joints, what='joint') from None
+            raise UnknownJointError(name, self.joints) from None
 
     def check_link(self, link):
         """Return `link` if it is a link of the tree, else raise UnknownFrameError listing them."""

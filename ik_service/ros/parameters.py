@@ -1,119 +1,102 @@
 """
 Every parameter of the ik_service node, declared in one place.
 
-Each `Spec` gives the default, the description, the valid range or choices and whether
-the value can change live. `declare_all` declares them with descriptors; `check` gives the
-reason a value is invalid (or None), and is what the node's on-set callback calls, so a
-rejected `ros2 param set` keeps the old value and says why.
+The ``solver.*`` parameters are the rows of the core's option table
+(`ik_service.solvers.options.OPTIONS`) whose `parameter` flag is set: their defaults, ranges,
+choices and descriptions come from there, so the descriptor `ros2 param describe` shows,
+the on-set check and `SolverOptions` agree. The node's own parameters are rows of the same
+`Option` type, below. `declare_all` declares them with descriptors; `check` gives the reason
+a value is invalid (or None), and is what the node's on-set callback calls, so a rejected
+`ros2 param set` keeps the old value and says why. An integer is accepted for a float
+parameter (`ros2 param set /ik_service solver.damping 1`) and stored as a float.
 """
 
-from dataclasses import dataclass
-import math
+import dataclasses
 
-from ik_service.solvers import METHOD_NAMES, SolverOptions
+from ik_service.core.errors import IKError
+from ik_service.solvers.options import Option, OPTIONS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.parameter import Parameter
 
-# The solver parameters default to the core's own defaults.
-_SOLVER = SolverOptions()
+SOLVER_PREFIX = 'solver.'
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class Spec:
-    """One parameter: name, default (its type is the parameter's), text and constraints."""
+    """One parameter: its name, its row of the option table, and whether it is read-only."""
 
     name: str
-    default: object
-    description: str
-    low: float = None
-    high: float = None
-    low_open: bool = False
-    choices: tuple = None
+    option: Option
     read_only: bool = False
+
+    @property
+    def default(self):
+        """Return the default value (its type is the parameter's)."""
+        return self.option.default
 
     def descriptor(self):
         """Return the rcl_interfaces/ParameterDescriptor of this parameter."""
-        descriptor = ParameterDescriptor(description=self.description,
+        option = self.option
+        unit = f' [{option.unit}]' if option.unit else ''
+        descriptor = ParameterDescriptor(description=option.description + unit,
                                          read_only=self.read_only)
-        if self.choices:
-            descriptor.additional_constraints = 'one of: ' + ', '.join(self.choices)
-        if self.low is not None and isinstance(self.default, float):
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        elif self.low is not None and isinstance(self.default, int):
+        if option.choices:
+            descriptor.additional_constraints = 'one of: ' + ', '.join(option.choices)
+        if option.kind is float:
+            # dynamic typing lets an integer through rclpy's type check; `to_stored` turns it
+            # into a float before it is stored, and `check` refuses every other type
+            descriptor.dynamic_typing = True
+            if option.low is not None:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(option.low), to_value=float(option.high), step=0.0)]
+        elif option.kind is int and option.low is not None:
             descriptor.integer_range = [IntegerRange(
-                from_value=int(self.low), to_value=int(self.high), step=1)]
+                from_value=int(option.low), to_value=int(option.high), step=1)]
         return descriptor
 
     def check(self, value):
         """Return why `value` is invalid for this parameter, or None if it is valid."""
-        kind = type(self.default)
+        kind = self.option.kind
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if type(value) is not kind:
             return f'{self.name} must be a {kind.__name__}, not {type(value).__name__}'
-        if self.choices and value not in self.choices:
-            return f"{self.name} '{value}' is not one of: {', '.join(self.choices)}"
-        if self.low is not None:
-            if kind is float and not math.isfinite(value):
-                return f'{self.name} must be finite'
-            below = value <= self.low if self.low_open else value < self.low
-            if below or value > self.high:
-                bracket = '(' if self.low_open else '['
-                return f'{self.name} = {value} is outside {bracket}{self.low}, {self.high}]'
+        try:
+            self.option.validate(value)
+        except IKError as exc:
+            return f'{self.name}: {exc}'
         return None
 
 
+def _node(name, default, description, read_only=False, **constraints):
+    """Return the Spec of one of the node's own parameters."""
+    option = Option(name, type(default), default, description, **constraints)
+    return Spec(name, option, read_only)
+
+
 SPECS = (
-    Spec('robot_description', '',
-         'URDF XML of the robot; takes precedence over robot_description_file and the topic'),
-    Spec('robot_description_file', '',
-         'path or package:// URI of a URDF file, used when robot_description is empty'),
-    Spec('robot_description_topic', '/robot_description',
-         'std_msgs/String topic (transient local) read when neither parameter names a robot',
-         read_only=True),
-    Spec('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
-    Spec('tip_frame', '',
-         'link the solver places on the target; empty = the end of the longest chain'),
-    Spec('solver.method', _SOLVER.method, 'IK method', choices=tuple(METHOD_NAMES)),
-    Spec('solver.damping', _SOLVER.damping,
-         'damping of the method [-]: the lambda of damped_least_squares, the initial '
-         'lambda of levenberg_marquardt, the least regularisation of newton, the initial '
-         'step of jacobian_transpose, the singular-value cut-off of gauss_newton',
-         low=0.0, high=1e6),
-    Spec('solver.max_iterations', _SOLVER.max_iterations, 'iterations per attempt',
-         low=1, high=100000),
-    Spec('solver.position_tolerance', _SOLVER.position_tolerance,
-         'position error at success [m]',
-         low=0.0, high=1.0, low_open=True),
-    Spec('solver.orientation_tolerance', _SOLVER.orientation_tolerance,
-         'orientation error at success [rad]',
-         low=0.0, high=math.pi, low_open=True),
-    Spec('solver.timeout', _SOLVER.timeout,
-         'wall-clock budget of one solve, restarts included [s]',
-         low=0.0, high=60.0, low_open=True),
-    Spec('solver.max_restarts', _SOLVER.max_restarts,
-         'random restarts after the seeded attempt',
-         low=0, high=100000),
-    Spec('solver.random_seed', _SOLVER.random_seed,
-         'seed of the restarts; the same inputs give the same answer',
-         low=0, high=2 ** 31 - 1),
-    Spec('solver.orientation_weight', _SOLVER.orientation_weight,
-         'weight of the orientation error [m/rad]; 0 solves position only',
-         low=0.0, high=1e3),
-    Spec('solver.solution_choice', _SOLVER.solution_choice,
-         'first: the first solution found; closest: the solution closest to the seed '
-         'among those found within the timeout', choices=('first', 'closest')),
-    Spec('following.max_joint_step', 0.0,
-         'largest change of a joint per published update when following [rad or m]; '
-         '0 = no limit', low=0.0, high=100.0),
-    Spec('following.publish_best_effort', False,
-         'on an unreachable target, publish the best-effort joints (true) or nothing'),
-    Spec('following.joint_states_output_topic', 'joint_states',
-         'sensor_msgs/JointState topic the solutions are published on (remappable too)',
-         read_only=True),
-    Spec('following.joint_states_input_topic', '',
-         'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
-         'start from the last solution', read_only=True),
+    _node('robot_description', '',
+          'URDF XML of the robot; takes precedence over robot_description_file and the topic'),
+    _node('robot_description_file', '',
+          'path or package:// URI of a URDF file, used when robot_description is empty'),
+    _node('robot_description_topic', '/robot_description',
+          'std_msgs/String topic (transient local) read when neither parameter names a robot',
+          read_only=True),
+    _node('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
+    _node('tip_frame', '',
+          'link the solver places on the target; empty = the end of the longest chain'),
+) + tuple(Spec(SOLVER_PREFIX + option.name, option) for option in OPTIONS if option.parameter) + (
+    _node('following.max_joint_step', 0.0,
+          'largest change of a joint per published update when following; 0 = no limit',
+          low=0.0, high=100.0, unit='rad or m'),
+    _node('following.publish_best_effort', False,
+          'on an unreachable target, publish the best-effort joints (true) or nothing'),
+    _node('following.joint_states_output_topic', 'joint_states',
+          'sensor_msgs/JointState topic the solutions are published on (remappable too)',
+          read_only=True),
+    _node('following.joint_states_input_topic', '',
+          'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
+          'start from the last solution', read_only=True),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}
@@ -122,11 +105,38 @@ BY_NAME = {spec.name: spec for spec in SPECS}
 MODEL_PARAMETERS = ('robot_description', 'robot_description_file', 'base_frame', 'tip_frame')
 
 
+def to_stored(parameters):
+    """
+    Return the parameters of a set request with integers for float parameters made floats.
+
+    Registered as the node's pre-set callback: it runs before rclpy's type and range checks.
+    """
+    converted = []
+    for parameter in parameters:
+        spec = BY_NAME.get(parameter.name)
+        if (spec is not None and spec.option.kind is float
+                and parameter.type_ == Parameter.Type.INTEGER):
+            parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+        converted.append(parameter)
+    return converted
+
+
 def declare_all(node):
-    """Declare every parameter on `node` with its descriptor; return {name: value}."""
+    """
+    Declare every parameter on `node` with its descriptor; return {name: value}.
+
+    An integer given for a float parameter (a params file's `solver.damping: 1`) is set again
+    as a float.
+    """
+    node.add_pre_set_parameters_callback(to_stored)
+    values = {}
     for spec in SPECS:
-        node.declare_parameter(spec.name, spec.default, spec.descriptor())
-    return {spec.name: node.get_parameter(spec.name).value for spec in SPECS}
+        value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+        if spec.option.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+            node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE, value)])
+        values[spec.name] = value
+    return values
 
 
 def check(name, value):
@@ -135,3 +145,9 @@ def check(name, value):
     if spec is None:
         return f"unknown parameter '{name}'; parameters are: {', '.join(BY_NAME)}"
     return spec.check(value)
+
+
+def solver_values(values):
+    """Return {option name: value} of the solver.* entries of {parameter name: value}."""
+    return {spec.option.name: values[spec.name] for spec in SPECS
+            if spec.name.startswith(SOLVER_PREFIX)}

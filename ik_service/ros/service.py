@@ -5,7 +5,6 @@ The SolveIK service: request -> core call -> response, with an error code for ev
 message, so the node keeps serving.
 """
 
-import math
 import time
 
 from ik_service.core import (
@@ -15,6 +14,7 @@ from ik_service.core import (
     UnknownFrameError,
     UnknownMethodError,
 )
+from ik_service.ros import parameters
 from ik_service.ros.conversions import (
     pose_to_matrix,
     pose_values,
@@ -22,6 +22,7 @@ from ik_service.ros.conversions import (
     seed_from_names,
 )
 from ik_service.solvers import IKTarget, SolverOptions
+from ik_service.solvers.options import BY_NAME as OPTIONS
 from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
 
@@ -29,6 +30,8 @@ Response = SolveIK.Response
 
 # The request's "take the parameter" value of damping, timeout and orientation_weight.
 USE_PARAMETER = -1.0
+# The request fields that override the option of the same name.
+OVERRIDES = ('damping', 'timeout', 'orientation_weight')
 
 # The error code of a failed solve, by the result's reason; anything else is NO_IK_SOLUTION
 # (a loop that thinks it converged but fails the independent check is no solution).
@@ -41,43 +44,29 @@ FAILURE_CODES = {
 
 def options_from_parameters(values):
     """Return the SolverOptions the node's parameter values {name: value} describe."""
-    return SolverOptions(
-        method=values['solver.method'],
-        damping=values['solver.damping'],
-        max_iterations=values['solver.max_iterations'],
-        position_tolerance=values['solver.position_tolerance'],
-        orientation_tolerance=values['solver.orientation_tolerance'],
-        timeout=values['solver.timeout'],
-        max_restarts=values['solver.max_restarts'],
-        random_seed=values['solver.random_seed'],
-        orientation_weight=values['solver.orientation_weight'],
-        solution_choice=values['solver.solution_choice'],
-    )
+    return SolverOptions(**parameters.solver_values(values))
 
 
 def request_options(options, request):
-    """Return `options` with the request's method, damping, timeout and weight overrides."""
+    """
+    Return `options` with the request's method, damping, timeout and weight overrides.
+
+    -1 (`USE_PARAMETER`) takes the parameter; any other value must be valid by the option
+    table's row (RequestError INVALID_REQUEST naming the range; an unknown method raises
+    UnknownMethodError).
+    """
     overrides = {}
     if request.method:
         overrides['method'] = request.method
-    for name, positive in (('damping', False), ('timeout', True),
-                           ('orientation_weight', False)):
-        value = _override(getattr(request, name), name, positive)
-        if value is not None:
-            overrides[name] = value
+    for name in OVERRIDES:
+        value = getattr(request, name)
+        if value != USE_PARAMETER:
+            try:
+                overrides[name] = OPTIONS[name].validate(value)
+            except InvalidInputError as exc:
+                raise RequestError(Response.INVALID_REQUEST,
+                                   f'{exc}, or -1 to take the parameter') from None
     return options.replace(**overrides) if overrides else options
-
-
-def _override(value, name, positive=False):
-    """Return None for the take-the-parameter value, else a validated request value."""
-    if value == USE_PARAMETER:
-        return None
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        bound = '> 0' if positive else '>= 0'
-        raise RequestError(Response.INVALID_REQUEST,
-                           f'{name} = {value}: must be finite and {bound}, or -1 to take '
-                           'the parameter')
-    return value
 
 
 def target_of(session, model, theta, tip, pose_stamped, what):

@@ -1,11 +1,28 @@
 """
-IK solvers (ROS-free): five methods over one shared loop, on weighted pose targets.
+IK solvers (ROS-free): five methods, one search, on weighted pose targets.
 
 Use::
 
     from ik_service.solvers import IKTarget, Solver, SolverOptions
     solver = Solver(PinocchioBackend(model), SolverOptions(method='levenberg_marquardt'))
     result = solver.solve(IKTarget('tool0', target_in_base), seed=theta0)
+
+Where each part of a solve lives, in one place each:
+
+==========================  ==============================================================
+solver.py                   `Solver`: validates a call, caches and runs its search
+search.py                   `Search`, the reference search: attempts, restarts
+                            (`RestartSequence`), the energy with its rest pull, the
+                            convergence test (`Criterion`), unwrapping, solution choice
+step.py and the methods     `Step`: what one iteration proposes and accepts, per method
+problem.py                  `Problem`: the stacked weighted residual and its Jacobian
+result.py                   `verify` (success, by the backend's verification FK) and
+                            `IKResult`
+compiled.py                 `CompiledSearch`: the same search with the LM step in C++
+                            (src/lm_native.cpp), from a `CompiledSearchSpec`
+options.py                  `OPTIONS`, the one table of options, and `SolverOptions`
+kinematics                  the backend (`ik_service.core.pinocchio_backend`), nothing here
+==========================  ==============================================================
 
 Every method minimises E = 1/2 e^T W e (+ 1/2 r |theta - rest|^2 while a rest pull is on)
 with e the stacked pose errors of the targets (`ik_service.solvers.problem`), g = J^T e,
@@ -28,10 +45,11 @@ newton                initial shift r of (H + r I) d = -g, H the full Hessian, r
 lambda, mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weights),
 except damped_least_squares' lambda, whose square enters the matrix.
 
-levenberg_marquardt runs its attempts in a compiled loop (src/lm_native.cpp, built by
-setup.py against the pin wheel) when it can, and in pure Python with
-`SolverOptions(native=False)` or a rest-posture pull; see
-`ik_service.solvers.levenberg_marquardt`. Either way the result is verified in Python.
+levenberg_marquardt runs the compiled search by default (`SolverOptions(native=False)` or a
+rest-posture pull run the reference search); the other methods run the reference search.
+Either way, success is decided by `verify`'s rule on a fresh forward-kinematics pass on
+scratch data no iteration uses: in Python (`ik_service.solvers.result.verify`) or, for the
+compiled search, in C++ on a Pinocchio Data of its own, which the tests hold to `verify`.
 """
 
 from ik_service.solvers.options import SolverOptions

@@ -10,15 +10,15 @@ c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state
 again from s = 1; the attempt gives up when s falls below 1e-10 (no decrease along d).
 """
 
-from ik_service.solvers.base import IKMethod
+from ik_service.solvers.step import Step
 import numpy as np
 
 ARMIJO_C = 1e-4
 SMALLEST_STEP = 1e-10
 
 
-class BacktrackingMethod(IKMethod):
-    """An IKMethod whose step is a direction with Armijo backtracking; see the module."""
+class BacktrackingMethod(Step):
+    """A Step whose proposal is a direction with Armijo backtracking; see the module."""
 
     def direction(self, state, gradient):
         """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
@@ -36,22 +36,21 @@ class BacktrackingMethod(IKMethod):
     def reset(self, state):
         """Forget the cached direction."""
         self._direction_state = None
-        self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
 
     def propose(self, state):
         """Return clamp(theta + s d), or None once s < 1e-10 or d is not finite."""
         if self._direction_state is not state:
             self._gradient = state.J.T @ state.e
             self._direction = self.direction(state, self._gradient)
-            self._scale = 1.0
+            self._step_length = 1.0
             self._direction_state = state
             if not np.all(np.isfinite(self._direction)):
                 return None
             if self._has_limits:
                 self._hold_limits(state)
-        if self._scale < SMALLEST_STEP:
+        if self._step_length < SMALLEST_STEP:
             return None
-        trial = self.project(state.theta + self._scale * self._direction)
+        trial = self.project(state.theta + self._step_length * self._direction)
         self._step = trial - state.theta
         return trial
 
@@ -73,7 +72,7 @@ class BacktrackingMethod(IKMethod):
         bound = state.energy + ARMIJO_C * float(self._gradient @ self._step)
         if trial.energy <= bound and trial.energy < state.energy:
             return True
-        self._scale *= 0.5
+        self._step_length *= 0.5
         return False
 
 

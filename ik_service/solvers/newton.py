@@ -1,14 +1,14 @@
 """Regularised Newton: the full Hessian of E, shifted by r I until the step descends."""
 
 import eigenpy
-from ik_service.solvers.base import IKMethod
 from ik_service.solvers.second_order import energy_hessian_term
+from ik_service.solvers.step import Step
 import numpy as np
 
 _SUCCESS = eigenpy.ComputationInfo.Success
 
 
-class Newton(IKMethod):
+class Newton(Step):
     """
     Newton steps on H = J^T J + S (S from `second_order`), regularised as H + r I.
 

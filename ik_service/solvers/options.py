@@ -1,118 +1,185 @@
 """
-Options of a solve: method, damping, tolerances, budgets, restarts and the rest posture.
+Options of a solve, from one declarative table: `OPTIONS`.
 
-Every field is validated when the options are built (or `replace`d); a bad value raises
-InvalidInputError whose message gives the valid range, an unknown method UnknownMethodError.
+Each row (`Option`) gives an option's name, type, default, valid range or choices, unit,
+description and whether the node exposes it as the live ROS parameter ``solver.<name>``.
+Everything else is derived from the rows: the fields, defaults and validation of
+`SolverOptions`, the node's parameter declarations and descriptors
+(`ik_service.ros.parameters`) and the checks of a request's overrides
+(`ik_service.ros.service`). A new option is one row. Ranges are closed intervals, so that a
+ROS descriptor (whose ranges are inclusive) shows exactly what is accepted.
+
+A bad value raises InvalidInputError whose message gives the valid range or choices; an
+unknown method raises UnknownMethodError.
 """
 
 import dataclasses
 import math
 import numbers
 
-from ik_service.core.errors import InvalidInputError
+from ik_service.core.errors import InvalidInputError, UnknownMethodError
+from ik_service.solvers.registry import METHOD_NAMES
 import numpy as np
 
 SOLUTION_CHOICES = ('first', 'closest')
 
 
-def _number(name, value, low=0.0, low_open=False, high=math.inf):
-    """Return value as a float, or raise InvalidInputError naming its valid range."""
-    bound = f'> {low:g}' if low_open else f'>= {low:g}'
-    if high != math.inf:
-        bound += f' and <= {high:g}'
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidInputError(f'{name} must be a finite number {bound}, got {value!r}')
-    value = float(value)
-    if (not math.isfinite(value) or value < low or (low_open and value == low)
-            or value > high):
-        raise InvalidInputError(f'{name} must be a finite number {bound}, got {value!r}')
-    return value
-
-
-def _integer(name, value, low):
-    """Return value as an int, or raise InvalidInputError naming its valid range."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-        raise InvalidInputError(f'{name} must be an integer >= {low}, got {value!r}')
-    return int(value)
-
-
 @dataclasses.dataclass(frozen=True)
-class SolverOptions:
+class Option:
     """
-    How to solve: every knob of the IK loop, validated on construction.
+    One option of a solve.
 
-    method: one of `ik_service.solvers.METHOD_NAMES`; default 'levenberg_marquardt'.
-    damping: >= 0, the method's one knob (see the table in `ik_service.solvers`).
-    max_iterations: >= 1, trial evaluations (kinematics passes) per attempt.
-    position_tolerance: > 0 [m], largest position error norm of a tip at success.
-    orientation_tolerance: > 0 [rad], largest rotation error norm of a tip at success.
-    timeout: > 0 [s], wall-clock budget of the whole solve, restarts included.
-    max_restarts: >= 0, attempts from random configurations after the seed's attempt.
-    random_seed: >= 0, seed of the restart RNG (same inputs and seed, same answer, as long
-        as the timeout does not cut the solve short).
-    orientation_weight: >= 0, weight of the rotation error [rad] against the position
-        error [m] for targets without their own weights; 0 = position only.
-    solution_choice: 'first' (return the first verified solution) or 'closest' (run
-        every attempt the budget allows, return the solution closest to the seed).
-    rest_weight: >= 0, r of the pull 1/2 r |theta - rest_posture|^2 added to the energy;
-        once an attempt stalls with it, the pull is dropped and the attempt polishes
-        the pose alone, so the tolerances still hold.
-    rest_posture: None (= the seed) or (m,) [rad | m], the posture the pull goes toward
-        (stored as a tuple; its length is checked against the model at solve time).
-    native: bool, whether levenberg_marquardt may run its compiled loop (the default);
-        False forces the pure-Python loop (same algorithm; see
-        `ik_service.solvers.levenberg_marquardt`). The other methods ignore it.
+    kind: float, int, str or bool (tuple: an optional joint vector, None or m numbers).
+    low, high: the closed range [low, high] of a number (None: no range).
+    choices: the valid strings of a str option.
+    unit: the unit of a number, for texts ('' when it has none).
+    parameter: the node declares it as the live parameter ``solver.<name>``.
     """
 
-    method: str = 'levenberg_marquardt'
-    damping: float = 0.01
-    max_iterations: int = 100
-    position_tolerance: float = 1e-6
-    orientation_tolerance: float = 1e-6
-    timeout: float = 0.05
-    max_restarts: int = 10
-    random_seed: int = 42
-    orientation_weight: float = 1.0
-    solution_choice: str = 'first'
-    rest_weight: float = 0.0
-    rest_posture: object = None
-    native: bool = True
+    name: str
+    kind: type
+    default: object
+    description: str
+    low: float = None
+    high: float = None
+    choices: tuple = None
+    unit: str = ''
+    parameter: bool = True
 
-    def __post_init__(self):
-        """Validate and normalise every field; raise InvalidInputError/UnknownMethodError."""
-        from ik_service.solvers.registry import method_class
+    @property
+    def valid(self):
+        """Return the text of the valid values, e.g. 'a finite number in [0, 1e+06]'."""
+        if self.choices is not None:
+            return 'one of: ' + ', '.join(self.choices)
+        if self.kind is str:
+            return 'a string'
+        if self.kind is bool:
+            return 'True or False'
+        if self.kind is tuple:
+            return 'None or a sequence of finite numbers'
+        noun = 'an integer' if self.kind is int else 'a finite number'
+        return f'{noun} in [{self.low:g}, {self.high:g}]'
 
-        if not isinstance(self.method, str):
-            raise InvalidInputError(f'method must be a string, got {self.method!r}')
-        method_class(self.method)
-        set_field = object.__setattr__
-        set_field(self, 'damping', _number('damping', self.damping, high=1e12))
-        set_field(self, 'max_iterations', _integer('max_iterations', self.max_iterations, 1))
-        set_field(self, 'position_tolerance',
-                  _number('position_tolerance', self.position_tolerance, low_open=True))
-        set_field(self, 'orientation_tolerance',
-                  _number('orientation_tolerance', self.orientation_tolerance, low_open=True))
-        set_field(self, 'timeout', _number('timeout', self.timeout, low_open=True, high=1e6))
-        set_field(self, 'max_restarts', _integer('max_restarts', self.max_restarts, 0))
-        set_field(self, 'random_seed', _integer('random_seed', self.random_seed, 0))
-        set_field(self, 'orientation_weight',
-                  _number('orientation_weight', self.orientation_weight, high=1e12))
-        if self.solution_choice not in SOLUTION_CHOICES:
-            raise InvalidInputError(
-                f'solution_choice must be one of {", ".join(SOLUTION_CHOICES)}, '
-                f'got {self.solution_choice!r}')
-        if not isinstance(self.native, bool):
-            raise InvalidInputError(f'native must be True or False, got {self.native!r}')
-        set_field(self, 'rest_weight', _number('rest_weight', self.rest_weight, high=1e12))
-        if self.rest_posture is not None:
-            try:
-                posture = np.array(self.rest_posture, dtype=np.float64).reshape(-1)
-            except (TypeError, ValueError):
-                raise InvalidInputError('rest_posture must be a sequence of numbers') from None
-            if not np.all(np.isfinite(posture)):
-                raise InvalidInputError('rest_posture must be finite')
-            set_field(self, 'rest_posture', tuple(posture.tolist()))
+    def validate(self, value):
+        """Return value normalised to the option's type; InvalidInputError if it is invalid."""
+        if self.name == 'method':
+            if not isinstance(value, str) or value not in self.choices:
+                raise UnknownMethodError(value, self.choices)
+            return value
+        if self.kind is tuple:
+            return _joint_vector(self.name, value)
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise self.invalid(value)
+            return value
+        if self.kind is str:
+            if not isinstance(value, str) or (self.choices is not None
+                                              and value not in self.choices):
+                raise self.invalid(value)
+            return value
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise self.invalid(value)
+        if self.kind is int:
+            if not isinstance(value, numbers.Integral):
+                raise self.invalid(value)
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise self.invalid(value)
+        if not self.low <= value <= self.high:
+            raise self.invalid(value)
+        return value
 
-    def replace(self, **changes):
-        """Return a copy with `changes` applied, validated again."""
-        return dataclasses.replace(self, **changes)
+    def invalid(self, value):
+        """Return the InvalidInputError of a bad value: the option, its valid values, the value."""
+        unit = f' [{self.unit}]' if self.unit else ''
+        return InvalidInputError(f'{self.name} must be {self.valid}{unit}, got {value!r}')
+
+
+def _joint_vector(name, value):
+    """Return None or the finite values of `value` as a tuple of floats."""
+    if value is None:
+        return None
+    try:
+        posture = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{name} must be a sequence of numbers') from None
+    if not np.all(np.isfinite(posture)):
+        raise InvalidInputError(f'{name} must be finite')
+    return tuple(posture.tolist())
+
+
+OPTIONS = (
+    Option('method', str, 'levenberg_marquardt',
+           'IK method (see ik_service.solvers for what each one does)', choices=METHOD_NAMES),
+    Option('damping', float, 0.01,
+           "the method's one knob: the fixed lambda of damped_least_squares [m/rad], the "
+           'initial lambda of levenberg_marquardt and the initial shift r of newton (units '
+           'of J^T J, m^2/rad^2), mu of the step 1 / (|J g|^2 / |g|^2 + mu) of '
+           'jacobian_transpose; gauss_newton does not use it', low=0.0, high=1e6),
+    Option('max_iterations', int, 100,
+           'trial evaluations (kinematics passes) per attempt', low=1, high=100000),
+    Option('position_tolerance', float, 1e-6,
+           'largest position error norm of a tip at success', low=1e-12, high=1.0, unit='m'),
+    Option('orientation_tolerance', float, 1e-6,
+           'largest rotation error norm of a tip at success', low=1e-12, high=math.pi,
+           unit='rad'),
+    Option('timeout', float, 0.05,
+           'wall-clock budget of one solve, restarts included', low=1e-6, high=3600.0,
+           unit='s'),
+    Option('max_restarts', int, 10,
+           'attempts from random configurations after the seeded attempt, within the timeout',
+           low=0, high=10 ** 9),
+    Option('random_seed', int, 42,
+           'seed of the restarts: the same inputs give the same answer (unless the timeout '
+           'cuts the solve short)', low=0, high=2 ** 31 - 1),
+    Option('orientation_weight', float, 1.0,
+           'weight of the rotation error [rad] against the position error [m] for targets '
+           'without weights of their own; 0 solves position only', low=0.0, high=1e3,
+           unit='m/rad'),
+    Option('solution_choice', str, 'first',
+           'first: the first verified solution; closest: the verified solution closest to '
+           'the seed among those found within the timeout', choices=SOLUTION_CHOICES),
+    Option('rest_weight', float, 0.0,
+           'r of the pull 1/2 r |theta - rest_posture|^2 added to the energy; once an '
+           'attempt stalls with it, the pull is dropped and the attempt polishes the pose '
+           'alone, so the tolerances still hold', low=0.0, high=1e6, parameter=False),
+    Option('rest_posture', tuple, None,
+           'the posture the rest pull goes toward, (m,) [rad | m]; None = the seed (its '
+           'length is checked against the model at solve time)', parameter=False),
+    Option('native', bool, True,
+           'whether levenberg_marquardt may run the compiled search (the default); False '
+           'forces the Python reference search (the same algorithm)', parameter=False),
+)
+
+BY_NAME = {option.name: option for option in OPTIONS}
+
+
+def _validate(self):
+    """Validate and normalise every field from its row; raise InvalidInputError."""
+    for option in OPTIONS:
+        object.__setattr__(self, option.name, option.validate(getattr(self, option.name)))
+
+
+def _replace(self, **changes):
+    """Return a copy with `changes` applied, validated again."""
+    return dataclasses.replace(self, **changes)
+
+
+def _docstring():
+    """Return SolverOptions' docstring, one line per row of the table."""
+    lines = ['How to solve: every knob of a solve, validated on construction (see OPTIONS).', '']
+    for option in OPTIONS:
+        unit = f' [{option.unit}]' if option.unit else ''
+        lines.append(f'{option.name}{unit}: {option.description}; {option.valid}; '
+                     f'default {option.default!r}.')
+    return '\n'.join(lines)
+
+
+SolverOptions = dataclasses.make_dataclass(
+    'SolverOptions',
+    [(option.name, object, dataclasses.field(default=option.default)) for option in OPTIONS],
+    namespace={'__post_init__': _validate, 'replace': _replace, '__doc__': _docstring(),
+               '__module__': __name__},
+    frozen=True)

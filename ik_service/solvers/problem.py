@@ -9,38 +9,16 @@ geometric Jacobian (base axes), scaled like e. The stacked Jacobian is sparse: t
 target t is exactly zero outside the columns of `model.tip_supports[t]` (the joints upstream
 of that tip); it is kept as a dense (n, m) array with those exact zeros.
 
-On a `PinocchioBackend` the evaluation calls Pinocchio directly (one computeJointJacobians,
-then each tip's placement and frame Jacobian), with its own Pinocchio Data, to skip the
-backend's per-call validation and copies: the inner loop's theta is always finite and of
-the right length. That Data is kept per backend instance, so a Problem follows the backend's
-threading rule: one backend (and its solvers) per thread. Any other backend goes through
-`backend.tip_kinematics`. Success is never decided here: `ik_service.solvers.result.verify`
-re-evaluates the returned theta with a fresh backend call.
+The kinematics come from the backend's hot path, `backend.solve_kinematics` (on a
+PinocchioBackend: one computeJointJacobians pass on its own Data, unchecked: the loop's
+theta is always finite and of the right length), so a Problem follows the backend's
+threading rule: one backend (and its solvers) per thread. Success is never decided here:
+`ik_service.solvers.result.verify` re-evaluates the returned theta with the backend's
+verification pass.
 """
 
-import weakref
-
-from ik_service.core.pinocchio_backend import PinocchioBackend
 import numpy as np
 import pinocchio as pin
-
-_LOCAL_WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
-_PINOCCHIO_DATA = weakref.WeakKeyDictionary()
-
-
-def _pinocchio_context(backend):
-    """Return (Pinocchio Data, base_in_world SE3 or None) kept per backend instance."""
-    context = _PINOCCHIO_DATA.get(backend)
-    if context is None:
-        model = backend.model
-        pin_model = model.pinocchio_model
-        data = pin_model.createData()
-        base_id = pin_model.getFrameId(model.base_frame, pin.BODY)
-        pin.framesForwardKinematics(pin_model, data, pin.neutral(pin_model))
-        base_in_world = data.oMf[base_id].copy()
-        context = (data, None if base_in_world.isIdentity() else base_in_world.inverse())
-        _PINOCCHIO_DATA[backend] = context
-    return context
 
 
 class Problem:
@@ -50,12 +28,16 @@ class Problem:
     backend: the KinematicsBackend; targets: a tuple of `IKTarget` (validated);
     orientation_weight: the options' weight for targets without their own weights.
     Attributes: m joints, k targets, n weighted rows, tip_index (k,) into the model's
-    tip frames, weights (k, 6), evaluations (kinematics passes so far). `set_targets`
-    re-aims the problem at new poses of the same frames, so a solver can reuse it.
+    tip frames, weights (k, 6), has_rotation (k,) bools (some rotation weight > 0), rows
+    (n,) the indices of the weighted rows in the stacked (6k,) error, row_scale (n,) their
+    square-root weights, unit_weights (every weight is 1: e is the raw error), supports
+    (k, m) bools, the joints that move each target's tip, evaluations (kinematics passes
+    so far). `set_targets` re-aims the problem at new poses of the same frames, so a
+    solver can reuse it.
     """
 
     def __init__(self, backend, targets, orientation_weight):
-        """Precompute the per-target constants and choose the evaluation path."""
+        """Precompute the per-target constants."""
         model = backend.model
         self.backend = backend
         self.model = model
@@ -68,21 +50,11 @@ class Problem:
         sqrt_weights = np.sqrt(self.weights).reshape(-1)
         self.rows = np.flatnonzero(sqrt_weights > 0)
         self.n = self.rows.size
-        self._unit = bool(np.all(sqrt_weights == 1.0))
-        self._scale = sqrt_weights[self.rows]
-        self._scale_column = self._scale[:, None]
-        self._supports = None
-        if self.k > 1:
-            self._supports = [model.tip_supports[i] for i in self.tip_index]
-        self._continuous = 'continuous' in model.joint_types
+        self.unit_weights = bool(np.all(sqrt_weights == 1.0))
+        self.row_scale = sqrt_weights[self.rows]
+        self._row_scale_column = self.row_scale[:, None]
+        self.supports = np.array([model.tip_supports[i] for i in self.tip_index])
         self.evaluations = 0
-        if isinstance(backend, PinocchioBackend):
-            self._pin_model = model.pinocchio_model
-            self._data, self._world_in_base = _pinocchio_context(backend)
-            self._frame_ids = [self._pin_model.getFrameId(t.frame, pin.BODY) for t in targets]
-            self._kinematics = self._pinocchio_kinematics
-        else:
-            self._kinematics = self._backend_kinematics
 
     def set_targets(self, targets):
         """Aim at new target poses with the same frames, weights and tolerances (in order)."""
@@ -101,28 +73,6 @@ class Problem:
         """Return the transposed target rotations [(3, 3)] in the base frame."""
         return self._aimed()[1]
 
-    def _pinocchio_kinematics(self, theta):
-        """Yield (position (3,), rotation (3, 3), jacobian (6, m)) per target, via Pinocchio."""
-        q = self.model.to_pinocchio_q(theta) if self._continuous else theta
-        pin_model, data = self._pin_model, self._data
-        pin.computeJointJacobians(pin_model, data, q)
-        result = []
-        for frame_id in self._frame_ids:
-            placement = pin.updateFramePlacement(pin_model, data, frame_id)
-            jacobian = pin.getFrameJacobian(pin_model, data, frame_id,
-                                            _LOCAL_WORLD_ALIGNED).reshape(6, -1)
-            if self._world_in_base is not None:
-                placement = self._world_in_base * placement
-                rotation = self._world_in_base.rotation
-                jacobian = np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
-            result.append((placement.translation, placement.rotation, jacobian))
-        return result
-
-    def _backend_kinematics(self, theta):
-        """Return [(position (3,), rotation (3, 3), jacobian (6, m))] per target, any backend."""
-        poses, jacobians = self.backend.tip_kinematics(theta)
-        return [(poses[i, :3, 3], poses[i, :3, :3], jacobians[i]) for i in self.tip_index]
-
     def evaluate(self, theta):
         """
         Return (raw (6k,), e (n,), J (n, m)) at theta (m,); theta must be valid.
@@ -132,7 +82,7 @@ class Problem:
         residual and its Jacobian (rows of zero weight dropped).
         """
         self.evaluations += 1
-        kinematics = self._kinematics(theta)
+        kinematics = self.backend.solve_kinematics(theta, self.tip_index)
         positions, rotations_t = self._aimed()
         if self.k == 1:
             position, rotation, jacobian = kinematics[0]
@@ -159,7 +109,7 @@ class Problem:
                     block[3:] = pin.Jlog3(rotation_error).T @ jacobian[3:]
                 else:
                     block[3:] = jacobian[3:]
-                block[:, ~self._supports[t]] = 0.0
-        if self._unit:
+                block[:, ~self.supports[t]] = 0.0
+        if self.unit_weights:
             return raw, raw, stacked
-        return raw, raw[self.rows] * self._scale, stacked[self.rows] * self._scale_column
+        return raw, raw[self.rows] * self.row_scale, stacked[self.rows] * self._row_scale_column

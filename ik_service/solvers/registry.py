@@ -22,7 +22,7 @@ _REGISTRY = {}
 
 
 def method_class(name):
-    """Return the IKMethod subclass called `name`; UnknownMethodError lists the valid names."""
+    """Return the Step subclass of method `name`; UnknownMethodError lists the valid names."""
     if not _REGISTRY:
         _REGISTRY.update(_methods())
     try:

@@ -1,16 +1,11 @@
 """The named result of a solve, and the independent verification that decides success."""
 
 import math
+import time
 import typing
-import weakref
 
-from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.pose import pose_error
 import numpy as np
 import pinocchio as pin
-
-_VERIFIERS = weakref.WeakKeyDictionary()
-_LIMITS = weakref.WeakKeyDictionary()  # model -> ((lower, upper) per joint)
 
 CONVERGED = 'converged'
 UNREACHABLE = 'unreachable'
@@ -69,54 +64,15 @@ class IKResult(typing.NamedTuple):
                 f'and {self.restarts} restarts')
 
 
-class _PinocchioVerifier:
-    """
-    Tip poses of a PinocchioBackend's model by a fresh forward-kinematics pass of its own.
-
-    The verification's own Pinocchio Data (neither the backend's nor the solve loop's),
-    without the backend's per-call validation and (4, 4) copies: verify checks the joint
-    vector itself. Kept per backend instance, so it follows the backend's threading rule.
-    """
-
-    def __init__(self, backend):
-        """Create the Data, the tip frame ids and the base placement."""
-        model = backend.model
-        self.model = model
-        self.pin_model = model.pinocchio_model
-        self.data = self.pin_model.createData()
-        self.frame_ids = [self.pin_model.getFrameId(tip, pin.BODY) for tip in model.tip_frames]
-        pin.framesForwardKinematics(self.pin_model, self.data, pin.neutral(self.pin_model))
-        base_in_world = self.data.oMf[self.pin_model.getFrameId(model.base_frame, pin.BODY)]
-        self.world_in_base = None if base_in_world.isIdentity() else base_in_world.inverse()
-        self.continuous = 'continuous' in model.joint_types
-
-    def tip_pose(self, theta, tip):
-        """Return (position (3,), rotation (3, 3)) in the base frame of tip index `tip`."""
-        q = self.model.to_pinocchio_q(theta) if self.continuous else theta
-        pin.forwardKinematics(self.pin_model, self.data, q)
-        placement = pin.updateFramePlacement(self.pin_model, self.data, self.frame_ids[tip])
-        if self.world_in_base is not None:
-            placement = self.world_in_base * placement
-        return placement.translation, placement.rotation
-
-
 def _tip_errors(backend, targets, theta):
-    """Return the (k, 6) pose error twists of the targets at theta (m,) by a fresh FK."""
-    model = backend.model
+    """Return the (k, 6) pose error twists of the targets at a valid theta (m,), fresh FK."""
+    tip_frames = backend.model.tip_frames
+    poses = backend.verification_poses(theta, [tip_frames.index(t.frame) for t in targets])
     errors = np.empty((len(targets), 6))
-    if isinstance(backend, PinocchioBackend) and len(targets) == 1:
-        verifier = _VERIFIERS.get(backend)
-        if verifier is None:
-            verifier = _VERIFIERS[backend] = _PinocchioVerifier(backend)
-        target = targets[0].target_in_base
-        position, rotation = verifier.tip_pose(theta, model.tip_frames.index(targets[0].frame))
-        errors[0, :3] = position - target[:3, 3]
-        errors[0, 3:] = pin.log3(rotation @ target[:3, :3].T)
-        return errors
-    poses = backend.tip_poses(theta)
-    for t, target in enumerate(targets):
-        errors[t] = pose_error(poses[model.tip_frames.index(target.frame)],
-                               target.target_in_base)
+    for t, (position, rotation) in enumerate(poses):
+        target = targets[t].target_in_base
+        errors[t, :3] = position - target[:3, 3]
+        errors[t, 3:] = pin.log3(rotation @ target[:3, :3].T)
     return errors
 
 
@@ -129,17 +85,14 @@ def verify(backend, targets, weights, theta, position_tolerance, orientation_tol
     Returns (success, position_error [m], orientation_error [rad], tip_errors (k, 6)):
     success needs every weighted axis within tolerance and theta finite, of the model's
     length and within the limits. The errors are the norms over the weighted axes, the
-    largest over the targets. The FK is the backend's own (`tip_poses`), except on a
-    PinocchioBackend with one target: there it is one Pinocchio pass on the verification's
-    own Data (same model, same result, without the backend's per-call overhead).
+    largest over the targets. The FK is the backend's `verification_poses`: a fresh pass on
+    scratch data of its own (on a PinocchioBackend, a Pinocchio Data no loop uses).
     """
     model = backend.model
-    limits = _LIMITS.get(model)
-    if limits is None:
-        limits = _LIMITS[model] = tuple(zip(model.lower.tolist(), model.upper.tolist()))
     values = np.asarray(theta, dtype=np.float64).tolist()
     success = len(values) == model.m and all(
-        low <= value <= high for (low, high), value in zip(limits, values))
+        low <= value <= high
+        for low, high, value in zip(model.lower.tolist(), model.upper.tolist(), values))
     if not success:  # also keeps a non-finite or malformed theta away from the FK
         theta = model.check_joint_vector(theta)
     errors = _tip_errors(backend, targets, theta)
@@ -162,3 +115,21 @@ def verify(backend, targets, weights, theta, position_tolerance, orientation_tol
         position_error = max(position_error, position)
         orientation_error = max(orientation_error, rotation)
     return bool(success), position_error, orientation_error, errors
+
+
+def search_result(start_time, theta, checked, found, timed_out, iterations, restarts, method):
+    """
+    Return the `IKResult` of a search that returns theta (m,).
+
+    checked: `verify`'s (success, position_error, orientation_error, tip_errors) of theta;
+    found: theta is a verified solution of the search (else its best effort); timed_out:
+    the timeout stopped the search; iterations, restarts: its counts; method: the name.
+    """
+    success, position_error, orientation_error, tip_errors = checked
+    if found or success:
+        reason = CONVERGED
+    else:
+        reason = TIMED_OUT if timed_out else UNREACHABLE
+    # positional: in IKResult's field order (half the cost of keywords, on every solve)
+    return IKResult(success, theta, position_error, orientation_error, iterations, restarts,
+                    time.perf_counter() - start_time, reason, method, tip_errors)

@@ -3,10 +3,12 @@
 import time
 
 from ik_service.core.errors import InvalidInputError
+from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.registry import method_class
 from ik_service.solvers.result import IKResult, INVALID_INPUT
+from ik_service.solvers.search import Search
 from ik_service.solvers.targets import as_targets
 import numpy as np
 
@@ -21,6 +23,9 @@ class Solver:
     `SolverOptions` of every call (a call may pass its own). The problem and method state
     for a given set of tip frames, weights, tolerances and options is built once and reused
     by later calls (a few of them are cached), which is what makes a 1 kHz stream cheap.
+    That search is the compiled one (`ik_service.solvers.compiled`) where it supports the
+    options and the backend, else the reference `ik_service.solvers.search.Search` with
+    the method's step.
     """
 
     def __init__(self, backend, options=None):
@@ -30,7 +35,7 @@ class Solver:
         self.backend = backend
         self.model = backend.model
         self.options = options or SolverOptions()
-        self._methods = {}
+        self._searches = {}
         self._mid = self.model.mid_configuration()
         self._mid.flags.writeable = False
 
@@ -61,30 +66,40 @@ class Solver:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
                 f'{model.m} joints: {list(model.joint_names)}')
-        method = self._method(targets, options)
-        method.start(seed)
-        return method.solve(start)
+        return self._search(targets, options).run(seed, start)
 
-    def _method(self, targets, options):
-        """Return the method instance for these target frames, weights and options (cached)."""
+    def search_for(self, targets, options=None):
+        """
+        Return the search `solve` runs for these targets and options (built once, cached).
+
+        A `Search` or a `CompiledSearch`, aimed at the targets; for tests and tools.
+        """
+        options = self.options if options is None else options
+        return self._search(as_targets(self.model, targets), options)
+
+    def _search(self, targets, options):
+        """Return the search for these target frames, weights and options (cached)."""
         if len(targets) == 1 and targets[0].weights is None and targets[0].tolerances is None:
             key = (options, targets[0].frame)
         else:
             key = (options, tuple((t.frame, None if t.weights is None else t.weights.tobytes(),
                                    None if t.tolerances is None else t.tolerances.tobytes())
                                   for t in targets))
-        method = self._methods.get(key)
-        if method is None:
+        search = self._searches.get(key)
+        if search is None:
             problem = Problem(self.backend, targets, options.orientation_weight)
             if problem.n == 0:
                 raise InvalidInputError('every weight of every target is zero: nothing to solve')
-            method = method_class(options.method)(problem, options)
-            if len(self._methods) >= _CACHE_SIZE:
-                self._methods.clear()
-            self._methods[key] = method
+            if CompiledSearch.supports(self.backend, options):
+                search = CompiledSearch(problem, options)
+            else:
+                search = Search(problem, options, method_class(options.method)(problem, options))
+            if len(self._searches) >= _CACHE_SIZE:
+                self._searches.clear()
+            self._searches[key] = search
         else:
-            method.problem.set_targets(targets)
-        return method
+            search.problem.set_targets(targets)
+        return search
 
     def try_solve(self, targets, seed=None, options=None):
         """Like `solve`, but an InvalidInputError becomes a result with reason 'invalid_input'."""

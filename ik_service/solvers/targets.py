@@ -155,7 +155,7 @@ def as_targets(model, targets):
         if not isinstance(target, IKTarget):
             raise InvalidInputError(f'a target must be an IKTarget, got {type(target).__name__}')
         if target.frame not in model.tip_frames:
-            raise UnknownFrameError(target.frame, model.tip_frames, what='tip frame')
+            raise UnknownFrameError(target.frame, model.tip_frames, kind='tip frame')
         if target.frame in frames:
             raise InvalidInputError(f"tip frame '{target.frame}' has two targets")
         frames.append(target.frame)

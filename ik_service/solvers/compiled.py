@@ -1,0 +1,151 @@
+"""
+The compiled search: `Search` with the `LevenbergMarquardt` step, in C++ (src/lm_native.cpp).
+
+A second implementation of the reference search of `ik_service.solvers.search`, for
+levenberg_marquardt without a rest pull (`CompiledSearch.supports`): the attempts, the LM
+step, the stall rule, the unwrapping of continuous joints toward the seed, the verification
+of every candidate by a fresh FK on a Pinocchio Data of its own (`verify`'s rule) and the
+solution choice all run in one C++ call per solve, on a copy of the backend's reduced
+Pinocchio model. Python draws the restarts (the same `RestartSequence`: the first
+`KEPT_RESTARTS` are handed over together, later ones one at a time through `resume`) and
+builds the `IKResult`. The search holds the GIL for its first millisecond, then releases it,
+so a long search runs beside other threads. test/test_solvers_native.py holds it to the
+reference search.
+
+Its interface is named on both sides: it is built from a `CompiledSearchSpec` (read by
+field name in C++) and answers with a `SearchOutcome` (named, read-only fields).
+"""
+
+import dataclasses
+import time
+
+from ik_service.solvers.levenberg_marquardt import LevenbergMarquardt
+from ik_service.solvers.result import search_result
+from ik_service.solvers.search import Criterion, RestartSequence
+import numpy as np
+
+try:
+    from ik_service.solvers import _lm_native
+except ImportError:  # not built (a source tree without `pip install -e .`): Python search
+    _lm_native = None
+
+
+def _floats(values):
+    """Return values as a C-contiguous float64 array (what the C++ side reads)."""
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class CompiledSearchSpec:
+    """
+    Everything the compiled search needs, from public properties of model, problem, options.
+
+    Sizes: m joints, k targets, n weighted rows. frame_ids (k,): the Pinocchio frame ids of
+    the targets' tips. q_index (m,): each joint's first index in Pinocchio's q; continuous
+    (m,) bools: the joint is (cos, sin) there. lower, upper (m,) [rad | m] (inf: unbounded).
+    world_in_base: (4, 4) homogeneous, or None when the base is the reduced model's world.
+    supports (k, m): 1 where a joint moves target t's tip. has_rotation (k,): 1 where target
+    t has a rotation weight. unit_weights: every weight is 1; rows (n,) the weighted rows of
+    the stacked (6k,) error, row_scale (n,) their square-root weights. mask (6k,),
+    norm_tolerance (k, 2), axis_tolerance (6k,): the `Criterion`. damping, max_iterations,
+    stall_window, stall_ratio: the step's and the search's; closest: solution_choice is
+    'closest'. Arrays are C-contiguous float64; index tuples are ints.
+    """
+
+    m: int
+    k: int
+    n: int
+    frame_ids: tuple
+    q_index: tuple
+    continuous: tuple
+    lower: np.ndarray
+    upper: np.ndarray
+    world_in_base: np.ndarray
+    supports: np.ndarray
+    has_rotation: np.ndarray
+    unit_weights: bool
+    rows: tuple
+    row_scale: np.ndarray
+    mask: np.ndarray
+    norm_tolerance: np.ndarray
+    axis_tolerance: np.ndarray
+    damping: float
+    max_iterations: int
+    stall_window: int
+    stall_ratio: float
+    closest: bool
+
+    @classmethod
+    def of(cls, problem, options, criterion):
+        """Return the spec of `problem` (on a PinocchioBackend) solved with `options`."""
+        backend, model = problem.backend, problem.model
+        pin_model = backend.pinocchio_model
+        world_in_base = backend.world_in_base
+        return cls(
+            m=model.m, k=problem.k, n=int(problem.n),
+            frame_ids=tuple(backend.tip_frame_ids[i] for i in problem.tip_index),
+            q_index=tuple(pin_model.joints[pin_model.getJointId(name)].idx_q
+                          for name in model.joint_names),
+            continuous=tuple(kind == 'continuous' for kind in model.joint_types),
+            lower=_floats(model.lower), upper=_floats(model.upper),
+            world_in_base=None if world_in_base is None else _floats(world_in_base.homogeneous),
+            supports=_floats(problem.supports), has_rotation=_floats(problem.has_rotation),
+            unit_weights=problem.unit_weights, rows=tuple(int(r) for r in problem.rows),
+            row_scale=_floats(problem.row_scale), mask=_floats(criterion.mask),
+            norm_tolerance=_floats(criterion.norm_tolerance),
+            axis_tolerance=_floats(criterion.axis_tolerance),
+            damping=float(options.damping), max_iterations=int(options.max_iterations),
+            stall_window=int(LevenbergMarquardt.stall_window),
+            stall_ratio=float(LevenbergMarquardt.stall_ratio),
+            closest=options.solution_choice == 'closest')
+
+
+class CompiledSearch:
+    """
+    The compiled search of one problem; the same `run` as `Search`.
+
+    Attributes: problem, options, spec (the `CompiledSearchSpec`), restarts (the
+    `RestartSequence`), native (the C++ `LMSearch`, whose `check`, `stacked_kinematics`
+    and `frame_kinematics` the tests call). One per thread, like its backend.
+    """
+
+    name = LevenbergMarquardt.name
+
+    @staticmethod
+    def supports(backend, options):
+        """Return whether the compiled search can run `options` on `backend`."""
+        return (_lm_native is not None and options.native and backend.compiled
+                and options.method == LevenbergMarquardt.name and options.rest_weight == 0)
+
+    def __init__(self, problem, options):
+        """Build the spec and the C++ search on a copy of the reduced Pinocchio model."""
+        self.problem = problem
+        self.options = options
+        self.spec = CompiledSearchSpec.of(problem, options, Criterion(problem, options))
+        self.restarts = RestartSequence(problem.model, options.random_seed)
+        self.native = _lm_native.LMSearch(problem.backend.pinocchio_model, self.spec)
+        self._kept = None
+
+    def run(self, seed, start_time):
+        """Search from seed (m,); return the verified `IKResult` (time from start_time [s])."""
+        options, targets = self.options, self.problem.targets
+        poses = (targets[0].target_in_base if len(targets) == 1
+                 else np.stack([t.target_in_base for t in targets]))
+        if self._kept is None:
+            self._kept = self.restarts.first(options.max_restarts)
+        deadline = start_time + options.timeout
+        theta, errors = np.empty(self.spec.m), np.empty((len(targets), 6))
+        clock = time.perf_counter
+        native = self.native
+        try:
+            outcome = native.search(poses, seed, self._kept, options.max_restarts + 1,
+                                    deadline - clock(), theta, errors)
+        except ValueError:
+            self.problem.model.check_joint_vector(seed)  # InvalidInputError for a NaN seed
+            raise
+        while not outcome.complete:  # past the kept rows: one restart at a time
+            row = self.restarts.row(outcome.attempts_started - 1).reshape(1, -1)
+            outcome = native.resume(row, deadline - clock(), theta, errors)
+        checked = (outcome.success, outcome.position_error, outcome.orientation_error, errors)
+        return search_result(start_time, theta, checked, outcome.found, outcome.timed_out,
+                             outcome.iterations, outcome.attempts_started - 1, self.name)

@@ -1,0 +1,53 @@
+"""
+The step of a method: what one iteration proposes, and whether the search keeps it.
+
+A `Step` owns only its step rule and its damping: `reset` at the start of an attempt,
+`propose` a trial theta from the current state, `accept` or reject the evaluated trial
+(adapting its step length or damping). Everything around it (attempts, restarts, the
+energy and its rest pull, the convergence test, unwrapping, verification and the result)
+is the search's: `ik_service.solvers.search.Search`.
+"""
+
+import numpy as np
+
+
+class Step:
+    """
+    Base class of the methods' steps.
+
+    A subclass sets `name` and implements `reset(state)`, `propose(state)` (a trial theta
+    (m,) within the limits, or None to give up) and `accept(state, trial)`. `stall_window`
+    and `stall_ratio` tune the search's stall rule for the method: an attempt whose energy
+    fell by less than a factor stall_ratio over stall_window trials is abandoned.
+    States are `ik_service.solvers.search.State`: theta (m,), e (n',) and J (n', m) the
+    weighted residual and its Jacobian (rest rows included while the pull is on), energy E.
+    """
+
+    name = None
+    stall_window = 10
+    stall_ratio = 0.99
+
+    def __init__(self, problem, options):
+        """Prepare steps on `problem` (a `Problem`) with `options` (its damping)."""
+        self.problem = problem
+        self.model = problem.model
+        self.damping = options.damping
+        self._lower = self.model.lower
+        self._upper = self.model.upper
+        self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
+
+    def project(self, theta):
+        """Return theta (m,) clamped to the joint limits, in place (continuous untouched)."""
+        np.minimum(theta, self._upper, out=theta)
+        return np.maximum(theta, self._lower, out=theta)
+
+    def reset(self, state):
+        """Start an attempt at `state`; subclasses reset their damping or step here."""
+
+    def propose(self, state):
+        """Return a trial theta (m,) within the limits, or None when the method gives up."""
+        raise NotImplementedError
+
+    def accept(self, state, trial):
+        """Return whether `trial` (a State) replaces `state`; adapt the step here."""
+        raise NotImplementedError
