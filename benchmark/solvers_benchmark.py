@@ -7,7 +7,10 @@ target pose; every solver starts from the mid-range seed (the midpoint of the li
 below 1e-5 (weighted axes: position only on the planar 2-link arm) and every joint within its
 limits; strict success: the position and rotation error norms below 1e-5. Both are checked
 here, on the returned joints, with a fresh Pinocchio FK: no solver's own verdict is trusted.
-Time is wall-clock around each call, median and p95 over all queries.
+Time is wall-clock around each call, median and p95 over all queries. The compiled
+levenberg_marquardt and the peers run interleaved, target by target, in a rotating order
+(`measure`), so that the load of a shared machine falls on all of them alike and their
+ratios hold within one run; the pure-Python searches run the same way among themselves.
 
 Peers, same targets in the same run: pytracik (TRAC-IK, Speed mode, eps 1e-5, 5 ms) and
 roboticstoolbox-python's C++ ik_LM (Chan's damping, its default 30 iterations x 100 searches,
@@ -104,29 +107,23 @@ def summarise(times, successes, stricts, iterations):
     }
 
 
-def run_ours(backend, targets, seed, method, position_only, checker, native=True):
-    """Run one of our methods over the targets (native: LM's compiled loop); its figures."""
+def ours(backend, seed, method, position_only, native=True):
+    """Return solve(target) -> (theta, iterations) of one of our methods (native: compiled)."""
     options = SolverOptions(method=method, timeout=TIMEOUT, max_restarts=10 ** 6,
                             position_tolerance=TOLERANCE, orientation_tolerance=TOLERANCE,
                             orientation_weight=0.0 if position_only else 1.0, native=native)
     solver = Solver(backend, options)
     frame = backend.model.tip_frames[0]
-    solver.solve(IKTarget(frame, targets[0]), seed)  # warm the cache, as a node would
-    times, successes, stricts, iterations = [], [], [], []
-    clock = time.perf_counter
-    for target in targets:
-        start = clock()
+
+    def solve(target):
         result = solver.solve(IKTarget(frame, target), seed)
-        times.append(clock() - start)
-        success, strict = checker(result.theta, target)
-        successes.append(success)
-        stricts.append(strict)
-        iterations.append(result.iterations)
-    return summarise(times, successes, stricts, iterations)
+        return result.theta, result.iterations
+
+    return solve
 
 
-def run_tracik(urdf, base, tip, model, targets, seed, checker):
-    """Run pytracik (TRAC-IK, Speed) over the targets; return its figures."""
+def tracik(urdf, base, tip, model, seed):
+    """Return solve(target) -> (theta, None) of pytracik (TRAC-IK, Speed)."""
     import pytracik
 
     with open(urdf, encoding='utf-8') as stream:
@@ -134,22 +131,18 @@ def run_tracik(urdf, base, tip, model, targets, seed, checker):
                                   pytracik.SolveType.Speed)
     if pytracik.get_num_joints(solver) != model.m:
         raise RuntimeError('TRAC-IK chain does not match the model')
-    times, successes, stricts = [], [], []
-    clock = time.perf_counter
-    for target in targets:
-        start = clock()
+    failed = np.full(model.m, np.nan)
+
+    def solve(target):
         x, y, z, w = matrix_to_quaternion(target[:3, :3])
         answer = pytracik.ik(solver, seed, target[0, 3], target[1, 3], target[2, 3], x, y, z, w)
-        times.append(clock() - start)
-        theta = answer[1:] if answer[0] >= 0 else np.full(model.m, np.nan)
-        success, strict = checker(theta, target)
-        successes.append(success)
-        stricts.append(strict)
-    return summarise(times, successes, stricts, None)
+        return (answer[1:] if answer[0] >= 0 else failed), None
+
+    return solve
 
 
-def run_ik_lm(urdf, base, tip, backend, targets, seed, position_only, checker):
-    """Run roboticstoolbox's C++ ik_LM over the targets; return its figures."""
+def ik_lm(urdf, base, tip, backend, seed, position_only):
+    """Return solve(target) -> (theta, iterations) of roboticstoolbox's C++ ik_LM."""
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
         import roboticstoolbox
@@ -166,20 +159,45 @@ def run_ik_lm(urdf, base, tip, backend, targets, seed, position_only, checker):
     if np.abs(ets.eval(probe) - offset @ backend.tip_poses(probe)[0]).max() > 1e-9:
         raise RuntimeError('roboticstoolbox FK differs from Pinocchio beyond a base offset')
     mask = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0] if position_only else [1.0] * 6)
-    times, successes, stricts, iterations = [], [], [], []
+    failed = np.full(backend.model.m, np.nan)
+
+    def solve(target):
+        answer = ets.ik_LM(offset @ target, q0=seed, ilimit=30, slimit=100, tol=1e-11,
+                           mask=mask, joint_limits=True, method='chan')
+        return (answer.q if answer.success else failed), answer.iterations
+
+    return solve
+
+
+def measure(solvers, targets, checker):
+    """
+    Run every solver {name: solve} on every target, interleaved; return {name: figures}.
+
+    For each target the solvers run one after the other, in an order that rotates from
+    target to target, so that a change of the machine's load during the run falls on all
+    of them alike and their ratios stay comparable. Each solver is warmed on the first
+    target first, as a node would be.
+    """
+    names = list(solvers)
+    records = {name: ([], [], [], []) for name in names}
+    for name in names:
+        solvers[name](targets[0])
     clock = time.perf_counter
-    for target in targets:
-        goal = offset @ target
-        start = clock()
-        answer = ets.ik_LM(goal, q0=seed, ilimit=30, slimit=100, tol=1e-11, mask=mask,
-                           joint_limits=True, method='chan')
-        times.append(clock() - start)
-        theta = answer.q if answer.success else np.full(backend.model.m, np.nan)
-        success, strict = checker(theta, target)
-        successes.append(success)
-        stricts.append(strict)
-        iterations.append(answer.iterations)
-    return summarise(times, successes, stricts, iterations)
+    for index, target in enumerate(targets):
+        for offset in range(len(names)):
+            name = names[(index + offset) % len(names)]
+            start = clock()
+            theta, iterations = solvers[name](target)
+            elapsed = clock() - start
+            times, successes, stricts, counts = records[name]
+            times.append(elapsed)
+            success, strict = checker(theta, target)
+            successes.append(success)
+            stricts.append(strict)
+            counts.append(iterations)
+    return {name: summarise(times, successes, stricts,
+                            None if counts[0] is None else counts)
+            for name, (times, successes, stricts, counts) in records.items()}
 
 
 def convergence_traces(robot='panda', seed=3):
@@ -290,33 +308,33 @@ def main():
         def checker(theta, target, checking=checking, position_only=position_only):
             return check(checking, theta, target, position_only)
 
-        results[robot] = {}
+        # compared with the peers: the compiled LM search, interleaved with them; the
+        # pure-Python searches (5 ms of Python each) run interleaved among themselves, apart
+        compared, python = {}, {}
         for method in args.methods:
-            results[robot][method] = run_ours(backend, targets, seed, method, position_only,
-                                              checker)
-            print(robot, method, results[robot][method], flush=True)
+            group = compared if method == 'levenberg_marquardt' else python
+            group[method] = ours(backend, seed, method, position_only)
             if method == 'levenberg_marquardt':
-                results[robot][PYTHON_LM] = run_ours(backend, targets, seed, method,
-                                                     position_only, checker, native=False)
-                print(robot, PYTHON_LM, results[robot][PYTHON_LM], flush=True)
-        if args.no_peers:
-            continue
-        plain = stripped_urdf(urdf, directory)
-        if position_only:
-            results[robot]['trac_ik'] = {'error': 'the binding takes full poses only'}
-        else:
+                python[PYTHON_LM] = ours(backend, seed, method, position_only, native=False)
+        errors = {}
+        if not args.no_peers:
+            plain = stripped_urdf(urdf, directory)
+            if position_only:
+                errors['trac_ik'] = {'error': 'the binding takes full poses only'}
+            else:
+                try:
+                    compared['trac_ik'] = tracik(plain, base, tip, model, seed)
+                except (ImportError, RuntimeError) as error:
+                    errors['trac_ik'] = {'error': str(error)}
             try:
-                results[robot]['trac_ik'] = run_tracik(plain, base, tip, model, targets,
-                                                       seed, checker)
+                compared['rtb_ik_LM'] = ik_lm(plain, base, tip, backend, seed, position_only)
             except (ImportError, RuntimeError) as error:
-                results[robot]['trac_ik'] = {'error': str(error)}
-        print(robot, 'trac_ik', results[robot]['trac_ik'], flush=True)
-        try:
-            results[robot]['rtb_ik_LM'] = run_ik_lm(plain, base, tip, backend, targets, seed,
-                                                    position_only, checker)
-        except (ImportError, RuntimeError) as error:
-            results[robot]['rtb_ik_LM'] = {'error': str(error)}
-        print(robot, 'rtb_ik_LM', results[robot]['rtb_ik_LM'], flush=True)
+                errors['rtb_ik_LM'] = {'error': str(error)}
+        results[robot] = measure(compared, targets, checker) if compared else {}
+        results[robot].update(measure(python, targets, checker) if python else {})
+        results[robot].update(errors)
+        for name, figures in results[robot].items():
+            print(robot, name, figures, flush=True)
     plot_robot, traces = convergence_traces()
     plot(plot_robot, traces, os.path.join(args.output, 'solvers_convergence.png'))
     report = markdown(results, args)
