@@ -8,9 +8,9 @@ below 1e-5 (weighted axes: position only on the planar 2-link arm) and every joi
 limits; strict success: the position and rotation error norms below 1e-5. Both are checked
 here, on the returned joints, with a fresh Pinocchio FK: no solver's own verdict is trusted.
 Time is wall-clock around each call, median and p95 over all queries. The compiled
-levenberg_marquardt and the peers run interleaved, target by target, in a rotating order
-(`measure`), so that the load of a shared machine falls on all of them alike and their
-ratios hold within one run; the pure-Python searches run the same way among themselves.
+levenberg_marquardt and the peers take turns, chunk by chunk of 100 targets, in a rotating
+order (`measure`), so that the load of a shared machine falls on all of them alike and
+their ratios hold within one run; the pure-Python searches do the same among themselves.
 
 Peers, same targets in the same run: pytracik (TRAC-IK, Speed mode, eps 1e-5, 5 ms) and
 roboticstoolbox-python's C++ ik_LM (Chan's damping, its default 30 iterations x 100 searches,
@@ -169,32 +169,34 @@ def ik_lm(urdf, base, tip, backend, seed, position_only):
     return solve
 
 
-def measure(solvers, targets, checker):
+def measure(solvers, targets, checker, chunk=100):
     """
-    Run every solver {name: solve} on every target, interleaved; return {name: figures}.
+    Run every solver {name: solve} on every target, taking turns; return {name: figures}.
 
-    For each target the solvers run one after the other, in an order that rotates from
-    target to target, so that a change of the machine's load during the run falls on all
-    of them alike and their ratios stay comparable. Each solver is warmed on the first
-    target first, as a node would be.
+    The targets are split in chunks of `chunk`; each solver runs a whole chunk in turn, in
+    an order that rotates from chunk to chunk, so that a change of the machine's load
+    during the run falls on all of them alike (their ratios stay comparable), while each
+    solver still runs back to back on warm caches, as a node serving a stream would. Each
+    solver is warmed on the first target first.
     """
     names = list(solvers)
     records = {name: ([], [], [], []) for name in names}
     for name in names:
         solvers[name](targets[0])
     clock = time.perf_counter
-    for index, target in enumerate(targets):
+    for index, first in enumerate(range(0, len(targets), chunk)):
         for offset in range(len(names)):
             name = names[(index + offset) % len(names)]
-            start = clock()
-            theta, iterations = solvers[name](target)
-            elapsed = clock() - start
+            solve = solvers[name]
             times, successes, stricts, counts = records[name]
-            times.append(elapsed)
-            success, strict = checker(theta, target)
-            successes.append(success)
-            stricts.append(strict)
-            counts.append(iterations)
+            for target in targets[first:first + chunk]:
+                start = clock()
+                theta, iterations = solve(target)
+                times.append(clock() - start)
+                success, strict = checker(theta, target)
+                successes.append(success)
+                stricts.append(strict)
+                counts.append(iterations)
     return {name: summarise(times, successes, stricts,
                             None if counts[0] is None else counts)
             for name, (times, successes, stricts, counts) in records.items()}
@@ -308,8 +310,8 @@ def main():
         def checker(theta, target, checking=checking, position_only=position_only):
             return check(checking, theta, target, position_only)
 
-        # compared with the peers: the compiled LM search, interleaved with them; the
-        # pure-Python searches (5 ms of Python each) run interleaved among themselves, apart
+        # compared with the peers: the compiled LM search, taking turns with them; the
+        # pure-Python searches (up to 5 ms of Python each) take turns among themselves
         compared, python = {}, {}
         for method in args.methods:
             group = compared if method == 'levenberg_marquardt' else python
