@@ -123,7 +123,7 @@ def ours(backend, seed, method, position_only, native=True):
 
 
 def tracik(urdf, base, tip, model, seed):
-    """Return solve(target) -> (theta, None) of pytracik (TRAC-IK, Speed)."""
+    """Return the solve function of TRAC-IK, Speed mode, by pytracik: target -> (theta, None)."""
     import pytracik
 
     with open(urdf, encoding='utf-8') as stream:

@@ -134,3 +134,30 @@ def wait_for(predicate, timeout=20.0, interval=0.01):
         time.sleep(interval)
         value = predicate()
     return value
+
+
+_BACKENDS = {}
+
+
+def backend_of(robot):
+    """
+    Return a PinocchioBackend of a robot, cached for the session (tests do not write to it).
+
+    robot: a name of `ik_service.core.robots.EXAMPLE_ROBOTS` (its standard base and tips),
+    'two_link' (the bundled arm, tip tool0), or 'panda_from_link2' (Panda with base
+    panda_link2, a base that is not the root: a base transform).
+    """
+    if robot not in _BACKENDS:
+        from ik_service.core.model import RobotModel
+        from ik_service.core.pinocchio_backend import PinocchioBackend
+        from ik_service.core.robots import example_robot, load_example_robot
+
+        if robot == 'two_link':
+            model = RobotModel.from_urdf_file(TWO_LINK_URDF, 'base_link', 'tool0')
+        elif robot == 'panda_from_link2':
+            path, _, tips = example_robot('panda')
+            model = RobotModel.from_urdf_file(path, 'panda_link2', tips)
+        else:
+            model = load_example_robot(robot)
+        _BACKENDS[robot] = PinocchioBackend(model)
+    return _BACKENDS[robot]

@@ -5,6 +5,7 @@ import subprocess
 import sys
 import time
 
+from conftest import backend_of
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import InvalidInputError, UnknownFrameError, UnknownMethodError
 from ik_service.core.pinocchio_backend import PinocchioBackend
@@ -22,15 +23,6 @@ from ik_service.solvers.problem import Problem
 from ik_service.solvers.targets import as_targets
 import numpy as np
 import pytest
-
-_BACKENDS = {}
-
-
-def backend_of(robot):
-    """Return a cached PinocchioBackend of an example robot."""
-    if robot not in _BACKENDS:
-        _BACKENDS[robot] = PinocchioBackend(load_example_robot(robot))
-    return _BACKENDS[robot]
 
 
 class DelegatingBackend(KinematicsBackend):

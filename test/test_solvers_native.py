@@ -10,14 +10,13 @@ must be built (`pip install -e .`): a missing module fails these tests, it does 
 them.
 """
 
-import os
 import threading
 import time
 
+from conftest import backend_of, TWO_LINK_URDF
 from ik_service.core.model import RobotModel
 from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.robots import example_robot, load_example_robot
 from ik_service.solvers import compiled
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.compiled import CompiledSearch
@@ -27,24 +26,6 @@ from ik_service.solvers.targets import as_targets
 import numpy as np
 import pinocchio as pin
 import pytest
-
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TWO_LINK = os.path.join(REPO, 'config', 'two_link.urdf')
-_BACKENDS = {}
-
-
-def backend_of(robot):
-    """Return a cached PinocchioBackend of an example robot or of a test variant."""
-    if robot not in _BACKENDS:
-        if robot == 'two_link':
-            model = RobotModel.from_urdf_file(TWO_LINK, 'base_link', 'tool0')
-        elif robot == 'panda_from_link2':  # a base frame that is not the root: a transform
-            path, _, tips = example_robot('panda')
-            model = RobotModel.from_urdf_file(path, 'panda_link2', tips)
-        else:
-            model = load_example_robot(robot)
-        _BACKENDS[robot] = PinocchioBackend(model)
-    return _BACKENDS[robot]
 
 
 def targets_at(backend, theta, position_only=False, weights=None):
@@ -406,7 +387,7 @@ def test_results_carry_the_errors_of_their_own_theta():
 
 @pytest.mark.parametrize('method', ['levenberg_marquardt', 'damped_least_squares', 'newton'])
 def test_a_one_joint_chain_solves_on_both_loops(method):
-    model = RobotModel.from_urdf_file(TWO_LINK, 'base_link', 'link1')
+    model = RobotModel.from_urdf_file(TWO_LINK_URDF, 'base_link', 'link1')
     backend = PinocchioBackend(model)
     assert model.m == 1
     native, python = pair(backend, method=method, timeout=60.0)

@@ -1,9 +1,7 @@
 """The regularised Newton method: analytic second-order term and descent of every step."""
 
-from conftest import central_difference
+from conftest import backend_of, central_difference
 from hypothesis import given, settings, strategies
-from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.robots import load_example_robot
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.newton import Newton
 from ik_service.solvers.problem import Problem
@@ -17,15 +15,6 @@ from ik_service.solvers.targets import as_targets
 import numpy as np
 import pinocchio as pin
 import pytest
-
-_BACKENDS = {}
-
-
-def backend_of(robot):
-    """Return a cached PinocchioBackend of an example robot."""
-    if robot not in _BACKENDS:
-        _BACKENDS[robot] = PinocchioBackend(load_example_robot(robot))
-    return _BACKENDS[robot]
 
 
 def random_problem(robot, rng, weights=None):
