@@ -30,8 +30,10 @@
 //   verify                      result.verify, on PinocchioBackend.verification_poses' FK
 //                               (a Data of its own, never the loop's)
 //   keep_solution               Search.keep_solution
-//   search, resume, run, finish Search.run (the restart rows come from Python's
-//                               RestartSequence); the answer is a SearchOutcome
+//   search, resume, run,        Search.run (the restart rows come from Python's
+//   attempts_from, finish       RestartSequence); the answer is a SearchOutcome
+//   search_many                 solve_batch's worker loop (ik_service/solvers/batch.py):
+//                               Search.run for each target, the GIL released throughout
 // Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL for its
 // first millisecond (kGilHold) and releases it after that.
 
@@ -662,7 +664,6 @@ private:
     Buffer start_buffer(starts, size * m_, false, "starts");
     Buffer theta_buffer(out_theta, m_, true, "out_theta");
     Buffer errors_buffer(out_errors, 6 * k_, true, "out_errors");
-    bool done = false;
     SearchOutcome outcome;
     {
       GilRelease gil;  // declared first: the lock is released before the GIL returns
@@ -672,8 +673,6 @@ private:
       }
       std::lock_guard<std::mutex> lock(mutex_, std::adopt_lock);
       Clock::time_point now = Clock::now();
-      Clock::time_point deadline = now + std::chrono::duration_cast<Clock::duration>(
-        std::chrono::duration<double>(std::min(remaining, 1e9)));
       if (poses != nullptr) {
         aim(poses->data(), Eigen::Map<const VectorXd>(seed->data(), m_), attempts);
       } else if (started_ == 0 || searched_) {
@@ -681,48 +680,118 @@ private:
       }
       gil_ = &gil;
       gil_until_ = now + kGilHold;
-      for (Py_ssize_t a = poses != nullptr ? -1 : 0; a < size && started_ < attempts_; ++a) {
-        if (a >= 0 && Clock::now() >= deadline) {
-          outcome.timed_out = true;
-          break;
-        }
-        ++started_;
-        if (a < 0) {
-          current_.theta = seed_;
-        } else {
-          current_.theta = Eigen::Map<const VectorXd>(start_buffer.data() + a * m_, m_);
-        }
-        long attempt_iterations = 0;
-        std::pair<bool, bool> ended = attempt(deadline, attempt_iterations);
-        iterations_ += attempt_iterations;
-        if (!has_best_ || current_.energy < best_energy_) {
-          has_best_ = true;
-          best_energy_ = current_.energy;
-          best_ = current_.theta;
-        }
-        if (ended.first && keep_solution(current_.theta)) {
-          done = true;
-          break;
-        }
-        if (ended.second) {
-          outcome.timed_out = true;
-          break;
-        }
-      }
+      outcome = attempts_from(
+        start_buffer.data(), size, poses != nullptr, deadline_after(now, remaining),
+        theta_buffer.data(), errors_buffer.data());
       gil_ = nullptr;
-      outcome.complete = done || outcome.timed_out || started_ >= attempts_;
-      if (outcome.complete) {
-        std::tie(outcome.success, outcome.position_error, outcome.orientation_error) =
-          finish(theta_buffer.data(), errors_buffer.data());
-        searched_ = true;
-      }
-      outcome.attempts_started = started_;
-      outcome.iterations = iterations_;
-      outcome.found = found_;
     }
     return outcome;
   }
 
+  // The deadline `remaining` [s] after `now`.
+  static Clock::time_point deadline_after(Clock::time_point now, double remaining)
+  {
+    return now + std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::min(remaining, 1e9)));
+  }
+
+  // The attempts of an aimed search (Search.run's loop): from the seed first when
+  // `from_seed`, then from the `size` rows of starts (m each), while attempts remain,
+  // until a verified solution ends it or the deadline passes; once complete, the answer
+  // into theta (m) and errors (6k). The caller holds the lock.
+  SearchOutcome attempts_from(
+    const double * starts, Py_ssize_t size, bool from_seed, Clock::time_point deadline,
+    double * theta, double * errors)
+  {
+    SearchOutcome outcome;
+    bool done = false;
+    for (Py_ssize_t a = from_seed ? -1 : 0; a < size && started_ < attempts_; ++a) {
+      if (a >= 0 && Clock::now() >= deadline) {
+        outcome.timed_out = true;
+        break;
+      }
+      ++started_;
+      if (a < 0) {
+        current_.theta = seed_;
+      } else {
+        current_.theta = Eigen::Map<const VectorXd>(starts + a * m_, m_);
+      }
+      long attempt_iterations = 0;
+      std::pair<bool, bool> ended = attempt(deadline, attempt_iterations);
+      iterations_ += attempt_iterations;
+      if (!has_best_ || current_.energy < best_energy_) {
+        has_best_ = true;
+        best_energy_ = current_.energy;
+        best_ = current_.theta;
+      }
+      if (ended.first && keep_solution(current_.theta)) {
+        done = true;
+        break;
+      }
+      if (ended.second) {
+        outcome.timed_out = true;
+        break;
+      }
+    }
+    outcome.complete = done || outcome.timed_out || started_ >= attempts_;
+    if (outcome.complete) {
+      std::tie(outcome.success, outcome.position_error, outcome.orientation_error) =
+        finish(theta, errors);
+      searched_ = true;
+    }
+    outcome.attempts_started = started_;
+    outcome.iterations = iterations_;
+    outcome.found = found_;
+    return outcome;
+  }
+
+public:
+  // Many independent searches, one after the other, with the GIL released throughout:
+  // poses (count, k, 4, 4), seeds (count, m), the same starts (a, m) and attempts for each,
+  // each search with `timeout` [s] from its own start. Writes out_theta (count, m) and
+  // out_errors (count, k, 6); returns the list of their SearchOutcome. A search that is
+  // not complete after the starts (it needs more restarts than were handed over) is left
+  // so (complete false, its rows unwritten): run it again on its own with `search` and
+  // `resume`. For ik_service.solvers.batch, one LMSearch per worker thread.
+  bp::list search_many(
+    const bp::object & poses, const bp::object & seeds, const bp::object & starts,
+    long attempts, double timeout, const bp::object & out_theta, const bp::object & out_errors)
+  {
+    Py_ssize_t count = PyObject_Size(seeds.ptr());
+    Py_ssize_t size = PyObject_Size(starts.ptr());
+    if (count < 0 || size < 0) {
+      bp::throw_error_already_set();
+    }
+    Buffer pose_buffer(poses, count * 16 * k_, false, "poses");
+    Buffer seed_buffer(seeds, count * m_, false, "seeds");
+    Buffer start_buffer(starts, size * m_, false, "starts");
+    Buffer theta_buffer(out_theta, count * m_, true, "out_theta");
+    Buffer errors_buffer(out_errors, count * 6 * k_, true, "out_errors");
+    if (!Eigen::Map<const VectorXd>(seed_buffer.data(), count * m_).allFinite()) {
+      throw std::invalid_argument("seeds must be finite");
+    }
+    std::vector<SearchOutcome> outcomes(count);
+    {
+      GilRelease gil;
+      gil.release();
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (Py_ssize_t i = 0; i < count; ++i) {
+        Clock::time_point deadline = deadline_after(Clock::now(), timeout);
+        aim(pose_buffer.data() + i * 16 * k_,
+          Eigen::Map<const VectorXd>(seed_buffer.data() + i * m_, m_), attempts);
+        outcomes[i] = attempts_from(
+          start_buffer.data(), size, true, deadline, theta_buffer.data() + i * m_,
+          errors_buffer.data() + i * 6 * k_);
+      }
+    }
+    bp::list result;
+    for (const SearchOutcome & outcome : outcomes) {
+      result.append(outcome);
+    }
+    return result;
+  }
+
+private:
   // Begin a search: aim at poses (16 k row-major values), clamp the seed to the limits and
   // forget the last search's solution and best effort.
   void aim(const double * poses, const Eigen::Map<const VectorXd> & seed, long attempts)
@@ -881,6 +950,10 @@ BOOST_PYTHON_MODULE(_lm_native)
   .def(
     "resume", &LMSearch::resume,
     bp::args("self", "starts", "remaining", "out_theta", "out_errors"))
+  .def(
+    "search_many", &LMSearch::search_many,
+    bp::args("self", "poses", "seeds", "starts", "attempts", "timeout", "out_theta",
+    "out_errors"))
   .def("check", &LMSearch::check, bp::args("self", "theta", "out_errors"))
   .def(
     "stacked_kinematics", &LMSearch::stacked_kinematics,

@@ -6,6 +6,8 @@ Use::
     from ik_service.solvers import IKTarget, Solver, SolverOptions
     solver = Solver(PinocchioBackend(model), SolverOptions(method='levenberg_marquardt'))
     result = solver.solve(IKTarget('tool0', target_in_base), seed=theta0)
+    batch = solve_batch(backend, poses, seeds, options)          # poses (N, 4, 4)
+    path = solve_path(backend, waypoints, seed, options, max_step=0.01)
 
 Where each part of a solve lives, in one place each:
 
@@ -21,6 +23,8 @@ result.py                   `verify` (success, by the backend's verification FK)
 compiled.py                 `CompiledSearch`: the same search with the LM step in C++
                             (src/lm_native.cpp), from a `CompiledSearchSpec`
 options.py                  `OPTIONS`, the one table of options, and `SolverOptions`
+batch.py, path.py           `solve_batch` (many targets, over worker threads) and
+                            `solve_path` (a Cartesian path into a joint trajectory)
 kinematics                  the backend (`ik_service.core.pinocchio_backend`), nothing here
 ==========================  ==============================================================
 
@@ -52,20 +56,26 @@ scratch data no iteration uses: in Python (`ik_service.solvers.result.verify`) o
 compiled search, in C++ on a Pinocchio Data of its own, which the tests hold to `verify`.
 """
 
+from ik_service.solvers.batch import BatchResult, solve_batch
 from ik_service.solvers.options import SolverOptions
+from ik_service.solvers.path import PathResult, solve_path
 from ik_service.solvers.registry import DEFAULT_METHOD, method_class, METHOD_NAMES
 from ik_service.solvers.result import IKResult, REASONS
 from ik_service.solvers.solver import solve, Solver
 from ik_service.solvers.targets import IKTarget
 
 __all__ = [
+    'BatchResult',
     'DEFAULT_METHOD',
     'IKResult',
     'IKTarget',
     'METHOD_NAMES',
+    'PathResult',
     'REASONS',
     'Solver',
     'SolverOptions',
     'method_class',
     'solve',
+    'solve_batch',
+    'solve_path',
 ]
