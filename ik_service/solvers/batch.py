@@ -92,7 +92,7 @@ def _solve_share(solver, targets, poses, seeds, start):
         theta, errors = np.empty((len(poses), m)), np.empty((len(poses), 1, 6))
         outcomes = search.native.search_many(
             np.ascontiguousarray(poses), np.ascontiguousarray(seeds),
-            search.restarts.first(options.max_restarts), options.max_restarts + 1,
+            search.kept_starts, options.max_restarts + 1,
             options.timeout, theta, errors)
         rows = []
         for i, outcome in enumerate(outcomes):

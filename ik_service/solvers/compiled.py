@@ -105,8 +105,10 @@ class CompiledSearch:
     The compiled search of one problem; the same `run` as `Search`.
 
     Attributes: problem, options, spec (the `CompiledSearchSpec`), restarts (the
-    `RestartSequence`), native (the C++ `LMSearch`, whose `check`, `stacked_kinematics`
-    and `frame_kinematics` the tests call). One per thread, like its backend.
+    `RestartSequence`), kept_starts (its first rows, handed over to every search),
+    native (the C++ `LMSearch`, whose `search_many` the batch calls and whose `check`,
+    `stacked_kinematics` and `frame_kinematics` the tests call). One per thread, like
+    its backend.
     """
 
     name = LevenbergMarquardt.name
@@ -124,21 +126,19 @@ class CompiledSearch:
         self.spec = CompiledSearchSpec.of(problem, options, Criterion(problem, options))
         self.restarts = RestartSequence(problem.model, options.random_seed)
         self.native = _lm_native.LMSearch(problem.backend.pinocchio_model, self.spec)
-        self._kept = None
+        self.kept_starts = self.restarts.first(options.max_restarts)  # drawn once, here
 
     def run(self, seed, start_time):
         """Search from seed (m,); return the verified `IKResult` (time from start_time [s])."""
         options, targets = self.options, self.problem.targets
         poses = (targets[0].target_in_base if len(targets) == 1
                  else np.stack([t.target_in_base for t in targets]))
-        if self._kept is None:
-            self._kept = self.restarts.first(options.max_restarts)
         deadline = start_time + options.timeout
         theta, errors = np.empty(self.spec.m), np.empty((len(targets), 6))
         clock = time.perf_counter
         native = self.native
         try:
-            outcome = native.search(poses, seed, self._kept, options.max_restarts + 1,
+            outcome = native.search(poses, seed, self.kept_starts, options.max_restarts + 1,
                                     deadline - clock(), theta, errors)
         except ValueError:
             self.problem.model.check_joint_vector(seed)  # InvalidInputError for a NaN seed

@@ -69,7 +69,9 @@ def interpolate(start, waypoints, max_step, max_rotation_step):
     Return [(pose (4, 4), waypoint index)] of the path from start (4, 4) through waypoints.
 
     Each segment follows the SE(3) geodesic in the fewest equal steps of at most
-    max_step [m] and max_rotation_step [rad]; the start itself is not returned.
+    max_step [m] and max_rotation_step [rad] (each point the last one times the segment's
+    step exp(xi / steps); the segment ends exactly on its waypoint); the start itself is
+    not returned.
     """
     points = []
     current = pin.SE3(start[:3, :3], start[:3, 3])
@@ -78,9 +80,12 @@ def interpolate(start, waypoints, max_step, max_rotation_step):
         twist = pin.log6(current.inverse() * goal)
         steps = max(1, math.ceil(max(np.linalg.norm(twist.linear) / max_step,
                                      np.linalg.norm(twist.angular) / max_rotation_step)))
-        for step in range(1, steps + 1):
-            pose = goal if step == steps else current * pin.exp6(twist * (step / steps))
+        increment = pin.exp6(twist * (1.0 / steps))  # T(s + 1/steps) = T(s) exp(xi / steps)
+        pose = current
+        for _ in range(steps - 1):
+            pose = pose * increment
             points.append((pose.homogeneous, index))
+        points.append((waypoint, index))
         current = goal
     return points
 
@@ -130,6 +135,7 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     solver = Solver(backend, options)
     theta = model.clamp(model.check_joint_vector(seed))
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
+    solver.search_for(IKTarget(frame, start))  # built now, not inside the first timeout
     points = interpolate(start, waypoints, max_step, max_rotation_step)
     speeds = _velocities(model, velocity_scaling)
     thetas, times = [theta], [0.0]

@@ -1,0 +1,198 @@
+"""
+Benchmark of `solve_batch` and `solve_path` (issue 13), against single solves and ik_LM.
+
+Batch: N targets from FK of uniform random configurations, mid-range seed, 5 ms timeout,
+tolerance 1e-5; throughput [solves/s] of solve_batch on every core, of a loop of our single
+solves (`Solver.solve`), and of a Python loop of roboticstoolbox's C++ ik_LM, in the same
+run, taking turns chunk by chunk (so the load of a shared machine falls on all alike).
+Every answer is checked here with an independent FK.
+Path: a path of P interpolated points on Panda (a square in a plane in front of the arm,
+0.25 m sides, points 1 mm apart), time per point, against the single-solve median of the
+same poses from the mid-range seed, in the same run.
+
+Usage: .venv/bin/python benchmark/batch_path_benchmark.py [--n 10000] [--points 1000]
+Writes benchmark/results/batch_path.md and batch_path.json. Requires
+requirements-benchmark.txt (roboticstoolbox).
+"""
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+import warnings
+
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import pose_error
+from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.solvers import IKTarget, solve_batch, solve_path, Solver, SolverOptions
+import numpy as np
+from solvers_benchmark import stripped_urdf
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join(REPO, 'benchmark', 'results')
+TIMEOUT = 0.005
+TOLERANCE = 1e-5
+CHUNK = 1000
+
+
+def options():
+    """Return the solver options of every run here."""
+    return SolverOptions(timeout=TIMEOUT, max_restarts=10 ** 6, position_tolerance=TOLERANCE,
+                         orientation_tolerance=TOLERANCE)
+
+
+def successes(backend, thetas, poses):
+    """Return how many joint vectors (N, m) reach their poses (N, 4, 4), checked by FK."""
+    model = backend.model
+    count = 0
+    for theta, pose in zip(thetas, poses):
+        if np.all(np.isfinite(theta)) and model.within_limits(theta):
+            error = pose_error(backend.tip_poses(theta)[0], pose)
+            count += bool(np.linalg.norm(error[:3]) < TOLERANCE
+                          and np.linalg.norm(error[3:]) < TOLERANCE)
+    return count
+
+
+def batch_runs(robot, n):
+    """Return the batch, single-loop and ik_LM-loop figures of one robot."""
+    model = load_example_robot(robot)
+    backend = PinocchioBackend(model)
+    checking = PinocchioBackend(model)
+    rng = np.random.default_rng(0)
+    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
+                      for _ in range(n)])
+    seed = model.mid_configuration()
+    solver = Solver(backend, options())
+    frame = model.tip_frames[0]
+    path, base, tips = example_robot(robot)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        import roboticstoolbox
+
+        ets = roboticstoolbox.Robot.URDF(stripped_urdf(path, tempfile.mkdtemp())).ets(
+            start=base, end=tips[0])
+    zero = np.zeros(model.m)
+    offset = ets.eval(zero) @ np.linalg.inv(backend.tip_poses(zero)[0])
+
+    def batch(chunk):
+        return solve_batch(backend, chunk, seed, options()).theta
+
+    def single(chunk):
+        return np.array([solver.solve(IKTarget(frame, pose), seed).theta for pose in chunk])
+
+    def ik_lm(chunk):
+        rows = []
+        for pose in chunk:
+            answer = ets.ik_LM(offset @ pose, q0=seed, ilimit=30, slimit=100, tol=1e-11,
+                               joint_limits=True, method='chan')
+            rows.append(answer.q if answer.success else np.full(model.m, np.nan))
+        return np.array(rows)
+
+    runners = {'solve_batch': batch, 'single solves': single, 'ik_LM loop': ik_lm}
+    seconds = dict.fromkeys(runners, 0.0)
+    solved = dict.fromkeys(runners, 0)
+    for name, run in runners.items():
+        run(poses[:20])  # warm
+    for index, first in enumerate(range(0, n, CHUNK)):
+        chunk = poses[first:first + CHUNK]
+        names = list(runners)
+        for offset_ in range(len(names)):
+            name = names[(index + offset_) % len(names)]
+            start = time.perf_counter()
+            thetas = runners[name](chunk)
+            seconds[name] += time.perf_counter() - start
+            solved[name] += successes(checking, thetas, chunk)
+    return {name: {'solves_per_s': n / seconds[name], 'success': solved[name] / n}
+            for name in runners}
+
+
+def square_path(backend, seed, side=0.25, spacing=0.001):
+    """Return the waypoints (4, 4, 4) of a square in front of the tip at seed, and P."""
+    start = backend.tip_poses(seed)[0]
+    corners = [(0.0, side, 0.0), (0.0, side, side), (0.0, 0.0, side), (0.0, 0.0, 0.0)]
+    waypoints = []
+    for corner in corners:
+        pose = start.copy()
+        pose[:3, 3] += corner
+        waypoints.append(pose)
+    return np.array(waypoints), int(round(4 * side / spacing))
+
+
+def path_run(points):
+    """Return the path's figures on Panda and the single-solve median of the same poses."""
+    model = load_example_robot('panda')
+    backend = PinocchioBackend(model)
+    seed = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    side = 0.25 * points / 1000
+    waypoints, _ = square_path(backend, seed, side=side)
+    solve_path(backend, waypoints[:1], seed, options())  # warm
+    start = time.perf_counter()
+    path = solve_path(backend, waypoints, seed, options(), max_step=0.001,
+                      max_rotation_step=0.05, jump_threshold=0.2)
+    elapsed = time.perf_counter() - start
+    solver = Solver(backend, options())
+    frame = model.tip_frames[0]
+    times = []
+    for theta in path.theta[1:]:
+        pose = backend.tip_poses(theta)[0]
+        begin = time.perf_counter()
+        solver.solve(IKTarget(frame, pose), model.mid_configuration())
+        times.append(time.perf_counter() - begin)
+    return {'points': path.points, 'fraction': path.fraction, 'reason': path.reason,
+            'us_per_point': elapsed / path.points * 1e6,
+            'single_median_us': float(np.median(times) * 1e6),
+            'max_jump_rad': path.max_jump, 'duration_s': float(path.times[-1])}
+
+
+def main():
+    """Run both benchmarks and write the results."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
+    parser.add_argument('--n', type=int, default=10000)
+    parser.add_argument('--points', type=int, default=1000)
+    parser.add_argument('--robots', nargs='+', default=['panda', 'ur5'])
+    args = parser.parse_args()
+    results = {'batch': {}, 'machine': {'machine': platform.machine(),
+                                        'cores': os.cpu_count(),
+                                        'load_average_start': os.getloadavg()[0]}}
+    for robot in args.robots:
+        results['batch'][robot] = batch_runs(robot, args.n)
+        print(robot, results['batch'][robot], flush=True)
+    results['path'] = path_run(args.points)
+    print('path', results['path'], flush=True)
+    results['machine']['load_average_end'] = os.getloadavg()[0]
+    lines = ['# Batch and path benchmark', '',
+             f'Batch: {args.n} targets per robot (FK of random configurations), mid-range '
+             f'seed, {TIMEOUT * 1e3:g} ms timeout, tolerance {TOLERANCE:g}, checked by an '
+             f'independent FK; runners take turns in chunks of {CHUNK}. Machine: '
+             f'{os.cpu_count()} cores, load average {results["machine"]["load_average_start"]:.2f}'
+             f' at the start, {results["machine"]["load_average_end"]:.2f} at the end. '
+             'Command: `.venv/bin/python benchmark/batch_path_benchmark.py '
+             f'--n {args.n} --points {args.points}`.', '',
+             '| robot | runner | solves/s | success | solve_batch / runner |',
+             '|---|---|---|---|---|']
+    for robot, runners in results['batch'].items():
+        batch = runners['solve_batch']['solves_per_s']
+        for name, figures in runners.items():
+            lines.append(f'| {robot} | {name} | {figures["solves_per_s"]:.0f} | '
+                         f'{100 * figures["success"]:.2f}% | '
+                         f'{batch / figures["solves_per_s"]:.2f}x |')
+    path = results['path']
+    lines += ['', f'Path (Panda, a square of {path["points"]} points 1 mm apart): '
+              f'{path["us_per_point"]:.0f} us per point against a single-solve median of '
+              f'{path["single_median_us"]:.0f} us for the same poses from the mid-range seed '
+              f'({path["us_per_point"] / path["single_median_us"]:.2f}x); fraction '
+              f'{path["fraction"]:.3f}, largest joint step {path["max_jump_rad"]:.3g} rad, '
+              f'trajectory {path["duration_s"]:.2f} s.', '']
+    report = '\n'.join(lines)
+    print(report)
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, 'batch_path.md'), 'w', encoding='utf-8') as stream:
+        stream.write(report)
+    with open(os.path.join(RESULTS, 'batch_path.json'), 'w', encoding='utf-8') as stream:
+        json.dump(results, stream, indent=1)
+
+
+if __name__ == '__main__':
+    main()
