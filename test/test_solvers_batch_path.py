@@ -162,3 +162,37 @@ def test_bad_paths_are_refused(changes, error, words):
     arguments.update(changes)
     with pytest.raises(error, match=words.replace('(', r'\(').replace(']', r'\]')):
         solve_path(backend, **arguments)
+
+
+def test_progress_is_reported_point_by_point_and_can_cancel():
+    backend = backend_of('panda')
+    start = backend.tip_poses(PANDA_START)[0]
+    end = start.copy()
+    end[:3, 3] += [0.0, 0.2, 0.0]
+    seen = []
+    path = solve_path(backend, [end], PANDA_START, progress=seen.append)
+    assert path.reason == 'success' and len(seen) == path.points == 20
+    assert seen == sorted(seen) and seen[-1] == 1.0 and seen[0] == 1 / 20
+    stopped = solve_path(backend, [end], PANDA_START, progress=lambda done: done < 0.25)
+    assert stopped.reason == 'canceled' and stopped.fraction == 0.25
+    assert len(stopped.theta) == 6 and 'canceled' in stopped.message
+
+
+def test_the_batch_rigidity_test_is_the_single_targets_rule():
+    from ik_service.solvers.targets import _is_rigid, rigid_poses
+
+    rng = np.random.default_rng(9)
+    poses = []
+    for scale in (0.0, 1e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-3):
+        for _ in range(40):
+            pose = pin.exp6(pin.Motion(rng.normal(size=6))).homogeneous
+            pose[:3, :3] += scale * rng.normal(size=(3, 3))
+            poses.append(pose)
+    mirrored = np.diag([1.0, 1.0, -1.0, 1.0])
+    odd = [mirrored, np.full((4, 4), np.nan), np.eye(4) * 2, np.eye(4) + np.eye(4, k=1) * 1e300]
+    last = np.eye(4)
+    last[3, 0] = 1e-9
+    poses = np.array(poses + odd + [last])
+    expected = np.array([_is_rigid(pose) for pose in poses])
+    np.testing.assert_array_equal(rigid_poses(poses), expected)
+    assert expected.any() and not expected.all()

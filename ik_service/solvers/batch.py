@@ -18,9 +18,9 @@ import typing
 from ik_service.core.errors import InvalidInputError
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.options import SolverOptions
-from ik_service.solvers.result import search_result
+from ik_service.solvers.result import reason_of
 from ik_service.solvers.solver import Solver
-from ik_service.solvers.targets import IKTarget
+from ik_service.solvers.targets import IKTarget, rigid_poses
 import numpy as np
 
 # Fewer targets than this per worker are not worth another thread.
@@ -49,8 +49,8 @@ class BatchResult(typing.NamedTuple):
     workers: int
 
 
-def _poses(model, poses):
-    """Return poses as an (N, 4, 4) float64 array; InvalidInputError if malformed."""
+def _poses(poses):
+    """Return poses as an (N, 4, 4) float64 array of rigid poses; InvalidInputError if not."""
     try:
         array = np.array(poses, dtype=np.float64)
     except (TypeError, ValueError):
@@ -58,6 +58,12 @@ def _poses(model, poses):
     if array.ndim != 3 or array.shape[1:] != (4, 4) or len(array) == 0:
         raise InvalidInputError(f'poses must be an (N, 4, 4) array with N >= 1, not shape '
                                 f'{array.shape}')
+    bad = np.flatnonzero(~rigid_poses(array))
+    if bad.size:
+        raise InvalidInputError(
+            f'{bad.size} target poses are not finite rigid transforms (their rotation must '
+            'be orthonormal to 1e-6 with determinant 1 and their last row [0, 0, 0, 1]), '
+            f'the first at index {bad[0]}')
     return array
 
 
@@ -79,33 +85,55 @@ def _seeds(model, seeds, count):
     return array
 
 
-def _solve_share(solver, targets, poses, seeds, start):
-    """
-    Solve targets (n IKTarget, their poses (n, 4, 4)) from seeds (n, m) on one solver.
+class _Rows(typing.NamedTuple):
+    """The answers of one worker's share, as arrays (see BatchResult)."""
 
-    Returns their IKResults, elapsed counted from `start` (the batch's) [s].
-    """
-    search = solver.search_for(targets[0])
+    success: np.ndarray
+    theta: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    reasons: list
+    iterations: np.ndarray
+    restarts: np.ndarray
+
+
+def _rows_of(results):
+    """Return the _Rows of a list of IKResults."""
+    return _Rows(np.array([r.success for r in results], dtype=bool),
+                 np.array([r.theta for r in results]),
+                 np.array([r.position_error for r in results]),
+                 np.array([r.orientation_error for r in results]),
+                 [r.reason for r in results],
+                 np.array([r.iterations for r in results], dtype=int),
+                 np.array([r.restarts for r in results], dtype=int))
+
+
+def _solve_share(solver, frame, poses, seeds):
+    """Solve poses (n, 4, 4) of tip `frame` from seeds (n, m) on one solver; its _Rows."""
+    search = solver.search_for(IKTarget(frame, poses[0]))
+    if not isinstance(search, CompiledSearch):
+        return _rows_of([solver.solve(IKTarget(frame, pose), seed)
+                         for pose, seed in zip(poses, seeds)])
     options = search.options
-    if isinstance(search, CompiledSearch):
-        m = solver.model.m
-        theta, errors = np.empty((len(poses), m)), np.empty((len(poses), 1, 6))
-        outcomes = search.native.search_many(
-            np.ascontiguousarray(poses), np.ascontiguousarray(seeds),
-            search.kept_starts, options.max_restarts + 1,
-            options.timeout, theta, errors)
-        rows = []
-        for i, outcome in enumerate(outcomes):
-            if not outcome.complete:  # more restarts than were handed over: on its own
-                rows.append(solver.solve(targets[i], seeds[i]))
-                continue
-            checked = (outcome.success, outcome.position_error, outcome.orientation_error,
-                       errors[i])
-            rows.append(search_result(start, theta[i], checked, outcome.found,
-                                      outcome.timed_out, outcome.iterations,
-                                      outcome.attempts_started - 1, search.name))
-        return rows
-    return [solver.solve(target, seed) for target, seed in zip(targets, seeds)]
+    theta, errors = np.empty((len(poses), solver.model.m)), np.empty((len(poses), 1, 6))
+    outcomes = search.native.search_many(
+        np.ascontiguousarray(poses), np.ascontiguousarray(seeds), search.kept_starts,
+        options.max_restarts + 1, options.timeout, theta, errors)
+    fields = np.array([(o.complete, o.found, o.success, o.timed_out, o.position_error,
+                        o.orientation_error, o.iterations, o.attempts_started - 1)
+                       for o in outcomes]).reshape(-1, 8)
+    complete, found, success, timed_out = fields[:, :4].T.astype(bool)
+    reasons = [reason_of(*flags) for flags in zip(found, success, timed_out)]
+    rows = _Rows(success, theta, fields[:, 4].copy(), fields[:, 5].copy(), reasons,
+                 fields[:, 6].astype(int), fields[:, 7].astype(int))
+    for i in np.flatnonzero(~complete):  # more restarts than were handed over: on its own
+        result = solver.solve(IKTarget(frame, poses[i]), seeds[i])
+        rows.success[i], rows.theta[i] = result.success, result.theta
+        rows.position_error[i] = result.position_error
+        rows.orientation_error[i] = result.orientation_error
+        rows.reasons[i] = result.reason
+        rows.iterations[i], rows.restarts[i] = result.iterations, result.restarts
+    return rows
 
 
 def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, workers=None):
@@ -125,29 +153,27 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
     if not isinstance(options, SolverOptions):
         raise InvalidInputError('options must be a SolverOptions')
     frame = model.tip_frames[0] if tip_frame is None else tip_frame
-    poses = _poses(model, poses)
+    poses = _poses(poses)
     seeds = _seeds(model, seeds, len(poses))
     solver = Solver(backend, options)
-    targets = [IKTarget(frame, pose) for pose in poses]  # every target checked first
-    solver.search_for(targets[0])  # UnknownFrameError before any thread starts
+    solver.search_for(IKTarget(frame, poses[0]))  # UnknownFrameError before any thread
     if not CompiledSearch.supports(backend, options):
-        rows, used = _solve_share(solver, targets, poses, seeds, start), 1
+        parts, used = [_solve_share(solver, frame, poses, seeds)], 1
     else:
         used = workers or os.cpu_count() or 1
         used = max(1, min(used, len(poses) // _PER_WORKER or 1))
         shares = np.array_split(np.arange(len(poses)), used)
         solvers = [solver] + [Solver(type(backend)(model), options) for _ in shares[1:]]
-        jobs = [(worker, [targets[i] for i in share], poses[share], seeds[share], start)
+        jobs = [(worker, frame, poses[share], seeds[share])
                 for worker, share in zip(solvers, shares)]
         with concurrent.futures.ThreadPoolExecutor(max_workers=used) as pool:
             parts = list(pool.map(lambda job: _solve_share(*job), jobs))
-        rows = [row for part in parts for row in part]
     return BatchResult(
-        success=np.array([row.success for row in rows], dtype=bool),
-        theta=np.array([row.theta for row in rows]).reshape(len(rows), model.m),
-        position_error=np.array([row.position_error for row in rows]),
-        orientation_error=np.array([row.orientation_error for row in rows]),
-        reasons=tuple(row.reason for row in rows),
-        iterations=np.array([row.iterations for row in rows], dtype=int),
-        restarts=np.array([row.restarts for row in rows], dtype=int),
+        success=np.concatenate([p.success for p in parts]),
+        theta=np.concatenate([p.theta for p in parts]).reshape(len(poses), model.m),
+        position_error=np.concatenate([p.position_error for p in parts]),
+        orientation_error=np.concatenate([p.orientation_error for p in parts]),
+        reasons=tuple(reason for p in parts for reason in p.reasons),
+        iterations=np.concatenate([p.iterations for p in parts]),
+        restarts=np.concatenate([p.restarts for p in parts]),
         elapsed=time.perf_counter() - start, workers=used)

@@ -25,6 +25,7 @@ import pinocchio as pin
 
 SUCCESS = 'success'
 JUMP = 'jump'
+CANCELED = 'canceled'
 
 
 class PathResult(typing.NamedTuple):
@@ -34,8 +35,9 @@ class PathResult(typing.NamedTuple):
     theta: (p, m) the trajectory's joint vectors [rad | m], the seed first (p - 1 points
     achieved); times: (p,) [s] time_from_start of each, 0 for the seed; fraction: achieved
     points / planned points, in [0, 1]; failed_waypoint: the index of the waypoint whose
-    segment failed, or -1; reason: 'success', 'jump' (a solution beyond jump_threshold) or
-    the failing solve's reason ('unreachable', 'timed_out'); message: says where and why;
+    segment failed (or was being solved when canceled), or -1; reason: 'success', 'jump'
+    (a solution beyond jump_threshold), 'canceled' (by `progress`) or the failing solve's
+    reason ('unreachable', 'timed_out'); message: says where and why;
     max_jump: [rad or m] the largest joint change between consecutive points;
     max_position_error, max_orientation_error: [m], [rad] the largest verified residuals
     along the achieved points; points: the planned points (the seed excluded).
@@ -100,7 +102,8 @@ def _velocities(model, velocity_scaling):
 
 
 def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=0.01,
-               max_rotation_step=0.05, jump_threshold=0.5, velocity_scaling=1.0):
+               max_rotation_step=0.05, jump_threshold=0.5, velocity_scaling=1.0,
+               progress=None):
     """
     Solve a Cartesian path of one tip frame; return a `PathResult`.
 
@@ -109,7 +112,9 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     options: SolverOptions of every point (None: the defaults); tip_frame: one of the
     model's tip frames (None: the first); max_step [m], max_rotation_step [rad]: the
     largest step between points; jump_threshold [rad or m]: the largest joint change
-    between consecutive points; velocity_scaling: in (0, 1], times the velocity limits.
+    between consecutive points; velocity_scaling: in (0, 1], times the velocity limits;
+    progress: None, or a callable(fraction done in [0, 1]) called after every point; when
+    it returns False the path stops there, with reason 'canceled'.
     Raises InvalidInputError for malformed arguments, UnknownFrameError for the tip.
     """
     model = backend.model
@@ -161,6 +166,10 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
         max_jump = max(max_jump, jump)
         max_position = max(max_position, result.position_error)
         max_orientation = max(max_orientation, result.orientation_error)
+        if progress is not None and progress((len(thetas) - 1) / len(points)) is False:
+            reason, failed = CANCELED, waypoint
+            message = f'{where}: canceled after it'
+            break
     achieved = len(thetas) - 1
     if reason == SUCCESS:
         message = f'{achieved} points through {len(waypoints)} waypoints'

@@ -117,6 +117,13 @@ def verify(backend, targets, weights, theta, position_tolerance, orientation_tol
     return bool(success), position_error, orientation_error, errors
 
 
+def reason_of(found, success, timed_out):
+    """Return the reason of a search's answer: found or verified, timed out, or neither."""
+    if found or success:
+        return CONVERGED
+    return TIMED_OUT if timed_out else UNREACHABLE
+
+
 def search_result(start_time, theta, checked, found, timed_out, iterations, restarts, method):
     """
     Return the `IKResult` of a search that returns theta (m,).
@@ -126,10 +133,7 @@ def search_result(start_time, theta, checked, found, timed_out, iterations, rest
     the timeout stopped the search; iterations, restarts: its counts; method: the name.
     """
     success, position_error, orientation_error, tip_errors = checked
-    if found or success:
-        reason = CONVERGED
-    else:
-        reason = TIMED_OUT if timed_out else UNREACHABLE
+    reason = reason_of(found, success, timed_out)
     # positional: in IKResult's field order (half the cost of keywords, on every solve)
     return IKResult(success, theta, position_error, orientation_error, iterations, restarts,
                     time.perf_counter() - start_time, reason, method, tip_errors)

@@ -55,6 +55,23 @@ def _is_rigid(pose):
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0.0
 
 
+def rigid_poses(poses):
+    """
+    Return (N,) bools: which of poses (N, 4, 4) are rigid, by `_is_rigid`'s rule.
+
+    The same rule on a stack at once (numpy), for batches: finite, last row [0, 0, 0, 1],
+    columns orthonormal to 1e-6, determinant > 0. The tests hold the two to each other.
+    """
+    rotations = poses[:, :3, :3]
+    with np.errstate(invalid='ignore', over='ignore'):
+        finite = np.isfinite(poses[:, :3, :].sum(axis=(1, 2)))
+        last = np.all(poses[:, 3, :] == (0.0, 0.0, 0.0, 1.0), axis=1)
+        gram = np.einsum('nki,nkj->nij', rotations, rotations)
+        orthonormal = np.all(np.abs(gram - np.eye(3)) <= 1e-6, axis=(1, 2))
+        proper = np.linalg.det(np.where(finite[:, None, None], rotations, 0.0)) > 0.0
+    return finite & last & orthonormal & proper
+
+
 class IKTarget:
     """
     The desired pose of one tip frame.
