@@ -170,10 +170,12 @@ def test_progress_is_reported_point_by_point_and_can_cancel():
     end = start.copy()
     end[:3, 3] += [0.0, 0.2, 0.0]
     seen = []
-    path = solve_path(backend, [end], PANDA_START, progress=seen.append)
-    assert path.reason == 'success' and len(seen) == path.points == 20
-    assert seen == sorted(seen) and seen[-1] == 1.0 and seen[0] == 1 / 20
-    stopped = solve_path(backend, [end], PANDA_START, progress=lambda done: done < 0.25)
+    path = solve_path(backend, [end], PANDA_START,
+                      progress=lambda done, total: seen.append((done, total)))
+    assert path.reason == 'success' and path.points == 20
+    assert seen == [(done, 20) for done in range(1, 21)]
+    stopped = solve_path(backend, [end], PANDA_START,
+                         progress=lambda done, total: done / total < 0.25)
     assert stopped.reason == 'canceled' and stopped.fraction == 0.25
     assert len(stopped.theta) == 6 and 'canceled' in stopped.message
 
@@ -196,3 +198,12 @@ def test_the_batch_rigidity_test_is_the_single_targets_rule():
     expected = np.array([_is_rigid(pose) for pose in poses])
     np.testing.assert_array_equal(rigid_poses(poses), expected)
     assert expected.any() and not expected.all()
+
+
+def test_a_path_longer_than_max_points_is_refused_before_any_solve():
+    backend = backend_of('panda')
+    start = backend.tip_poses(PANDA_START)[0]
+    end = start.copy()
+    end[:3, 3] += [0.0, 0.3, 0.0]
+    with pytest.raises(InvalidInputError, match='the path is 300 points .* at most 100'):
+        solve_path(backend, [end], PANDA_START, max_step=0.001, max_points=100)

@@ -29,6 +29,7 @@ from ik_service.core import IKError
 from ik_service.ros import parameters
 from ik_service.ros.conversions import joint_state_message, RequestError
 from ik_service.ros.follower import Follower
+from ik_service.ros.planner import Planner
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
 from ik_service.session import RobotSession
@@ -86,6 +87,7 @@ class IKServiceNode(Node):
         self._companion('solver').create_service(
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
             qos_profile=SERVICE_QOS)
+        self._planner = Planner(self, self._companion('planner', threads=2), SERVICE_QOS)
         follow_node = self._companion('follower')
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
@@ -107,10 +109,12 @@ class IKServiceNode(Node):
             topic = values['robot_description_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
 
-    def _companion(self, role):
+    def _companion(self, role, threads=1):
         """
-        Return a companion node `<name>_<role>` with a SingleThreadedExecutor and a thread.
+        Return a companion node `<name>_<role>` with an executor and a thread.
 
+        threads: 1, a SingleThreadedExecutor; more, a MultiThreadedExecutor of that many
+        (for callbacks that must run while another one does, such as an action's cancel).
         Same namespace and context, no parameters and no global arguments of its own (names
         are resolved by this node, remappings included). The thread starts at the end of
         __init__; `destroy_node` stops it.
@@ -118,7 +122,8 @@ class IKServiceNode(Node):
         node = rclpy.create_node(
             f'{self.get_name()}_{role}', namespace=self.get_namespace(), context=self.context,
             use_global_arguments=False, start_parameter_services=False)
-        executor = SingleThreadedExecutor(context=self.context)
+        executor = (SingleThreadedExecutor(context=self.context) if threads == 1 else
+                    MultiThreadedExecutor(num_threads=threads, context=self.context))
         executor.add_node(node)
         thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
         self._companions.append((node, executor, thread))
@@ -226,13 +231,22 @@ class IKServiceNode(Node):
             return None
         return theta if np.all(np.isfinite(theta)) else None
 
+    def current(self):
+        """Return (session, settings, last solution) as they are now, for one call."""
+        with self._solution_lock:
+            last = self._last_solution
+        return self._session, self._settings, last
+
+    def remember(self, solution):
+        """Keep (model, theta) as the last solution, the seed of a call without one."""
+        with self._solution_lock:
+            self._last_solution = solution
+
     def _on_solve(self, request, response):
         """Serve /ik_service/solve; every failure becomes an error code, never an exception."""
-        session, options = self._session, self._settings.options
+        session, settings, last = self.current()
         try:
-            with self._solution_lock:
-                last = self._last_solution
-            answer, solution = handle(session, options, request, response, last)
+            answer, solution = handle(session, settings.options, request, response, last)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'solve failed unexpectedly: {exc!r}')
             answer, solution = SolveIK.Response(), None  # nothing half-filled goes out
@@ -240,8 +254,7 @@ class IKServiceNode(Node):
             answer.error_code = SolveIK.Response.FAILURE
             answer.message = f'internal error: {exc!r}'
         if solution is not None:
-            with self._solution_lock:
-                self._last_solution = solution
+            self.remember(solution)
         return answer
 
     def destroy_node(self):

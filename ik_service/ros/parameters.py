@@ -97,6 +97,20 @@ SPECS = (
     _node('following.joint_states_input_topic', '',
           'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
           'start from the last solution', read_only=True),
+    _node('path.max_step', 0.01, 'largest tip move between the points of a path',
+          low=1e-6, high=10.0, unit='m'),
+    _node('path.max_rotation_step', 0.05, 'largest tip turn between the points of a path',
+          low=1e-6, high=3.14159, unit='rad'),
+    _node('path.jump_threshold', 0.5,
+          'largest joint change between consecutive points of a path: beyond it the path '
+          'fails there (no branch flip)', low=1e-6, high=6.3, unit='rad or m'),
+    _node('path.velocity_scaling', 1.0,
+          "times the URDF's velocity limits, for a path's time_from_start", low=1e-3,
+          high=1.0),
+    _node('path.max_points', 100000, 'most points a path may be cut into', low=1,
+          high=10 ** 7),
+    _node('batch.max_targets', 100000, 'most targets of one solve_batch request', low=1,
+          high=10 ** 7),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}

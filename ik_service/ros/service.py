@@ -108,7 +108,7 @@ def _tip_frames(session, request):
     return tips
 
 
-def _model(session, tips):
+def model_for_tips(session, tips):
     """Return the session's model for `tips`; RequestError if the tips make no chain."""
     try:
         return session.model_for(tips)
@@ -118,7 +118,7 @@ def _model(session, tips):
         raise RequestError(Response.INVALID_REQUEST, str(exc)) from None
 
 
-def _seed(session, model, request, last_solution):
+def seed_of(session, model, request, last_solution):
     """Return the seed theta: the request's, else the last solution, else mid-range."""
     if request.seed_names or request.seed_positions:
         return seed_from_names(request.seed_names, request.seed_positions, model,
@@ -163,8 +163,8 @@ def handle(session, options, request, response, last_solution):
                               'topic', started), None
     try:
         tips = _tip_frames(session, request)
-        model = _model(session, tips)
-        seed = _seed(session, model, request, last_solution)
+        model = model_for_tips(session, tips)
+        seed = seed_of(session, model, request, last_solution)
         targets = _targets(session, model, seed, request, tips)
         options = request_options(options, request)
         result = session.solver_for(model).solve(targets, seed=seed, options=options)

@@ -103,7 +103,7 @@ def _velocities(model, velocity_scaling):
 
 def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=0.01,
                max_rotation_step=0.05, jump_threshold=0.5, velocity_scaling=1.0,
-               progress=None):
+               progress=None, max_points=None):
     """
     Solve a Cartesian path of one tip frame; return a `PathResult`.
 
@@ -113,8 +113,11 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     model's tip frames (None: the first); max_step [m], max_rotation_step [rad]: the
     largest step between points; jump_threshold [rad or m]: the largest joint change
     between consecutive points; velocity_scaling: in (0, 1], times the velocity limits;
-    progress: None, or a callable(fraction done in [0, 1]) called after every point; when
-    it returns False the path stops there, with reason 'canceled'.
+    progress: None, or a callable(points achieved, points planned) called after every
+    point; when it returns False the path stops there, with reason 'canceled'; max_points:
+    None, or
+    the most points the path may be cut into (InvalidInputError beyond it, before any
+    solve).
     Raises InvalidInputError for malformed arguments, UnknownFrameError for the tip.
     """
     model = backend.model
@@ -142,6 +145,10 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
     solver.search_for(IKTarget(frame, start))  # built now, not inside the first timeout
     points = interpolate(start, waypoints, max_step, max_rotation_step)
+    if max_points is not None and len(points) > max_points:
+        raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '
+                                f'and max_rotation_step {max_rotation_step:g} rad; at most '
+                                f'{max_points} are allowed: take larger steps')
     speeds = _velocities(model, velocity_scaling)
     thetas, times = [theta], [0.0]
     max_jump = max_position = max_orientation = 0.0
@@ -166,7 +173,7 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
         max_jump = max(max_jump, jump)
         max_position = max(max_position, result.position_error)
         max_orientation = max(max_orientation, result.orientation_error)
-        if progress is not None and progress((len(thetas) - 1) / len(points)) is False:
+        if progress is not None and progress(len(thetas) - 1, len(points)) is False:
             reason, failed = CANCELED, waypoint
             message = f'{where}: canceled after it'
             break

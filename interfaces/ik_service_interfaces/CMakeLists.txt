@@ -4,10 +4,15 @@ project(ik_service_interfaces)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SolveIK.srv"
-  DEPENDENCIES geometry_msgs
+  "srv/SolvePath.srv"
+  "srv/SolveBatch.srv"
+  "action/SolvePath.action"
+  DEPENDENCIES geometry_msgs trajectory_msgs action_msgs
 )
 
 # ROS 2 from PyPI wheels: their exported targets name the include directories

@@ -1,0 +1,222 @@
+"""solve_path (service and action) and solve_batch over real ROS, on a Panda node."""
+
+import math
+import signal
+import threading
+
+from conftest import NodeProcess
+from geometry_msgs.msg import Pose, PoseStamped
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import matrix_to_quaternion, pose_matrix
+from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.solvers import IKTarget, Solver, SolverOptions
+from ik_service_interfaces.action import SolvePath as SolvePathAction
+from ik_service_interfaces.srv import SolveBatch, SolvePath
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
+
+NODE = '/planning/ik_service'
+START = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
+
+
+@pytest.fixture(scope='module')
+def panda_node():
+    """Start ik_node on example-robot-data's Panda in the /planning namespace, 6-D."""
+    path, base, tips = example_robot('panda')
+    node = NodeProcess(['-r', '__ns:=/planning', '-p', f'robot_description_file:={path}',
+                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
+                        '-p', 'solver.orientation_weight:=1.0'])
+    yield node
+    node.assert_stops_cleanly(signal.SIGINT)
+
+
+@pytest.fixture(scope='module')
+def panda():
+    """Return the Panda's model and backend, built independently of the node."""
+    model = load_example_robot('panda')
+    return model, PinocchioBackend(model)
+
+
+def stamped(pose, tip_in_base):
+    """Fill a geometry_msgs/Pose from a (4, 4) pose; return it."""
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in tip_in_base[:3, 3])
+    x, y, z, w = matrix_to_quaternion(tip_in_base[:3, :3])
+    pose.orientation.x, pose.orientation.y = float(x), float(y)
+    pose.orientation.z, pose.orientation.w = float(z), float(w)
+    return pose
+
+
+def line_request(model, backend, offset, request=None, **fields):
+    """Return a SolvePath request (or goal) of a straight line from START by `offset`."""
+    request = request or SolvePath.Request()
+    end = backend.tip_poses(np.array(START))[0]
+    end[:3, 3] += offset
+    waypoint = PoseStamped()
+    stamped(waypoint.pose, end)
+    request.waypoints = [waypoint]
+    request.seed_names, request.seed_positions = list(model.joint_names), list(START)
+    for name, value in fields.items():
+        setattr(request, name, value)
+    return request
+
+
+def seconds(duration):
+    """Return a builtin_interfaces/Duration in [s]."""
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def test_a_straight_line_becomes_a_timed_trajectory(panda_node, ros_client, panda):
+    model, backend = panda
+    response = ros_client.call(SolvePath, NODE + '/solve_path',
+                               line_request(model, backend, [0.0, 0.3, 0.0],
+                                            velocity_scaling=0.5, jump_threshold=0.2))
+    assert response.success and response.error_code == SolvePath.Response.SUCCESS
+    assert response.fraction == 1.0 and response.failed_waypoint == -1
+    trajectory = response.trajectory
+    assert list(trajectory.joint_names) == list(model.joint_names)
+    assert len(trajectory.points) == 31  # the start, then 30 points 1 cm apart
+    start = backend.tip_poses(np.array(START))[0]
+    thetas = np.array([point.positions for point in trajectory.points])
+    times = np.array([seconds(point.time_from_start) for point in trajectory.points])
+    for theta in thetas[1:]:
+        offset = backend.tip_poses(theta)[0][:3, 3] - start[:3, 3]
+        assert abs(offset[0]) <= 1e-5 and abs(offset[2]) <= 1e-5
+    steps = np.abs(np.diff(thetas, axis=0))
+    assert steps.max() <= 0.2 and response.max_jump == pytest.approx(steps.max())
+    limits = model.pinocchio_model.velocityLimit * 0.5
+    assert np.all(steps / np.diff(times)[:, None] <= limits * (1 + 1e-6))
+
+
+def test_a_line_out_of_reach_stops_where_it_fails(panda_node, ros_client, panda):
+    model, backend = panda
+    response = ros_client.call(SolvePath, NODE + '/solve_path',
+                               line_request(model, backend, [0.0, 0.0, 1.5]))
+    assert not response.success and 0.0 < response.fraction < 1.0
+    assert response.error_code in (SolvePath.Response.NO_IK_SOLUTION,
+                                   SolvePath.Response.TIMED_OUT)
+    assert response.failed_waypoint == 0
+    assert len(response.trajectory.points) - 1 == round(response.fraction * 150)
+
+
+@pytest.mark.parametrize('change, code, words', [
+    ({'waypoints': []}, SolvePath.Response.INVALID_REQUEST, 'waypoints is empty'),
+    ({'tip_frame': 'hand'}, SolvePath.Response.INVALID_LINK_NAME, "unknown tip frame 'hand'"),
+    ({'seed_positions': [0.0]}, SolvePath.Response.INVALID_ROBOT_STATE, ''),
+    ({'max_step': -1.0}, SolvePath.Response.INVALID_REQUEST, 'max_step'),
+    ({'velocity_scaling': 3.0}, SolvePath.Response.INVALID_REQUEST, 'velocity_scaling'),
+    ({'max_step': 1e-6}, SolvePath.Response.INVALID_REQUEST, 'at most 100000'),
+    ({'nan': True}, SolvePath.Response.INVALID_REQUEST, 'waypoints[0]'),
+])
+def test_bad_paths_get_their_error_code(panda_node, ros_client, panda, change, code, words):
+    model, backend = panda
+    change = dict(change)
+    request = line_request(model, backend, [0.0, 0.1, 0.0])
+    if change.pop('nan', False):
+        request.waypoints[0].pose.position.x = math.nan
+    for name, value in change.items():
+        setattr(request, name, value)
+    response = ros_client.call(SolvePath, NODE + '/solve_path', request)
+    assert not response.success and response.error_code == code, response.message
+    assert words in response.message
+
+
+def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_client, panda):
+    model, backend = panda
+    client = ActionClient(ros_client.node, SolvePathAction, NODE + '/solve_path')
+    assert client.wait_for_server(timeout_sec=20.0)
+    feedback = []
+    done = threading.Event()
+    goal = line_request(model, backend, [0.0, 0.2, 0.0], request=SolvePathAction.Goal())
+    sent = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(
+        (f.feedback.points_done, f.feedback.points, f.feedback.fraction)))
+    sent.add_done_callback(lambda _: done.set())
+    assert done.wait(20.0) and sent.result().accepted
+    finished = threading.Event()
+    result = sent.result().get_result_async()
+    result.add_done_callback(lambda _: finished.set())
+    assert finished.wait(30.0)
+    assert result.result().result.success and result.result().result.fraction == 1.0
+    assert feedback and [f[0] for f in feedback] == sorted(f[0] for f in feedback)
+    assert feedback[-1][:2] == (20, 20)
+    # a long path, canceled at its first feedback
+    long_goal = line_request(model, backend, [0.0, 0.25, 0.0], request=SolvePathAction.Goal(),
+                             max_step=1e-4)
+    first = threading.Event()
+    later = []
+
+    def on_feedback(message):
+        later.append(message.feedback.points_done)
+        first.set()
+
+    done.clear()
+    sent = client.send_goal_async(long_goal, feedback_callback=on_feedback)
+    sent.add_done_callback(lambda _: done.set())
+    assert done.wait(20.0) and sent.result().accepted
+    assert first.wait(20.0)
+    canceled = threading.Event()
+    sent.result().cancel_goal_async().add_done_callback(lambda _: canceled.set())
+    assert canceled.wait(20.0)
+    finished.clear()
+    result = sent.result().get_result_async()
+    result.add_done_callback(lambda _: finished.set())
+    assert finished.wait(30.0)
+    answer = result.result().result
+    assert answer.error_code == SolvePathAction.Result.PREEMPTED and not answer.success
+    assert 0.0 < answer.fraction < 1.0 and 'canceled' in answer.message
+    client.destroy()
+
+
+def test_a_batch_gives_the_core_answers_per_target(panda_node, ros_client, panda):
+    model, backend = panda
+    rng = np.random.default_rng(4)
+    poses = [backend.tip_poses(model.random_configuration(rng))[0] for _ in range(200)]
+    request = SolveBatch.Request()
+    request.targets = [stamped(Pose(), pose) for pose in poses]
+    request.seed_names = list(model.joint_names)
+    request.seed_positions = [float(v) for v in model.mid_configuration()]
+    request.timeout = 30.0
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request, timeout=60.0)
+    assert response.error_code in (SolveBatch.Response.SUCCESS,
+                                   SolveBatch.Response.NO_IK_SOLUTION), response.message
+    assert list(response.joint_names) == list(model.joint_names)
+    thetas = np.array(response.positions).reshape(200, model.m)
+    solver = Solver(backend, SolverOptions(timeout=30.0))
+    for i, pose in enumerate(poses):
+        # the node reads each pose through its quaternion: so is it solved here
+        single = solver.solve(IKTarget(model.tip_frames[0], _through_quaternion(pose)),
+                              model.mid_configuration())
+        assert response.solved[i] == single.success
+        np.testing.assert_allclose(thetas[i], single.theta, rtol=0, atol=1e-9)
+    assert sum(response.solved) >= 190  # the node's restarts (10 in the bundled YAML)
+
+
+def _through_quaternion(pose):
+    """Return the pose as the node reads it: its rotation through a unit quaternion."""
+    return pose_matrix(pose[:3, 3], matrix_to_quaternion(pose[:3, :3]))
+
+
+def test_an_oversize_batch_is_refused_with_the_limit(panda_node, ros_client, panda):
+    model, backend = panda
+    set_request = SetParameters.Request(parameters=[Parameter(
+        name='batch.max_targets', value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                       integer_value=10))])
+    assert ros_client.call(SetParameters, NODE + '/set_parameters',
+                           set_request).results[0].successful
+    pose = backend.tip_poses(model.mid_configuration())[0]
+    request = SolveBatch.Request(targets=[stamped(Pose(), pose) for _ in range(11)])
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert 'at most 10 (parameter batch.max_targets)' in response.message
+    request.seed_names, request.seed_positions = ['panda_joint1'], [0.0]
+    request.targets = request.targets[:3]
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
+    assert response.error_code == SolveBatch.Response.INVALID_ROBOT_STATE
+    request.seed_names, request.seed_positions = [], []
+    orientation = request.targets[1].orientation
+    orientation.x = orientation.y = orientation.z = orientation.w = 0.0
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert 'quaternion' in response.message
