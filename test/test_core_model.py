@@ -1,5 +1,6 @@
 """Tests of RobotModel: frames, chains, locked joints, limits, the theta <-> q mapping, errors."""
 
+import os
 import subprocess
 import sys
 
@@ -12,7 +13,7 @@ from ik_service.core import (
     URDFError,
 )
 from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.robots import load_example_robot
+from ik_service.core.robots import example_robot, example_robot_data_dir, load_example_robot
 import numpy as np
 import pytest
 
@@ -140,6 +141,51 @@ def test_mimic_joint_on_the_chain_is_rejected_and_off_chain_is_locked():
     panda = load_example_robot('panda', reference={'panda_finger_joint1': 0.03})
     assert panda.locked_joints['panda_finger_joint1'] == 0.03
     assert panda.locked_joints['panda_finger_joint2'] == 0.03, 'the mimic follows its leader'
+
+
+GRIPPER = """<robot name="gripper_arm">
+  <link name="base"/><link name="a"/><link name="hand"/><link name="tcp"/>
+  <link name="left_jaw"/><link name="right_jaw"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="hand"/>
+    <origin xyz="1 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="tcp_joint" type="fixed"><parent link="hand"/><child link="tcp"/>
+    <origin xyz="0.1 0 0"/></joint>
+  <joint name="jaw_1" type="prismatic"><parent link="hand"/><child link="left_jaw"/>
+    <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="1" velocity="1"/></joint>
+  <joint name="jaw_2" type="prismatic"><parent link="hand"/><child link="right_jaw"/>
+    <axis xyz="0 -1 0"/><limit lower="0" upper="0.04" effort="1" velocity="1"/>
+    <mimic joint="jaw_1"/></joint>
+</robot>"""
+
+
+def test_default_tip_skips_the_chains_of_a_gripper():
+    model = RobotModel.from_urdf_string(GRIPPER)
+    assert model.tip_frames == ('tcp',)
+    assert model.tip_candidates == ('tcp',)
+    assert model.joint_names == ('j1', 'j2')
+
+
+@pytest.mark.parametrize('robot, tip', [('panda', 'panda_hand_tcp'),
+                                        ('kinova', 'j2s6s200_end_effector')])
+def test_default_tip_of_an_arm_with_fingers_is_not_a_finger(robot, tip):
+    path, _, _ = example_robot(robot)
+    model = RobotModel.from_urdf_file(path)
+    assert model.tip_frames == (tip,)
+    assert not any('finger' in name for name in model.joint_names)
+
+
+def test_two_equal_arms_are_an_ambiguous_default_with_both_candidates():
+    model = RobotModel.from_urdf_file(
+        os.path.join(example_robot_data_dir(), 'baxter_description/urdf/baxter.urdf'))
+    assert set(model.tip_candidates) == {'left_gripper', 'right_gripper'}
+    assert model.tip_frames == model.tip_candidates[:1]
+
+
+def test_a_given_tip_has_no_candidates():
+    assert RobotModel.from_urdf_string(GRIPPER, tip_frames=('hand',)).tip_candidates == ()
 
 
 @pytest.mark.parametrize('theta, message', [

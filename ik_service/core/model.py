@@ -46,6 +46,10 @@ _JOINT_TYPES = {
 }
 
 
+# A movable joint whose name holds one of these words belongs to a gripper.
+_GRIPPER_WORDS = ('finger', 'gripper')
+
+
 def _parse_xml(urdf_xml):
     """Parse the URDF text with the standard library, to fail clearly before Pinocchio does."""
     if not isinstance(urdf_xml, str) or not urdf_xml.strip():
@@ -111,6 +115,7 @@ class RobotModel:
     def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None):
         """Build the model from URDF text; see `from_urdf_string`."""
         robot_xml = _parse_xml(urdf_xml)
+        self.tip_candidates = ()
         root_link = _root_link(robot_xml)
         try:
             full = pin.buildModelFromXML(_for_pinocchio(robot_xml, urdf_xml))
@@ -121,7 +126,8 @@ class RobotModel:
         self.base_frame = base_frame or root_link
         base_joint = full.frames[self._body_id(full, self.base_frame)].parentJoint
         if tip_frames is None or len(tip_frames) == 0:
-            tip_frames = (self._longest_chain_end(full, base_joint),)
+            self.tip_candidates = self._longest_chain_ends(full, base_joint, robot_xml)
+            tip_frames = self.tip_candidates[:1]
         elif isinstance(tip_frames, str):
             tip_frames = (tip_frames,)
         self.tip_frames = tuple(tip_frames)
@@ -201,9 +207,22 @@ class RobotModel:
             raise UnknownFrameError(frame, self.frame_names)
         return full.getFrameId(frame, pin.BODY)
 
-    def _longest_chain_end(self, full, base_joint):
-        """Return the link below the base with the most movable joints, then the most links."""
+    def _longest_chain_ends(self, full, base_joint, robot_xml):
+        """
+        Return the candidates for the default tip, best first: the chain ends below the base.
+
+        The best is the link with the most movable joints, then the most links. Gripper
+        chains are skipped (unless nothing else is left): those with a mimic joint, the
+        leader of one, or a movable joint named like a finger or a gripper, and links
+        named like a finger, so Panda's default is panda_hand_tcp, not a finger. The
+        others are the deepest link of each other chain with as many movable joints
+        (several: the choice is ambiguous).
+        """
         above_base = len(full.supports[base_joint])
+        mimic = _mimic_joints(robot_xml)
+        gripper_names = set(mimic) | {leader for leader, _, _ in mimic.values()}
+        gripper = {j for j in range(1, full.njoints) if full.names[j] in gripper_names
+                   or any(word in full.names[j].lower() for word in _GRIPPER_WORDS)}
 
         def depth(frame_id):
             count = 0
@@ -212,17 +231,24 @@ class RobotModel:
                 count += 1
             return count
 
-        best, best_key = None, (0, 0)
+        ends = {False: {}, True: {}}  # gripper chain? -> {last joint: (key, link)}
         for frame_id, frame in enumerate(full.frames):
             if frame.type != pin.BODY or base_joint not in full.supports[frame.parentJoint]:
                 continue
-            key = (len(full.supports[frame.parentJoint]) - above_base, depth(frame_id))
-            if key > best_key:
-                best, best_key = frame.name, key
-        if best is None:
+            chain = list(full.supports[frame.parentJoint])[above_base:]
+            if not chain:
+                continue
+            key = (len(chain), depth(frame_id))
+            in_gripper = bool(gripper.intersection(chain)) or 'finger' in frame.name.lower()
+            by_joint = ends[in_gripper]
+            if frame.parentJoint not in by_joint or key > by_joint[frame.parentJoint][0]:
+                by_joint[frame.parentJoint] = (key, frame.name)
+        chains = ends[False] or ends[True]
+        if not chains:
             raise NoMovableJointError(
                 f"no movable joint below base frame '{self.base_frame}'")
-        return best
+        ranked = sorted(chains.values(), key=lambda end: end[0], reverse=True)
+        return tuple(link for key, link in ranked if key[0] == ranked[0][0][0])
 
     @staticmethod
     def _reference_configuration(full, active, reference, mimics):
