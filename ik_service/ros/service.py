@@ -24,11 +24,15 @@ from ik_service.ros.conversions import (
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
+import numpy as np
 
 Response = SolveIK.Response
 
 # The request's "take the parameter" value of damping, timeout and orientation_weight.
 USE_PARAMETER = -1.0
+
+# The axes of a tip's error twist, as the response's free_axes names them.
+AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 
 # The error code of a failed solve, by the result's reason; anything else is NO_IK_SOLUTION
 # (a loop that thinks it converged but fails the independent check is no solution).
@@ -189,21 +193,47 @@ def handle(session, options, request, response, last_solution):
     response.success = success
     response.error_code = (Response.SUCCESS if success
                            else FAILURE_CODES.get(result.reason, Response.NO_IK_SOLUTION))
-    response.message = _message(result, options)
+    fill_residuals(response, result.tip_errors)
+    response.free_axes = free_axes(options)
+    response.message = _message(result, options, response)
     response.joint_names = list(model.joint_names)
     response.positions = result.theta.tolist()
-    response.position_error = float(result.position_error)
-    response.orientation_error = float(result.orientation_error)
     response.iterations = int(result.iterations)
     response.restarts = int(result.restarts)
     response.solve_time = time.perf_counter() - started
     return response, ((model, result.theta) if success else None)
 
 
-def _message(result, options):
-    """Return the human-readable message of a solver result."""
-    residual = (f'position error {result.position_error:.3g} m, orientation error '
-                f'{result.orientation_error:.3g} rad')
+def free_axes(options):
+    """
+    Return the names of the axes a solve with `options` leaves free (weight 0).
+
+    The service's targets take their weights from the options: position (x y z) always
+    counts, rotation (rx ry rz) unless orientation_weight is 0 (a position-only solve).
+    """
+    return [] if options.orientation_weight > 0 else list(AXES[3:])
+
+
+def fill_residuals(response, tip_errors):
+    """
+    Fill the response's residuals from a solve's verification twists, every axis counted.
+
+    tip_errors: (k, 6) reached minus target in the base frame [m, m, m, rad, rad, rad].
+    position_error and orientation_error are the largest norms over the tips, free axes
+    included, so a position-only solve reports how far off its orientation really is.
+    """
+    response.tip_errors = tip_errors.ravel().tolist()
+    response.position_error = float(np.linalg.norm(tip_errors[:, :3], axis=1).max())
+    response.orientation_error = float(np.linalg.norm(tip_errors[:, 3:], axis=1).max())
+
+
+def _message(result, options, response):
+    """Return the human-readable message of a solver result whose residuals `response` has."""
+    residual = (f'position error {response.position_error:.3g} m, orientation error '
+                f'{response.orientation_error:.3g} rad')
+    if response.free_axes:
+        residual += (f"; {' '.join(response.free_axes)} left free (position only: "
+                     'orientation_weight 0), the orientation error is not solved for')
     if result.success:
         return f'solved by {options.method} in {result.iterations} iterations ({residual})'
     return f'{result.reason}: best effort has {residual}'
