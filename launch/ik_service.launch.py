@@ -13,46 +13,50 @@
 # limitations under the License.
 
 """
-Start the ik_service node with its YAML parameters.
+Start the ik_service node on any robot; `ros2 launch ik_service ik_service.launch.py -s`.
 
-Launch arguments: `urdf`, the path to a URDF file (by default the bundled
-2-link arm, config/two_link.urdf), and `params_file`, the YAML parameter file
-(by default the installed config/ik_service.yaml), e.g.
+    ros2 launch ik_service ik_service.launch.py                      # the bundled 2-link arm
+    ros2 launch ik_service ik_service.launch.py urdf:=/path/to/panda.urdf tip_frame:=panda_hand_tcp
+    ros2 launch ik_service ik_service.launch.py params_file:=/path/to/panda.yaml rviz:=true
 
-    ros2 launch ik_service ik_service.launch.py urdf:=/path/to/robot.urdf
+The arguments and their precedence are ik_service.ros.launch_arguments' (tested there):
+the launch arguments urdf, base_frame and tip_frame beat the params file, which beats the
+node's defaults.
 """
 
-import os
+import sys
 
 from ament_index_python.packages import get_package_share_directory
+from ik_service.ros.launch_arguments import ARGUMENTS, plan_launch
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
+
+
+def _nodes(context):
+    """Return the node actions of the resolved arguments."""
+    plan = plan_launch({argument.name: LaunchConfiguration(argument.name).perform(context)
+                        for argument in ARGUMENTS},
+                       get_package_share_directory('ik_service'), sys.stdout.isatty())
+    nodes = [Node(package='ik_service', executable='ik_node', name='ik_service',
+                  namespace=plan.namespace, output='screen', emulate_tty=plan.emulate_tty,
+                  additional_env=plan.environment, parameters=plan.parameters)]
+    if plan.rviz:
+        with open(plan.robot_file, encoding='utf-8') as urdf:
+            description = urdf.read()
+        nodes += [
+            Node(package='robot_state_publisher', executable='robot_state_publisher',
+                 namespace=plan.namespace, output='screen',
+                 parameters=[{'robot_description': description}]),
+            Node(package='rviz2', executable='rviz2', arguments=['-d', plan.rviz_config],
+                 output='screen'),
+        ]
+    return nodes
 
 
 def generate_launch_description():
-    share = get_package_share_directory('ik_service')
-    default_params = os.path.join(share, 'config', 'ik_service.yaml')
-    default_urdf = os.path.join(share, 'config', 'two_link.urdf')
-    return LaunchDescription([
-        DeclareLaunchArgument(
-            'urdf', default_value=default_urdf,
-            description='Path to the URDF file of the robot.'),
-        DeclareLaunchArgument(
-            'params_file', default_value=default_params,
-            description='YAML parameter file of the ik_service node.'),
-        Node(
-            package='ik_service',
-            executable='ik_node',
-            name='ik_service',
-            output='screen',
-            emulate_tty=True,
-            parameters=[
-                LaunchConfiguration('params_file'),
-                {'robot_description_file': ParameterValue(
-                    LaunchConfiguration('urdf'), value_type=str)},
-            ],
-        ),
-    ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(argument.name, default_value=argument.default,
+                               description=argument.description) for argument in ARGUMENTS]
+        + [OpaqueFunction(function=_nodes)])

@@ -1,6 +1,7 @@
 """Resolve package:// and file:// URIs of URDF files, as robot_description users write them."""
 
 import os
+import sys
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 
@@ -11,7 +12,9 @@ def _share_directory(package):
 
     Installed packages (colcon, ros2 run) are found through the ament index. A develop-mode
     install of this package (pip install -e) has no share directory: its source tree holds
-    config/ and launch/ beside the Python package, and that is used instead.
+    config/ and launch/ beside the Python package, and that is used instead. Packages that
+    come as pip wheels of cmeel (example-robot-data, the robots of config/panda.yaml) are
+    found in the `cmeel.prefix/share` of the Python path.
     """
     try:
         return get_package_share_directory(package)
@@ -21,6 +24,10 @@ def _share_directory(package):
         if package == 'ik_service' and os.path.isfile(os.path.join(source_tree,
                                                                    'package.xml')):
             return source_tree
+        for entry in sys.path:
+            share = os.path.join(entry, 'cmeel.prefix', 'share', package)
+            if entry and os.path.isfile(os.path.join(share, 'package.xml')):
+                return share
         raise
 
 
