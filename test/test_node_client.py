@@ -1,11 +1,13 @@
 """ik_client, the shell client of the venv, against a real node."""
 
+import json
 import os
 import signal
 import subprocess
 import sys
 
 from conftest import NodeProcess
+from ik_service_interfaces.srv import SolveIK
 import pytest
 
 IK_CLIENT = os.path.join(os.path.dirname(sys.executable), 'ik_client')
@@ -47,6 +49,34 @@ def test_failures_set_the_exit_code(node):
     code, output = run_client('1.0', '0.0', '--tip', 'hand', '--service',
                               '/client/ik_service/solve')
     assert code == 1 and 'INVALID_LINK_NAME' in output, output
+
+
+def test_a_refused_request_prints_its_code_and_message_only(node):
+    code, output = run_client('1.0', '0.0', '--tip', 'hand', '--service',
+                              '/client/ik_service/solve')
+    assert code == 1
+    assert output.startswith("not solved (INVALID_LINK_NAME): unknown tip frame 'hand'")
+    assert output.strip().count('\n') == 0, output
+    assert 'position error' not in output and 'iterations' not in output
+
+
+def test_an_unreachable_target_prints_the_best_effort_and_its_residuals(node):
+    code, output = run_client('4.0', '0.0', '--service', '/client/ik_service/solve')
+    assert code == 1
+    assert 'best effort:' in output and 'joint1' in output
+    assert 'iterations' in output and 'restarts' in output, output
+    assert '(rx ry rz free)' in output  # the bundled YAML solves position only
+
+
+def test_json_prints_the_whole_response(node):
+    code, output = run_client('1.2', '0.5', '--json', '--service', '/client/ik_service/solve')
+    assert code == 0, output
+    response = json.loads(output)
+    assert set(response) == set(SolveIK.Response.get_fields_and_field_types())
+    assert response['success'] is True and response['error_code'] == 1
+    assert response['joint_names'] == ['joint1', 'joint2']
+    assert len(response['positions']) == 2 and len(response['tip_errors']) == 6
+    assert response['free_axes'] == ['rx', 'ry', 'rz']
 
 
 def test_no_service_is_exit_code_3():

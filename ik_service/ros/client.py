@@ -4,15 +4,19 @@ ik_client: call /ik_service/solve from a shell, where ros2cli is not installed.
     ik_client 1.2 0.5                       # position only, on the default robot
     ik_client 0.4 0.1 0.5 --rpy 3.14 0 0 --method newton --seed joint1=0.1 ...
 
-Prints the answer and exits 0 when solved, 1 when the service answered with a failure,
-2 for bad arguments (argparse) and 3 when the service did not answer in time.
+Prints the answer (`--json`: the whole response as one JSON object) and exits 0 when
+solved, 1 when the service answered with a failure, 2 for bad arguments (argparse) and 3
+when the service did not answer in time. A request the service refused (no solve ran)
+prints its error code and message only.
 """
 
 import argparse
+import json
 import math
 import sys
 
 from ik_service.core.pose import matrix_to_quaternion
+from ik_service.ros.conversions import CODE_NAMES, message_to_dict
 from ik_service_interfaces.srv import SolveIK
 import pinocchio as pin
 import rclpy
@@ -20,9 +24,6 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 EXIT_SOLVED, EXIT_FAILED, EXIT_UNAVAILABLE = 0, 1, 3
-
-CODE_NAMES = {getattr(SolveIK.Response, name): name for name in dir(SolveIK.Response)
-              if name.isupper() and isinstance(getattr(SolveIK.Response, name), int)}
 
 
 def parse_arguments(argv):
@@ -46,6 +47,8 @@ def parse_arguments(argv):
     parser.add_argument('--service', default='/ik_service/solve', help='service name')
     parser.add_argument('--wait', type=float, default=10.0,
                         help='seconds to wait for the service and its answer')
+    parser.add_argument('--json', action='store_true',
+                        help='print the whole response as JSON (for scripts)')
     arguments = parser.parse_args(argv)
     if len(arguments.position) not in (2, 3):
         parser.error('give the position as x y or x y z')
@@ -80,14 +83,26 @@ def build_request(arguments):
 
 
 def format_response(response):
-    """Return the answer as readable lines."""
+    """
+    Return the answer as readable lines.
+
+    A refused request (no joints in the reply: nothing was solved) is its code and message
+    alone; a solve, successful or not, also lists the joints (the best effort when not
+    solved), the residuals, the free axes and the counts.
+    """
     code = CODE_NAMES.get(response.error_code, str(response.error_code))
     lines = [f"{'solved' if response.success else 'not solved'} ({code}): {response.message}"]
+    if not response.joint_names:
+        return lines[0]
+    if not response.success:
+        lines.append('  best effort:')
     for name, value in zip(response.joint_names, response.positions):
         lines.append(f'  {name:<24} {value: .6f}   ({math.degrees(value): .3f} deg)')
+    free = f" ({' '.join(response.free_axes)} free)" if response.free_axes else ''
     lines.append(f'position error {response.position_error:.3g} m, orientation error '
-                 f'{response.orientation_error:.3g} rad, {response.iterations} iterations, '
-                 f'{response.restarts} restarts, {response.solve_time * 1e3:.2f} ms')
+                 f'{response.orientation_error:.3g} rad{free}, {response.iterations} '
+                 f'iterations, {response.restarts} restarts, '
+                 f'{response.solve_time * 1e3:.2f} ms')
     return '\n'.join(lines)
 
 
@@ -119,7 +134,8 @@ def main(argv=None):
     if response is None:
         print(f'no answer from {arguments.service} within {arguments.wait} s', file=sys.stderr)
         return EXIT_UNAVAILABLE
-    print(format_response(response))
+    print(json.dumps(message_to_dict(response)) if arguments.json
+          else format_response(response))
     return EXIT_SOLVED if response.success else EXIT_FAILED
 
 

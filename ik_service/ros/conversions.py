@@ -5,12 +5,18 @@ Every function raises a `RequestError` carrying the SolveIK error code that the 
 maps to, so the service can answer with it.
 """
 
+from array import array
+
 from geometry_msgs.msg import Pose
 from ik_service.core import InvalidInputError
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 from sensor_msgs.msg import JointState
+
+# The name of every SolveIK error code, {value: name}.
+CODE_NAMES = {getattr(SolveIK.Response, name): name for name in dir(SolveIK.Response)
+              if name.isupper() and isinstance(getattr(SolveIK.Response, name), int)}
 
 
 class RequestError(Exception):
@@ -75,6 +81,16 @@ def seed_from_names(names, positions, model, all_joint_names):
         bad = [n for n, value in zip(model.joint_names, theta) if not np.isfinite(value)]
         raise RequestError(code, f'seed: joint positions must be finite, not at {bad}')
     return theta
+
+
+def message_to_dict(message):
+    """Return a ROS message as plain Python data (dicts, lists, numbers, strings) for JSON."""
+    if hasattr(message, 'get_fields_and_field_types'):
+        return {name: message_to_dict(getattr(message, name))
+                for name in message.get_fields_and_field_types()}
+    if isinstance(message, (list, tuple, array, np.ndarray)):
+        return [message_to_dict(item) for item in message]
+    return message
 
 
 def joint_state_message(model, theta, stamp):
