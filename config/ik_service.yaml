@@ -1,4 +1,5 @@
-# Parameters of the ik_service node, here for the bundled 2-link planar arm.
+# Parameters of the ik_service node, here for the bundled 2-link planar arm (position
+# only). For a 6- or 7-DOF arm start from config/panda.yaml (full 6-D poses).
 #   ik_node --ros-args --params-file config/ik_service.yaml
 # Every parameter but the read-only ones can be set live:
 #   ros2 param set /ik_service solver.method newton
@@ -11,11 +12,12 @@
     # With both "", the node waits for the robot on robot_description_topic.
     robot_description_file: package://ik_service/config/two_link.urdf
     # std_msgs/String topic (reliable, transient local) carrying the URDF, as
-    # robot_state_publisher publishes it. Read-only.
-    robot_description_topic: /robot_description
+    # robot_state_publisher publishes it: relative, so in the node's namespace. Read-only.
+    robot_description_topic: robot_description
     # Link the targets (with an empty frame_id) are expressed in. "" = the URDF root link.
     base_frame: ""
-    # Link placed on the target. "" = the end of the longest chain (tool0 here).
+    # Link placed on the target. "" = the end of the longest chain that is not a gripper
+    # finger (tool0 here).
     tip_frame: ""
     solver:
       # jacobian_transpose | gauss_newton | damped_least_squares |
@@ -33,7 +35,9 @@
       orientation_tolerance: 1.0e-6
       # Wall-clock budget of one solve, restarts included [s], > 0.
       timeout: 0.05
-      # Attempts from random configurations after the seeded one, >= 0.
+      # Attempts from random configurations after the seeded one, >= 0, within the
+      # timeout. The node's default, 100000, restarts until the timeout; a 2-link arm
+      # needs few, and an unreachable target is answered after 10.
       max_restarts: 10
       # Seed of the restarts: the same request gives the same answer.
       random_seed: 42
@@ -56,3 +60,7 @@
       # start from the last published solution. Read-only. Must differ from the output
       # topic, or the node refuses to start (a feedback loop).
       joint_states_input_topic: ""
+    markers:
+      # Most MarkerArray updates a second on ~/markers (target, reached pose, error) [Hz];
+      # 0 = no markers. Solves and followed targets beyond the rate draw nothing.
+      max_rate: 10.0

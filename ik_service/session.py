@@ -14,7 +14,8 @@ import threading
 from ik_service.core.errors import UnknownFrameError
 from ik_service.core.model import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.solvers import Solver
+from ik_service.solvers import IKTarget, Solver
+import numpy as np
 
 
 class RobotSession:
@@ -63,3 +64,18 @@ class RobotSession:
         if solver is None:
             solver = solvers[id(model)] = Solver(PinocchioBackend(model))
         return solver
+
+    def warm_up(self, options):
+        """
+        Solve once on the calling thread, so that its first real solve starts warm.
+
+        Builds this thread's backend and solver of the default model and runs a whole
+        solve with `options` (SolverOptions), so every lazy set-up (method, problem,
+        verification, compiled search) is done: the target is the FK of a random
+        configuration (fixed seed), the seed the mid-range configuration. Returns the result.
+        """
+        model = self.model
+        solver = self.solver_for(model)
+        theta = model.random_configuration(np.random.default_rng(0))
+        target = IKTarget(self.tip_frame, solver.backend.tip_poses(theta)[0])
+        return solver.solve(target, seed=model.mid_configuration(), options=options)

@@ -256,7 +256,8 @@ def test_robot_description_from_the_topic_and_its_swap(ros_client):
                           params_file=None)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    publisher = ros_client.node.create_publisher(String, '/robot_description', latched)
+    # relative by default: the node reads robot_description in its namespace
+    publisher = ros_client.node.create_publisher(String, '/topic/robot_description', latched)
     try:
         response = solve_at(ros_client, '/topic/ik_service/solve', 1.2, 0.5)
         assert response.error_code == Response.NO_ROBOT_MODEL

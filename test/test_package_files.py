@@ -18,8 +18,10 @@ The package's own files mean what they say.
 The manifests parse with catkin_pkg and declare the real dependencies, the
 bundled URDF is the 2-link planar arm of our notes (checked against the
 closed-form forward kinematics through Pinocchio), the YAML holds every node
-parameter, the launch file compiles and wires its `urdf` argument, and the
-generated SolveIK type has the fields, defaults and codes of the contract.
+parameter, the Panda YAML solves 6-D poses of panda_hand_tcp, the launch file compiles
+and takes its arguments from ik_service.ros.launch_arguments (whose precedence
+test_launch_arguments.py checks), and the generated SolveIK type has the fields, defaults
+and codes of the contract.
 """
 
 import ast
@@ -40,6 +42,7 @@ INTERFACES = REPO_ROOT / 'interfaces' / 'ik_service_interfaces'
 URDF = REPO_ROOT / 'config' / 'two_link.urdf'
 LAUNCH = REPO_ROOT / 'launch' / 'ik_service.launch.py'
 PARAMS = REPO_ROOT / 'config' / 'ik_service.yaml'
+PANDA_PARAMS = REPO_ROOT / 'config' / 'panda.yaml'
 METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
            'levenberg_marquardt', 'newton')
 
@@ -53,8 +56,9 @@ def test_package_xml_declares_real_dependencies():
     assert package.name == 'ik_service'
     assert package.package_format == 3
     assert package.get_build_type() == 'ament_python'
-    run = {'rclpy', 'geometry_msgs', 'sensor_msgs', 'std_msgs', 'ik_service_interfaces',
-           'python3-numpy', 'ament_index_python', 'launch', 'launch_ros'}
+    run = {'rclpy', 'geometry_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs',
+           'diagnostic_msgs', 'ik_service_interfaces', 'python3-numpy', 'python3-yaml',
+           'ament_index_python', 'launch', 'launch_ros'}
     assert run <= _names(package.exec_depends)
     assert {'ik_service_interfaces', 'rclpy'} <= _names(package.build_depends)
     assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= _names(package.test_depends)
@@ -157,7 +161,7 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
         'solver.orientation_tolerance', 'solver.timeout', 'solver.max_restarts',
         'solver.random_seed', 'solver.orientation_weight', 'solver.solution_choice',
         'following.max_joint_step', 'following.publish_best_effort',
-        'following.joint_states_input_topic',
+        'following.joint_states_input_topic', 'markers.max_rate',
     }
     assert expected <= set(parameters), expected - set(parameters)
     assert parameters['solver.orientation_weight'] == 0.0
@@ -165,7 +169,7 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
     assert parameters['solver.solution_choice'] in ('first', 'closest')
     assert parameters['solver.damping'] >= 0
     assert parameters['solver.timeout'] > 0
-    assert parameters['robot_description_topic'] == '/robot_description'
+    assert parameters['robot_description_topic'] == 'robot_description'  # namespaced
     # Every parameter is documented by a comment in the file.
     lines = PARAMS.read_text().splitlines()
     for index, line in enumerate(lines):
@@ -173,7 +177,23 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
             assert lines[index - 1].strip().startswith('#'), 'undocumented: ' + line
 
 
-def test_launch_file_compiles_and_wires_the_urdf_argument(tmp_path):
+def test_panda_yaml_solves_six_d_poses_of_the_tcp():
+    from ik_service.core.model import RobotModel
+    from ik_service.ros.parameters import BY_NAME
+    from ik_service.ros.resources import resolve_path
+
+    (node_key,) = yaml.safe_load(PANDA_PARAMS.read_text())
+    parameters = _flatten(yaml.safe_load(PANDA_PARAMS.read_text())[node_key]['ros__parameters'])
+    assert set(parameters) <= set(BY_NAME), set(parameters) - set(BY_NAME)
+    assert parameters['solver.orientation_weight'] == 1.0
+    assert parameters['solver.max_restarts'] == BY_NAME['solver.max_restarts'].default
+    path = resolve_path(parameters['robot_description_file'])
+    model = RobotModel.from_urdf_file(path, parameters['base_frame'],
+                                      (parameters['tip_frame'],))
+    assert model.tip_frames == ('panda_hand_tcp',) and model.m == 7
+
+
+def test_launch_file_compiles_and_starts_the_node_of_the_plan(tmp_path):
     py_compile.compile(str(LAUNCH), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
     tree = ast.parse(LAUNCH.read_text())
     functions = [node.name for node in tree.body if isinstance(node, ast.FunctionDef)]
@@ -182,20 +202,14 @@ def test_launch_file_compiles_and_wires_the_urdf_argument(tmp_path):
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
             calls.setdefault(node.func.id, []).append(node)
-    declared = [call.args[0].value for call in calls['DeclareLaunchArgument']]
-    assert 'urdf' in declared
-    (node_call,) = calls['Node']
+    node_call = calls['Node'][0]
     keywords = {kw.arg: kw.value for kw in node_call.keywords}
     assert ast.literal_eval(keywords['package']) == 'ik_service'
     assert ast.literal_eval(keywords['executable']) == 'ik_node'
     assert ast.literal_eval(keywords['name']) == 'ik_service'
-    parameter_dicts = [item for item in keywords['parameters'].elts if isinstance(item, ast.Dict)]
-    wired = {key.value: ast.unparse(value) for item in parameter_dicts
-             for key, value in zip(item.keys, item.values)}
-    assert "LaunchConfiguration('urdf')" in wired['robot_description_file']
-    source = ast.unparse(tree)
-    assert "'config', 'ik_service.yaml'" in source
-    assert "'config', 'two_link.urdf'" in source
+    for name in ('namespace', 'emulate_tty', 'parameters'):
+        assert ast.unparse(keywords[name]) == f'plan.{name}'
+    assert ast.unparse(keywords['additional_env']) == 'plan.environment'
 
 
 def test_generated_solve_ik_type_matches_the_contract():
@@ -224,6 +238,8 @@ def test_generated_solve_ik_type_matches_the_contract():
         'positions': 'sequence<double>',
         'position_error': 'double',
         'orientation_error': 'double',
+        'tip_errors': 'sequence<double>',
+        'free_axes': 'sequence<string>',
         'iterations': 'int32',
         'restarts': 'int32',
         'solve_time': 'double',

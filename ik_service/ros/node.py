@@ -24,11 +24,13 @@ import signal
 import sys
 import threading
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from ik_service.core import IKError
-from ik_service.ros import parameters
-from ik_service.ros.conversions import joint_state_message, RequestError
+from ik_service.ros import diagnostics, parameters
+from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
 from ik_service.ros.follower import Follower
+from ik_service.ros.markers import MarkerPublisher
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
 from ik_service.session import RobotSession
@@ -47,6 +49,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 
 Settings = collections.namedtuple('Settings', 'values options')
@@ -54,6 +57,12 @@ Settings = collections.namedtuple('Settings', 'values options')
 # Calls are answered one at a time: up to 100 requests (and replies) wait in line, where the
 # services default (keep last 10) would drop requests of an eleventh concurrent caller.
 SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Targets: newest only, and best effort so that best-effort publishers (teleop devices) match
+# as well as reliable ones.
+TARGET_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Markers: the newest array, kept for a late RViz.
+MARKER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class StartupError(Exception):
@@ -73,6 +82,8 @@ class IKServiceNode(Node):
         self._solution_lock = threading.Lock()
         self._follower = Follower()
         self._robot_joints = None
+        self._solves = diagnostics.Window()
+        self._followed = diagnostics.Window()
         try:
             self._settings = Settings(values, options_from_parameters(values))
             self._session = self._session_from_parameters(values)
@@ -83,29 +94,38 @@ class IKServiceNode(Node):
 
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
+        self._warm_ups = []
         self._companion('solver').create_service(
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
             qos_profile=SERVICE_QOS)
         follow_node = self._companion('follower')
+        self._markers = MarkerPublisher(
+            self.create_publisher(MarkerArray, '~/markers', MARKER_QOS), self.get_clock())
+        self._marker_timer = self.create_timer(1.0, self._draw_markers,
+                                               callback_group=input_group)
+        self._schedule_markers(values['markers.max_rate'])
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._publish_diagnostics, callback_group=input_group)
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
             10)
         follow_node.create_subscription(
             PoseStamped, self.resolve_topic_name('~/target_pose'), self._on_target,
-            QoSProfile(depth=1))
+            TARGET_QOS)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, values['robot_description_topic'],
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
         self._subscribe_robot_joints(input_group, values)
-        for _, _, thread in self._companions:
-            thread.start()
         if self._session is not None:
-            self._log_model('loaded')
+            # before the threads start: their first callback is the warm-up, not a call
+            self._model_loaded('loaded')
         else:
             topic = values['robot_description_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
+        for _, _, thread in self._companions:
+            thread.start()
 
     def _companion(self, role):
         """
@@ -122,6 +142,7 @@ class IKServiceNode(Node):
         executor.add_node(node)
         thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
         self._companions.append((node, executor, thread))
+        self._warm_ups.append(node.create_guard_condition(self._warm_up))
         return node
 
     def _subscribe_robot_joints(self, group, values):
@@ -155,12 +176,63 @@ class IKServiceNode(Node):
             return None
         return RobotSession(urdf, values['base_frame'], values['tip_frame'], source)
 
-    def _log_model(self, verb):
-        """Log the loaded robot in one line."""
+    def _model_loaded(self, verb):
+        """Log the robot just loaded, warn of a doubtful set-up, warm every solving thread."""
         model = self._session.model
-        self.get_logger().info(
+        logger = self.get_logger()
+        logger.info(
             f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
             f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
+        if len(model.tip_candidates) > 1:
+            logger.warn(
+                f"tip_frame '' chose '{model.tip_frames[0]}' among chain ends as long: "
+                f'{list(model.tip_candidates)}; set tip_frame to choose')
+        if (model.m >= diagnostics.POSITION_ONLY_WARNING_JOINTS
+                and self._settings.options.orientation_weight == 0):
+            logger.warn(
+                f'a {model.m}-joint chain solved position only (solver.orientation_weight '
+                '0): the orientation of the tip is left free; set solver.orientation_weight '
+                '(e.g. 1.0) to solve 6-D poses')
+        for guard in self._warm_ups:
+            guard.trigger()
+
+    def _warm_up(self):
+        """Solve once on this thread with the current robot and settings (a guard condition)."""
+        session = self._session
+        if session is None:
+            return
+        try:
+            session.warm_up(self._settings.options)
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'warm-up failed: {exc!r}')
+
+    def _publish_diagnostics(self):
+        """Publish /diagnostics: the model, the solves and the following (a timer, 1 Hz)."""
+        try:
+            name = self.get_fully_qualified_name()
+            self._diagnostics.publish(diagnostics.diagnostic_array(
+                self.get_clock().now().to_msg(), [
+                    diagnostics.model_status(name, self._session, self._settings.options),
+                    diagnostics.solver_status(name, self._solves.snapshot(), CODE_NAMES,
+                                              SolveIK.Response.FAILURE),
+                    diagnostics.following_status(name, self._followed.snapshot())]))
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=10.0)
+
+    def _schedule_markers(self, max_rate):
+        """Draw the markers `max_rate` times a second [Hz] on their timer (0: never)."""
+        if max_rate > 0:
+            self._marker_timer.timer_period_ns = int(1e9 / max_rate)
+            self._marker_timer.reset()
+        else:
+            self._marker_timer.cancel()
+
+    def _draw_markers(self):
+        """Publish the markers of the newest outcome (the marker timer); never raises."""
+        try:
+            self._markers.flush()
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'markers failed: {exc!r}', throttle_duration_sec=10.0)
 
     def _on_set_parameters(self, changes):
         """Validate a parameter change as a whole: new options, and the new robot if any."""
@@ -189,10 +261,13 @@ class IKServiceNode(Node):
         """Apply the change validated just before, at once: settings and robot together."""
         if self._pending is None:
             return
+        previous_rate = self._settings.values['markers.max_rate']
         (self._settings, session), self._pending = self._pending, None
+        if self._settings.values['markers.max_rate'] != previous_rate:
+            self._schedule_markers(self._settings.values['markers.max_rate'])
         if session is not self._session:
             self._session = session
-            self._log_model('swapped to')
+            self._model_loaded('swapped to')
 
     def _on_robot_description(self, message):
         """Load a robot from the topic when no parameter names one; keep the old on error."""
@@ -209,7 +284,7 @@ class IKServiceNode(Node):
             return
         verb = 'loaded' if self._session is None else 'swapped to'
         self._session = session
-        self._log_model(verb)
+        self._model_loaded(verb)
 
     def _on_robot_joints(self, message):
         """Keep the newest joint states of the real robot, by joint name."""
@@ -242,6 +317,12 @@ class IKServiceNode(Node):
         if solution is not None:
             with self._solution_lock:
                 self._last_solution = solution
+        self._solves.record(answer.success, answer.solve_time, answer.error_code,
+                            answer.message)
+        if answer.positions and self._settings.values['markers.max_rate'] > 0:
+            self._markers.offer(session, (request.tip_frame or session.tip_frame,)
+                                + tuple(request.extra_tip_frames), answer.positions,
+                                answer.tip_errors, answer.success)
         return answer
 
     def destroy_node(self):
@@ -254,9 +335,10 @@ class IKServiceNode(Node):
             node.destroy_node()
         return super().destroy_node()
 
-    def _on_target(self, message):
+    def _on_target(self, message, info):
         """Follow one target pose; nothing escapes the callback (it would stop the spin)."""
         try:
+            self._followed.note_sequence(info['publication_sequence_number'])
             self._follow(message)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'following failed unexpectedly: {exc!r}')
@@ -272,8 +354,10 @@ class IKServiceNode(Node):
             theta, result = self._follower.update(session, settings.options, settings.values,
                                                   message, self._robot_theta(session))
         except (RequestError, IKError) as exc:
+            self._followed.record(False)
             self.get_logger().warn(f'target_pose rejected: {exc}', throttle_duration_sec=1.0)
             return
+        self._followed.record(result.success, result.elapsed)
         if not result.success:
             self.get_logger().warn(
                 f'target_pose unreachable ({result.reason}, position error '
@@ -283,6 +367,9 @@ class IKServiceNode(Node):
         if theta is not None:
             self._joint_states.publish(
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
+        if settings.values['markers.max_rate'] > 0:
+            self._markers.offer(session, (session.tip_frame,), result.theta,
+                                result.tip_errors, result.success)
 
 
 def spin(executor):

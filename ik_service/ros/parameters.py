@@ -13,8 +13,11 @@ import math
 from ik_service.solvers import METHOD_NAMES, SolverOptions
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-# The solver parameters default to the core's own defaults.
+# The solver parameters default to the core's own defaults, but for max_restarts: the node
+# restarts until the timeout (TRAC-IK's default), so that a request without a seed, which
+# starts from the last solution, is solved too.
 _SOLVER = SolverOptions()
+RESTARTS_UNTIL_TIMEOUT = 100000
 
 
 @dataclass(frozen=True)
@@ -68,12 +71,14 @@ SPECS = (
          'URDF XML of the robot; takes precedence over robot_description_file and the topic'),
     Spec('robot_description_file', '',
          'path or package:// URI of a URDF file, used when robot_description is empty'),
-    Spec('robot_description_topic', '/robot_description',
-         'std_msgs/String topic (transient local) read when neither parameter names a robot',
+    Spec('robot_description_topic', 'robot_description',
+         'std_msgs/String topic (transient local) read when neither parameter names a '
+         "robot; relative: in the node's namespace, as robot_state_publisher publishes it",
          read_only=True),
     Spec('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
     Spec('tip_frame', '',
-         'link the solver places on the target; empty = the end of the longest chain'),
+         'link the solver places on the target; empty = the end of the longest chain '
+         'that is not a gripper finger'),
     Spec('solver.method', _SOLVER.method, 'IK method', choices=tuple(METHOD_NAMES)),
     Spec('solver.damping', _SOLVER.damping,
          'damping of the method [-]: the lambda of damped_least_squares, the initial '
@@ -91,9 +96,10 @@ SPECS = (
     Spec('solver.timeout', _SOLVER.timeout,
          'wall-clock budget of one solve, restarts included [s]',
          low=0.0, high=60.0, low_open=True),
-    Spec('solver.max_restarts', _SOLVER.max_restarts,
-         'random restarts after the seeded attempt',
-         low=0, high=100000),
+    Spec('solver.max_restarts', RESTARTS_UNTIL_TIMEOUT,
+         'random restarts after the seeded attempt, within the timeout; the default '
+         f'{RESTARTS_UNTIL_TIMEOUT} restarts until the timeout',
+         low=0, high=RESTARTS_UNTIL_TIMEOUT),
     Spec('solver.random_seed', _SOLVER.random_seed,
          'seed of the restarts; the same inputs give the same answer',
          low=0, high=2 ** 31 - 1),
@@ -114,6 +120,9 @@ SPECS = (
     Spec('following.joint_states_input_topic', '',
          'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
          'start from the last solution', read_only=True),
+    Spec('markers.max_rate', 10.0,
+         'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
+         'reached pose, error) [Hz]; 0 = no markers', low=0.0, high=1000.0),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}
