@@ -13,8 +13,14 @@ Protocol (issue 5):
   JointState whose FK matches it arrives (ping-pong); then streams at 100, 500, 1000 and
   2000 Hz for a few seconds each: published vs answered, answered rate, and the latency of
   the first and last 10 % of the answered targets (a growing backlog makes the last larger).
+- Success through the service (issue 14): every 6-7-DOF example arm, one node at a time,
+  started with the shipped arm YAML (config/panda.yaml, its robot, base and tip overridden
+  for the other arms, as `params_file:=` with `urdf:=` would), 2000 full 6-D targets from FK
+  of random configurations, no seed (the node starts from its last solution), each checked
+  by our own FK; with the first call's solve_time after start (the warm-up's effect).
 
 Usage: .venv/bin/python benchmark/node_benchmark.py [--calls 2000] [--stream-seconds 3]
+       [--success-calls 2000] [--only success]
 Writes benchmark/results/node.md and node.json. Loopback only, a private ROS domain.
 """
 
@@ -33,8 +39,9 @@ import time
 from geometry_msgs.msg import PoseStamped
 from ik_service.core.model import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.robots import example_robot
-from ik_service.ros.conversions import matrix_to_pose
+from ik_service.core.pose import pose_error
+from ik_service.core.robots import example_robot, example_robot_data_dir
+from ik_service.ros.conversions import CODE_NAMES, matrix_to_pose
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import rclpy
@@ -46,6 +53,7 @@ from std_srvs.srv import Empty
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 CONFIG = os.path.join(REPO, 'config', 'ik_service.yaml')
+ARM_CONFIG = os.path.join(REPO, 'config', 'panda.yaml')
 TWO_LINK_URDF = os.path.join(REPO, 'config', 'two_link.urdf')
 IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
 EMPTY_SERVICE = '/node_benchmark/empty'
@@ -101,12 +109,12 @@ class Process:
 class Robot:
     """A benchmark robot: its node's namespace, its model and FK for targets and checks."""
 
-    def __init__(self, name, namespace, path, base, tip, extra_arguments=()):
+    def __init__(self, name, namespace, path, base, tip, extra_arguments=(), config=CONFIG):
         """Load the model of the base->tip chain."""
         self.name, self.namespace = name, namespace
         self.model = RobotModel.from_urdf_file(path, base, (tip,))
         self.backend = PinocchioBackend(self.model)
-        self.arguments = ['--ros-args', '--params-file', CONFIG]
+        self.arguments = ['--ros-args', '--params-file', config]
         if namespace:
             self.arguments += ['-r', f'__ns:={namespace}']
         self.arguments += list(extra_arguments)
@@ -159,6 +167,7 @@ class BenchmarkClient:
     def close(self):
         """Stop spinning and destroy the node."""
         self.executor.shutdown()
+        self.thread.join(timeout=5.0)
         self.node.destroy_node()
 
 
@@ -311,6 +320,88 @@ def following(client, robot, pings, stream_seconds, rng):
     return figures
 
 
+# The 6-7-DOF example arms: (name, URDF path inside example-robot-data's robots/, base, tip).
+ARMS = (
+    ('panda', 'panda_description/urdf/panda.urdf', 'panda_link0', 'panda_hand_tcp'),
+    ('ur5', 'ur_description/urdf/ur5_robot.urdf', 'base_link', 'ee_link'),
+    ('xarm7', 'xarm_description/urdf/xarm7.urdf', 'link_base', 'link_eef'),
+    ('kinova', 'kinova_description/robots/kinova.urdf', 'j2s6s200_link_base',
+     'j2s6s200_end_effector'),
+    ('z1', 'z1_description/urdf/z1.urdf', 'link00', 'gripperStator'),
+    ('baxter', 'baxter_description/urdf/baxter.urdf', 'torso', 'right_gripper'),
+    ('pr2', 'pr2_description/urdf/pr2.urdf', 'torso_lift_link', 'r_gripper_tool_frame'),
+)
+
+
+def arm_robot(name, relative, base, tip):
+    """Return the Robot of an arm, its node started with the shipped arm YAML."""
+    path = os.path.join(example_robot_data_dir(), relative)
+    overrides = [] if name == 'panda' else [
+        '-p', f'robot_description_file:={path}', '-p', f'base_frame:={base}',
+        '-p', f'tip_frame:={tip}']
+    return Robot(name, f'/success_{name}', path, base, tip, overrides, config=ARM_CONFIG)
+
+
+def success_rates(client, calls, rng, env, commands):
+    """Solve `calls` reachable 6-D targets per arm through the service; return the figures."""
+    figures = {}
+    for arm in ARMS:
+        robot = arm_robot(*arm)
+        command = [IK_NODE] + robot.arguments
+        commands.append('  child: ' + ' '.join(command))
+        process = Process(command, env)
+        try:
+            service = client.node.create_client(SolveIK,
+                                                f'{robot.namespace}/ik_service/solve')
+            if not service.wait_for_service(timeout_sec=60.0):
+                raise RuntimeError(f'{robot.name}: no service:\n{process.output()}')
+            # first: a target the mid-range seed already reaches (no iteration: the fixed
+            # cost of a call), on the fresh node, then again warm
+            home = robot.backend.tip_poses(robot.model.mid_configuration())[0]
+            first, again = (client.call(service, ik_request(home)).solve_time
+                            for _ in range(2))
+            targets = [robot.random_tip_pose(rng) for _ in range(calls)]
+            codes, times, wrong = {}, [], 0
+            for target in targets:
+                response = client.call(service, ik_request(target))
+                times.append(response.solve_time)
+                codes[response.error_code] = codes.get(response.error_code, 0) + 1
+                if response.success:
+                    theta = np.array(response.positions)
+                    error = pose_error(robot.backend.tip_poses(theta)[0], target)
+                    wrong += not (np.linalg.norm(error[:3]) <= MATCH_TOLERANCE
+                                  and np.linalg.norm(error[3:]) <= MATCH_TOLERANCE)
+            solved = codes.get(SolveIK.Response.SUCCESS, 0)
+            figures[robot.name] = dict(
+                percentiles(times), joints=robot.model.m, calls=calls, solved=solved,
+                success_percent=100.0 * solved / calls, false_successes=wrong,
+                failures={CODE_NAMES.get(code, str(code)): count
+                          for code, count in codes.items() if code != SolveIK.Response.SUCCESS},
+                first_call_solve_time_ms=first * 1e3, second_call_solve_time_ms=again * 1e3)
+            print(f"{robot.name}: {figures[robot.name]['success_percent']:.2f} % of {calls}")
+        finally:
+            client.node.destroy_client(service)
+            code = process.stop()
+            if code not in (0, -signal.SIGINT):
+                print(f'{robot.name} node exit code {code}:\n{process.output()[-2000:]}')
+    return figures
+
+
+def success_table(figures):
+    """Return the success figures as a Markdown table."""
+    lines = ['| arm | joints | calls | solved | success | false successes | failures | '
+             'solve_time p50 [ms] | p99 [ms] | max [ms] | first / second call [ms] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for name, row in figures.items():
+        failures = ', '.join(f'{code} {count}' for code, count in row['failures'].items())
+        lines.append(f"| {name} | {row['joints']} | {row['calls']} | {row['solved']} | "
+                     f"{row['success_percent']:.2f} % | {row['false_successes']} | "
+                     f"{failures or '-'} | {row['p50_ms']:.3f} | {row['p99_ms']:.3f} | "
+                     f"{row['max_ms']:.2f} | {row['first_call_solve_time_ms']:.2f} / "
+                     f"{row['second_call_solve_time_ms']:.2f} |")
+    return '\n'.join(lines)
+
+
 def table(results):
     """Return the figures as Markdown tables."""
     lines = ['| service | calls | p50 [ms] | p99 [ms] | max [ms] | p50 / empty p50 | '
@@ -341,9 +432,12 @@ def table(results):
 
 
 def verdicts(results):
-    """Return the two targets of issue 5 as {name: bool}."""
+    """Return the targets of issues 5 and 14 as {name: bool}."""
     round_trip = results['round_trip']
     return {
+        'success_ge_99.9_percent_every_6_7_dof_arm': all(
+            row['success_percent'] >= 99.9 and row['false_successes'] == 0
+            for row in results['success'].values()),
         'round_trip_p50_le_1.5x_empty': all(
             row['ratio_p50_to_empty'] <= 1.5 for name, row in round_trip.items()
             if name != 'empty'),
@@ -357,11 +451,12 @@ def write_results(results, commands):
     """Write node.json and node.md into benchmark/results."""
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, 'node.json'), 'w') as output:
-        json.dump(dict(results, commands=commands), output, indent=2)
+        json.dump(dict(results, commands=[command.replace(REPO + os.sep, '')
+                                          for command in commands]), output, indent=2)
     machine = results['machine']
     targets = '\n'.join(f"- {name}: {'met' if met else 'NOT met'}"
                         for name, met in results['targets'].items())
-    command_lines = '\n'.join(commands)
+    command_lines = '\n'.join(commands).replace(REPO + os.sep, '')
     text = f"""# ik_service node benchmark
 
 Date: {results['date']}. Machine: {machine['cpu']}, {machine['cores']} cores (shared by the
@@ -385,6 +480,16 @@ last 10 % of answered targets exceeds 1.5 x that of the first 10 % plus 0.5 ms.
 
 {table(results)}
 
+Success through the service with the shipped arm defaults (config/panda.yaml: 0.05 s timeout,
+restarts until the timeout, 6-D), {results['parameters']['success_calls']} reachable targets
+per arm (FK of random configurations), no seed: the node starts from its last solution. A
+success is checked by our own FK (within {MATCH_TOLERANCE} m and rad). First / second call:
+the solve_time of the first call after start and of the same call again, a target the
+mid-range seed already reaches (the fixed cost of a call; the node warms its solving
+threads when it loads a robot, so the first is not slower).
+
+{success_table(results['success'])}
+
 Targets:
 {targets}
 
@@ -404,6 +509,9 @@ def main():
     parser.add_argument('--warmup', type=int, default=200)
     parser.add_argument('--pings', type=int, default=500)
     parser.add_argument('--stream-seconds', type=float, default=3.0)
+    parser.add_argument('--success-calls', type=int, default=2000)
+    parser.add_argument('--only', choices=('success',),
+                        help='run one section and print it, writing no results')
     parser.add_argument('--empty-server', action='store_true', help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.empty_server:
@@ -415,9 +523,7 @@ def main():
     panda_path, panda_base, panda_tips = example_robot('panda')
     robots = [
         Robot('two_link', '', TWO_LINK_URDF, 'base_link', 'tool0'),
-        Robot('panda', '/panda', panda_path, panda_base, panda_tips[0],
-              ['-p', f'robot_description_file:={panda_path}', '-p', f'base_frame:={panda_base}',
-               '-p', f'tip_frame:={panda_tips[0]}', '-p', 'solver.orientation_weight:=1.0']),
+        Robot('panda', '/panda', panda_path, panda_base, panda_tips[0], config=ARM_CONFIG),
     ]
     env = dict(os.environ)
     commands = [f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
@@ -426,6 +532,15 @@ def main():
     client = None
     rclpy.init()
     failed = True
+    if arguments.only == 'success':
+        client = BenchmarkClient()
+        try:
+            print(success_table(success_rates(client, arguments.success_calls, rng, env,
+                                              commands)))
+        finally:
+            client.close()
+            rclpy.try_shutdown()
+        return
     try:
         for command in [[IK_NODE] + robot.arguments for robot in robots] + [
                 [sys.executable, os.path.abspath(__file__), '--empty-server']]:
@@ -435,7 +550,8 @@ def main():
         results = {'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
                    'machine': machine_notes(), 'parameters': {
                        'calls': arguments.calls, 'warmup': arguments.warmup,
-                       'pings': arguments.pings, 'stream_seconds': arguments.stream_seconds}}
+                       'pings': arguments.pings, 'stream_seconds': arguments.stream_seconds,
+                       'success_calls': arguments.success_calls}}
         results['round_trip'] = round_trips(client, robots, arguments.calls,
                                             arguments.warmup, rng)
         results['following'] = {robot.name: following(client, robot, arguments.pings,
@@ -445,8 +561,13 @@ def main():
             if process.process.poll() is not None:
                 raise RuntimeError(f'{process.command[0]} exited with '
                                    f'{process.process.returncode}:\n{process.output()}')
+        for process in processes:
+            process.stop()
+        results['success'] = success_rates(client, arguments.success_calls, rng, env,
+                                           commands)
         results['targets'] = verdicts(results)
         print(table(results))
+        print(success_table(results['success']))
         for name, met in results['targets'].items():
             print(f"{name}: {'met' if met else 'NOT met'}")
         write_results(results, commands)
