@@ -5,6 +5,7 @@ The SolveIK service: request -> core call -> response, with an error code for ev
 message, so the node keeps serving.
 """
 
+from array import array
 import math
 import time
 
@@ -222,9 +223,15 @@ def fill_residuals(response, tip_errors):
     position_error and orientation_error are the largest norms over the tips, free axes
     included, so a position-only solve reports how far off its orientation really is.
     """
-    response.tip_errors = tip_errors.ravel().tolist()
-    response.position_error = float(np.linalg.norm(tip_errors[:, :3], axis=1).max())
-    response.orientation_error = float(np.linalg.norm(tip_errors[:, 3:], axis=1).max())
+    values = array('d', np.asarray(tip_errors, dtype=np.float64).tobytes())  # no per-item copy
+    response.tip_errors = values
+    position = orientation = 0.0
+    for i in range(0, len(values), 6):  # a NaN stays NaN: `not x <= largest` keeps it
+        norm = math.hypot(values[i], values[i + 1], values[i + 2])
+        position = norm if not norm <= position else position
+        norm = math.hypot(values[i + 3], values[i + 4], values[i + 5])
+        orientation = norm if not norm <= orientation else orientation
+    response.position_error, response.orientation_error = position, orientation
 
 
 def _message(result, options, response):
