@@ -307,9 +307,6 @@ def test_a_burst_is_drawn_once_its_newest_outcome():
         def __init__(self):
             self.published = []
 
-        def get_subscription_count(self):
-            return 1
-
         def publish(self, message):
             self.published.append(message)
 

@@ -123,10 +123,15 @@ class MarkerPublisher:
             self._pending = (session, tips, theta, tip_errors, success)
 
     def flush(self):
-        """Publish the markers of the outcome offered last, if any and if anyone listens."""
+        """
+        Publish the markers of the outcome offered last, if any.
+
+        Published even when nobody listens (at most max_rate arrays a second, only after a
+        new outcome): the publisher is transient local, so an RViz opened later gets it.
+        """
         with self._lock:
             pending, self._pending = self._pending, None
-        if pending is None or self._publisher.get_subscription_count() == 0:
+        if pending is None:
             return
         session, tips, theta, tip_errors, success = pending
         tip_errors = np.asarray(tip_errors, dtype=float).reshape(-1, 6)
