@@ -227,20 +227,36 @@ def axes_origin(marker):
     return np.array([point.x, point.y, point.z])
 
 
+def solve_until_drawn(ros_client, inbox, request, drawn, service='/stack/ik_service/solve'):
+    """
+    Solve `request` until markers that satisfy `drawn` arrive; return (response, array).
+
+    The markers show the newest outcome: a target the follower solves in between (one of
+    an earlier test, late) can take a solve's place, so the solve is made again.
+    """
+    response, array = None, None
+    for _ in range(10):
+        response = solve(ros_client, request, service)
+        array = inbox.wait_for(drawn, timeout=2.0)
+        if array:
+            break
+    return response, array
+
+
 def test_markers_show_the_target_the_reached_pose_and_the_error(
         panda_node, ros_client, panda):
     inbox = Inbox(ros_client, MarkerArray, '/stack/ik_service/markers', LATCHED)
     try:
         assert wait_for(lambda: inbox.subscription.get_publisher_count() > 0)
         target = panda.random_target(np.random.default_rng(21))
-        response = solve(ros_client, pose_request(target))
-        assert response.success, response.message
 
         def shows_target(array):
             markers = {(m.ns, m.id): m for m in array.markers}
             return ('target', 0) in markers and np.allclose(
                 axes_origin(markers['target', 0]), target[:3, 3], atol=1e-6)
-        array = inbox.wait_for(shows_target)
+        response, array = solve_until_drawn(ros_client, inbox, pose_request(target),
+                                            shows_target)
+        assert response.success, response.message
         assert array, 'no markers of the solve'
         assert array.markers[0].action == Marker.DELETEALL
         markers = {(m.ns, m.id): m for m in array.markers[1:]}
@@ -256,13 +272,14 @@ def test_markers_show_the_target_the_reached_pose_and_the_error(
 
         unreachable = target.copy()
         unreachable[:3, 3] = [3.0, 0.0, 0.5]
-        failed = solve(ros_client, pose_request(unreachable, timeout=0.2))
-        assert not failed.success
 
         def shows_failure(array):
             markers = {(m.ns, m.id): m for m in array.markers}
             return ('error', 0) in markers and markers['error', 0].color.r > 0.5
-        array = inbox.wait_for(shows_failure)
+        failed, array = solve_until_drawn(ros_client, inbox,
+                                          pose_request(unreachable, timeout=0.2),
+                                          shows_failure)
+        assert not failed.success
         assert array, 'no red markers of the failed solve'
         markers = {(m.ns, m.id): m for m in array.markers}
         assert np.allclose(axes_origin(markers['target', 0]), [3.0, 0.0, 0.5], atol=1e-6)
@@ -396,24 +413,33 @@ def test_following_figures_count_the_targets(ros_client):
     publisher = ros_client.node.create_publisher(PoseStamped,
                                                  '/follow_figures/ik_service/target_pose', 10)
     name = '/follow_figures/ik_service: following'
+
+    def target(x):
+        message = PoseStamped()
+        message.pose.position.x, message.pose.position.y = x, 0.5
+        return message
+
+    def figures(predicate=lambda found: True):
+        array = inbox.wait_for(lambda a: name in statuses(a) and predicate(statuses(a)[name][2]))
+        assert array, node.output
+        return statuses(array)[name][2]
     try:
         assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        # best effort: a sample sent before the node has matched the publisher is lost
+        assert wait_for(lambda: publisher.publish(target(1.0)) or states.wait_for(
+            timeout=1.0), timeout=20.0)
+        before = figures(lambda found: int(found['targets_total']) >= 1)
+        start = int(before['targets_total'])
         for count in range(1, 6):
-            message = PoseStamped()
-            message.pose.position.x, message.pose.position.y = 1.0 + 0.1 * count, 0.5
-            publisher.publish(message)
-            assert wait_for(lambda count=count: len(states.messages) >= count)
-
-        def counted(array):
-            found = statuses(array).get(name)
-            return found is not None and int(found[2]['targets_total']) >= 5
-        array = inbox.wait_for(counted)
-        assert array, node.output
-        following = statuses(array)[name][2]
-        assert int(following['targets_total']) == 5
+            received = len(states.messages)
+            publisher.publish(target(1.0 + 0.1 * count))
+            assert wait_for(lambda received=received: len(states.messages) > received)
+        following = figures(lambda found: int(found['targets_total']) >= start + 5)
+        assert int(following['targets_total']) == start + 5
         assert float(following['success_rate_percent']) == 100.0
-        assert int(following['targets_dropped']) == 0  # one at a time: none replaced
-        assert level(array, name) == ord(DiagnosticStatus.OK)
+        assert int(following['targets_dropped']) == int(before['targets_dropped'])
+        assert level(inbox.wait_for(lambda a: name in statuses(a)), name) == ord(
+            DiagnosticStatus.OK)
     finally:
         ros_client.node.destroy_publisher(publisher)
         states.close()

@@ -246,7 +246,8 @@ class RobotModel:
         chains = ends[False] or ends[True]
         if not chains:
             raise NoMovableJointError(
-                f"no movable joint below base frame '{self.base_frame}'")
+                f"no movable joint between base frame '{self.base_frame}' and any link "
+                'below it')
         ranked = sorted(chains.values(), key=lambda end: end[0], reverse=True)
         return tuple(link for key, link in ranked if key[0] == ranked[0][0][0])
 
