@@ -333,20 +333,26 @@ ARMS = (
 )
 
 
-def arm_robot(name, relative, base, tip):
+def arm_robot(name, relative, base, tip, restarts=None):
     """Return the Robot of an arm, its node started with the shipped arm YAML."""
     path = os.path.join(example_robot_data_dir(), relative)
     overrides = [] if name == 'panda' else [
         '-p', f'robot_description_file:={path}', '-p', f'base_frame:={base}',
         '-p', f'tip_frame:={tip}']
+    if restarts is not None:
+        overrides += ['-p', f'solver.max_restarts:={restarts}']
     return Robot(name, f'/success_{name}', path, base, tip, overrides, config=ARM_CONFIG)
 
 
-def success_rates(client, calls, rng, env, commands):
-    """Solve `calls` reachable 6-D targets per arm through the service; return the figures."""
+def success_rates(client, calls, rng, env, commands, restarts=None):
+    """
+    Solve `calls` reachable 6-D targets per arm through the service; return the figures.
+
+    restarts: None for the shipped defaults, else the solver.max_restarts to compare with.
+    """
     figures = {}
     for arm in ARMS:
-        robot = arm_robot(*arm)
+        robot = arm_robot(*arm, restarts=restarts)
         command = [IK_NODE] + robot.arguments
         commands.append('  child: ' + ' '.join(command))
         process = Process(command, env)
@@ -512,6 +518,9 @@ def main():
     parser.add_argument('--success-calls', type=int, default=2000)
     parser.add_argument('--only', choices=('success',),
                         help='run one section and print it, writing no results')
+    parser.add_argument('--restarts', type=int, default=None,
+                        help='with --only success: solver.max_restarts instead of the '
+                        'shipped default (10 was the former one)')
     parser.add_argument('--empty-server', action='store_true', help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.empty_server:
@@ -536,7 +545,7 @@ def main():
         client = BenchmarkClient()
         try:
             print(success_table(success_rates(client, arguments.success_calls, rng, env,
-                                              commands)))
+                                              commands, arguments.restarts)))
         finally:
             client.close()
             rclpy.try_shutdown()
