@@ -1,7 +1,7 @@
 """
-The ik_service node: the SolveIK service, target following and joint-state publishing.
+The ik_service node: the SolveIK service, target following, joint states, markers, diagnostics.
 
-Executors, callback groups and threads (three, so that service calls, parameter changes and
+Executors, callback groups and threads (four, so that service calls, parameter changes and
 the target stream never wait on one another):
 - a MultiThreadedExecutor runs the node itself: the parameter services in the default
   callback group, robot_description and the robot's joint states in a second group;
@@ -13,7 +13,10 @@ the target stream never wait on one another):
   MultiThreadedExecutor's waiting thread to a worker cost 0.2 ms of a 1 ms round trip here;
 - target following runs on a third thread: a companion node `<name>_follower` holds the
   target subscription (depth 1) and the joint-state publisher, spun the same way.
-  rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here.
+  rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here;
+- the markers and /diagnostics timers run on a fourth: a companion `<name>_monitor`, spun
+  the same way (a wake of the node's MultiThreadedExecutor costs about 1 ms of the GIL,
+  which a 10 Hz timer there would take from the other threads).
 Shared state is an immutable RobotSession and a settings snapshot, both replaced by
 reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
 """
@@ -99,13 +102,13 @@ class IKServiceNode(Node):
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
             qos_profile=SERVICE_QOS)
         follow_node = self._companion('follower')
-        self._markers = MarkerPublisher(
-            self.create_publisher(MarkerArray, '~/markers', MARKER_QOS), self.get_clock())
-        self._marker_timer = self.create_timer(1.0, self._draw_markers,
-                                               callback_group=input_group)
+        monitor = self._companion('monitor')
+        self._markers = MarkerPublisher(monitor.create_publisher(
+            MarkerArray, self.resolve_topic_name('~/markers'), MARKER_QOS), self.get_clock())
+        self._marker_timer = monitor.create_timer(1.0, self._draw_markers)
         self._schedule_markers(values['markers.max_rate'])
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(1.0, self._publish_diagnostics, callback_group=input_group)
+        self._diagnostics = monitor.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        monitor.create_timer(1.0, self._publish_diagnostics)
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
             10)
