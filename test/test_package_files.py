@@ -249,3 +249,21 @@ def test_generated_solve_ik_type_matches_the_contract():
              'INVALID_REQUEST': -200, 'UNKNOWN_METHOD': -201, 'NO_ROBOT_MODEL': -202}
     for name, value in codes.items():
         assert getattr(SolveIK.Response, name) == value, name
+
+
+def test_rviz_config_shows_the_robot_tf_and_the_markers_of_the_bundled_arm():
+    config = yaml.safe_load((REPO_ROOT / 'config' / 'ik_service.rviz').read_text())
+    manager = config['Visualization Manager']
+    displays = {display['Class']: display for display in manager['Displays']}
+    assert {'rviz_default_plugins/RobotModel', 'rviz_default_plugins/TF',
+            'rviz_default_plugins/MarkerArray'} <= set(displays)
+    robot = displays['rviz_default_plugins/RobotModel']
+    assert robot['Description Topic']['Value'] == '/robot_description'
+    assert robot['Description Topic']['Durability Policy'] == 'Transient Local'
+    markers = displays['rviz_default_plugins/MarkerArray']
+    assert markers['Topic']['Value'] == '/ik_service/markers'
+    assert set(markers['Namespaces']) == {'target', 'reached', 'error', 'label'}
+    root = ET.parse(URDF).getroot()
+    children = {joint.find('child').get('link') for joint in root.iter('joint')}
+    (base,) = [link.get('name') for link in root.iter('link') if link.get('name') not in children]
+    assert manager['Global Options']['Fixed Frame'] == base
