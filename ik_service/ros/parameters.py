@@ -20,6 +20,12 @@ from rclpy.parameter import Parameter
 
 SOLVER_PREFIX = 'solver.'
 
+# The node's defaults where they differ from the option table's: the node restarts until the
+# timeout (TRAC-IK's default; 100000 restarts outlast the default 0.05 s), so that a request
+# without a seed, which starts from the last solution, is solved too.
+RESTARTS_UNTIL_TIMEOUT = 100000
+NODE_DEFAULTS = {'max_restarts': RESTARTS_UNTIL_TIMEOUT}
+
 
 @dataclasses.dataclass(frozen=True)
 class Spec:
@@ -79,13 +85,17 @@ SPECS = (
           'URDF XML of the robot; takes precedence over robot_description_file and the topic'),
     _node('robot_description_file', '',
           'path or package:// URI of a URDF file, used when robot_description is empty'),
-    _node('robot_description_topic', '/robot_description',
-          'std_msgs/String topic (transient local) read when neither parameter names a robot',
+    _node('robot_description_topic', 'robot_description',
+          'std_msgs/String topic (transient local) read when neither parameter names a '
+          "robot; relative: in the node's namespace, as robot_state_publisher publishes it",
           read_only=True),
     _node('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
     _node('tip_frame', '',
-          'link the solver places on the target; empty = the end of the longest chain'),
-) + tuple(Spec(SOLVER_PREFIX + option.name, option) for option in OPTIONS if option.parameter) + (
+          'link the solver places on the target; empty = the end of the longest chain that '
+          'is not a gripper finger'),
+) + tuple(Spec(SOLVER_PREFIX + option.name, dataclasses.replace(
+    option, default=NODE_DEFAULTS.get(option.name, option.default)))
+    for option in OPTIONS if option.parameter) + (
     _node('following.max_joint_step', 0.0,
           'largest change of a joint per published update when following; 0 = no limit',
           low=0.0, high=100.0, unit='rad or m'),
@@ -111,6 +121,9 @@ SPECS = (
           high=10 ** 7),
     _node('batch.max_targets', 100000, 'most targets of one solve_batch request', low=1,
           high=10 ** 7),
+    _node('markers.max_rate', 10.0,
+          'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
+          'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}
