@@ -9,6 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+# Tests check behaviour, not speed: a loaded machine must not turn a point into a timeout.
+PATIENT = SolverOptions(timeout=5.0)
 # A Panda configuration with room around its tip.
 PANDA_START = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
 
@@ -103,7 +105,7 @@ def test_a_straight_line_is_followed_within_the_jump_and_velocity_limits():
     end = start.copy()
     end[:3, 3] += [0.0, 0.3, 0.0]
     scaling = 0.5
-    path = solve_path(backend, [end], PANDA_START, max_step=0.01, jump_threshold=0.2,
+    path = solve_path(backend, [end], PANDA_START, PATIENT, max_step=0.01, jump_threshold=0.2,
                       velocity_scaling=scaling)
     assert path.reason == 'success' and path.fraction == 1.0 and path.failed_waypoint == -1
     assert path.points == 30 and path.theta.shape == (31, model.m)
@@ -129,7 +131,7 @@ def test_a_path_that_leaves_the_workspace_stops_at_its_waypoint():
     near, far = start.copy(), start.copy()
     near[:3, 3] += [0.0, 0.1, 0.0]
     far[:3, 3] += [0.0, 0.1, 1.5]
-    path = solve_path(backend, [near, far], PANDA_START)
+    path = solve_path(backend, [near, far], PANDA_START, PATIENT)
     assert path.reason in ('unreachable', 'timed_out') and path.failed_waypoint == 1
     assert 10 / path.points < path.fraction < 1.0
     assert len(path.theta) - 1 == round(path.fraction * path.points)
@@ -141,7 +143,7 @@ def test_a_jump_beyond_the_threshold_is_a_failure_not_a_branch_flip():
     start = backend.tip_poses(PANDA_START)[0]
     end = start.copy()
     end[:3, 3] += [0.0, 0.3, 0.0]
-    path = solve_path(backend, [end], PANDA_START, max_step=0.1, jump_threshold=1e-3)
+    path = solve_path(backend, [end], PANDA_START, PATIENT, max_step=0.1, jump_threshold=1e-3)
     assert path.reason == 'jump' and path.fraction == 0.0 and len(path.theta) == 1
     assert 'jumps' in path.message and 'jump_threshold 0.001' in path.message
 
@@ -170,11 +172,11 @@ def test_progress_is_reported_point_by_point_and_can_cancel():
     end = start.copy()
     end[:3, 3] += [0.0, 0.2, 0.0]
     seen = []
-    path = solve_path(backend, [end], PANDA_START,
+    path = solve_path(backend, [end], PANDA_START, PATIENT,
                       progress=lambda done, total: seen.append((done, total)))
     assert path.reason == 'success' and path.points == 20
     assert seen == [(done, 20) for done in range(1, 21)]
-    stopped = solve_path(backend, [end], PANDA_START,
+    stopped = solve_path(backend, [end], PANDA_START, PATIENT,
                          progress=lambda done, total: done / total < 0.25)
     assert stopped.reason == 'canceled' and stopped.fraction == 0.25
     assert len(stopped.theta) == 6 and 'canceled' in stopped.message
@@ -206,4 +208,4 @@ def test_a_path_longer_than_max_points_is_refused_before_any_solve():
     end = start.copy()
     end[:3, 3] += [0.0, 0.3, 0.0]
     with pytest.raises(InvalidInputError, match='the path is 300 points .* at most 100'):
-        solve_path(backend, [end], PANDA_START, max_step=0.001, max_points=100)
+        solve_path(backend, [end], PANDA_START, PATIENT, max_step=0.001, max_points=100)

@@ -14,6 +14,7 @@ times `velocity_scaling`): each step takes as long as its slowest joint needs.
 """
 
 import math
+import time
 import typing
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
@@ -143,42 +144,48 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     solver = Solver(backend, options)
     theta = model.clamp(model.check_joint_vector(seed))
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
-    solver.search_for(IKTarget(frame, start))  # built now, not inside the first timeout
+    search = solver.search_for(IKTarget(frame, start))  # built now, not in a first timeout
     points = interpolate(start, waypoints, max_step, max_rotation_step)
     if max_points is not None and len(points) > max_points:
         raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '
                                 f'and max_rotation_step {max_rotation_step:g} rad; at most '
                                 f'{max_points} are allowed: take larger steps')
     speeds = _velocities(model, velocity_scaling)
+    problem = search.problem
     thetas, times = [theta], [0.0]
     max_jump = max_position = max_orientation = 0.0
     reason, failed, message = SUCCESS, -1, ''
+    clock = time.perf_counter
     for number, (pose, waypoint) in enumerate(points):
-        result = solver.solve(IKTarget(frame, pose), thetas[-1])
+        # the search of every point is the same: aim it, run it (Solver.solve's checks hold)
+        problem.set_targets((IKTarget.of_rigid(frame, pose),))
+        result = search.run(thetas[-1], clock())
         step = np.abs(result.theta - thetas[-1])
-        jump = float(step.max())
-        where = f'point {number + 1} of {len(points)} (segment to waypoint {waypoint})'
-        if not result.success:
-            reason, failed = result.reason, waypoint
-            message = f'{where}: {result.reason}, {result.message}'
-            break
-        if jump > jump_threshold:
-            joint = model.joint_names[int(step.argmax())]
-            reason, failed = JUMP, waypoint
-            message = (f"{where}: joint '{joint}' jumps {jump:.3g} > jump_threshold "
-                       f'{jump_threshold:g}')
+        jump = step.max()
+        if not result.success or jump > jump_threshold:
+            where = f'point {number + 1} of {len(points)} (segment to waypoint {waypoint})'
+            failed = waypoint
+            if not result.success:
+                reason, message = result.reason, f'{where}: {result.reason}, {result.message}'
+            else:
+                joint = model.joint_names[int(step.argmax())]
+                reason = JUMP
+                message = (f"{where}: joint '{joint}' jumps {jump:.3g} > jump_threshold "
+                           f'{jump_threshold:g}')
             break
         thetas.append(result.theta)
-        times.append(times[-1] + float(np.max(step / speeds)))
+        times.append(times[-1] + (step / speeds).max())
         max_jump = max(max_jump, jump)
         max_position = max(max_position, result.position_error)
         max_orientation = max(max_orientation, result.orientation_error)
         if progress is not None and progress(len(thetas) - 1, len(points)) is False:
             reason, failed = CANCELED, waypoint
-            message = f'{where}: canceled after it'
+            message = (f'point {number + 1} of {len(points)} (segment to waypoint '
+                       f'{waypoint}): canceled after it')
             break
     achieved = len(thetas) - 1
     if reason == SUCCESS:
         message = f'{achieved} points through {len(waypoints)} waypoints'
     return PathResult(np.array(thetas), np.array(times), achieved / len(points), failed,
-                      reason, message, max_jump, max_position, max_orientation, len(points))
+                      reason, message, float(max_jump), max_position, max_orientation,
+                      len(points))

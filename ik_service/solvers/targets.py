@@ -128,11 +128,20 @@ class IKTarget:
         """
         if weights is not None or tolerances is not None:
             return cls(frame, pose_matrix(position, quaternion), weights, tolerances)
+        return cls.of_rigid(frame, pose_matrix(position, quaternion))
+
+    @classmethod
+    def of_rigid(cls, frame, target_in_base):
+        """
+        Return the target of `frame` at a (4, 4) float64 pose that is rigid by construction.
+
+        For poses the caller made rigid (a normalised quaternion, a product of SE(3)
+        transforms): the pose is kept as given (made read-only), not checked again.
+        """
         _check_frame(frame)
         target = cls.__new__(cls)
-        pose = pose_matrix(position, quaternion)
-        pose.flags.writeable = False
-        target.frame, target.target_in_base = frame, pose
+        target_in_base.flags.writeable = False
+        target.frame, target.target_in_base = frame, target_in_base
         target.weights = target.tolerances = None
         return target
 
