@@ -54,3 +54,7 @@ class UnknownMethodError(IKError):
         super().__init__(f"unknown method '{method}'; methods are: {_choices(valid)}")
         self.method = method
         self.valid = tuple(valid)
+
+
+class NoClosedFormError(IKError):
+    """The chain has no closed-form IK among the analytic families; the message says why."""

@@ -1,0 +1,354 @@
+"""
+`ClosedForm`: every IK solution of one tip pose, verified, polished and within the limits.
+
+Conventions: poses are (4, 4) `tip_in_base` (positions [m]); theta is the model's joint
+vector (m,) [rad], in `model.joint_names` order, locked joints at their held value.
+"""
+
+import itertools
+import math
+from typing import NamedTuple
+
+from ik_service.analytic.chain import Chain
+from ik_service.analytic.families import classify, FAMILY_NAMES, GEOMETRY_TOLERANCE
+from ik_service.analytic.subproblems import wrap
+from ik_service.core.errors import InvalidInputError, NoClosedFormError
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import pose_error
+import numpy as np
+import pinocchio as pin
+
+TWO_PI = 2.0 * math.pi
+
+# A solution is returned when its FK is within these of the target [m], [rad].
+POSITION_TOLERANCE = 1e-10
+ORIENTATION_TOLERANCE = 1e-10
+
+# Below these a solution is at the floating-point floor: a Newton step cannot improve it.
+POLISHED = 1e-13
+
+NEWTON_STEPS = 2
+
+
+class Branch(NamedTuple):
+    """
+    The branch of a solution: the root each subproblem took, +1 or -1 (0 where two met).
+
+    shoulder: joint 1's root (three_parallel, spherical_wrist; the wrist's for the families
+    solved from the tip); elbow: joint 3's (the arm folded one way or the other); wrist:
+    joint 5's. The signs are those of the square roots in the subproblems, so they stay
+    the same along a path that does not cross a singularity.
+    """
+
+    shoulder: int
+    elbow: int
+    wrist: int
+
+    def __str__(self):
+        """Return e.g. 'shoulder+ elbow- wrist+' (0 for a branch point)."""
+        marks = {1: '+', -1: '-', 0: '0'}
+        return ' '.join(f'{name}{marks[sign]}' for name, sign in zip(self._fields, self))
+
+
+class Solution(NamedTuple):
+    """
+    One verified IK solution.
+
+    theta: (m,) joint vector [rad]; branch: its `Branch`; position_error [m] and
+    orientation_error [rad]: of its FK to the target; singular: the pose is singular for
+    this branch (branches meet, or an angle is free and took the seed's or 0).
+    """
+
+    theta: np.ndarray
+    branch: Branch
+    position_error: float
+    orientation_error: float
+    singular: bool
+
+
+class ClosedForm:
+    """
+    The closed-form IK of one tip of a RobotModel (see `closed_form_for`).
+
+    Attributes: model; family (str, see ik_service.analytic.families); locked ({joint
+    name: value [rad]}); solved_joints (the 6 joint names the closed form solves).
+    An instance holds scratch data (Pinocchio Data, a backend): use one per thread.
+    """
+
+    def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE):
+        """Read and classify the chain; see `closed_form_for`."""
+        self.model = model
+        full = Chain.of_model(model)
+        self.locked = dict(locked or {})
+        self._theta_locked = np.zeros(model.m)
+        chain = full
+        for name, value in self.locked.items():
+            index = model.joint_index(name)
+            value = float(value)
+            if not (math.isfinite(value) and model.lower[index] <= value <= model.upper[index]):
+                raise InvalidInputError(
+                    f"locked joint '{name}' = {value}: must be finite and within its limits "
+                    f'[{model.lower[index]}, {model.upper[index]}]')
+            self._theta_locked[index] = value
+            chain = chain.locked(chain.names.index(name), value)
+        if chain.n != 6 and full.n > 6 and not self.locked:
+            raise NoClosedFormError(
+                f'no closed form for {full.n} joints without a locked one: the closed forms '
+                f'solve 6 revolute joints; lock {full.n - 6} with locked={{joint: value}}, '
+                f'one of {list(full.names)}')
+        self._solver, self._inverted = classify(chain, tolerance)
+        self.family = FAMILY_NAMES[type(self._solver), self._inverted]
+        order = chain.names[::-1] if self._inverted else chain.names
+        self.solved_joints = tuple(chain.names)
+        self._columns = [model.joint_index(name) for name in order]
+        self._free = [i for i in range(model.m) if model.joint_names[i] not in self.locked]
+        home = chain.inverted().home if self._inverted else chain.home
+        self._home_inverse = np.linalg.inv(home).tolist()
+        self._backend = PinocchioBackend(model)
+        self._pin_model = model.pinocchio_model
+        self._data = self._pin_model.createData()
+        self._tip_id = self._pin_model.getFrameId(model.tip_frames[0], pin.BODY)
+        self._q_is_theta = model.nq == model.m
+        pin.framesForwardKinematics(self._pin_model, self._data, pin.neutral(self._pin_model))
+        base = self._data.oMf[self._pin_model.getFrameId(model.base_frame, pin.BODY)]
+        self._world_in_base = None if base.isIdentity() else base.inverse()
+        self._lower = model.lower.tolist()
+        self._upper = model.upper.tolist()
+        self._continuous = [kind == 'continuous' for kind in model.joint_types]
+
+    # -- the public calls -------------------------------------------------------------
+
+    def solve_all(self, target_in_base, seed=None, limits=True):
+        """
+        Return every solution of `target_in_base` (4, 4) as a tuple of `Solution`.
+
+        limits=True: every solution within the joint limits; a joint whose limits span
+        more than 2 pi gives one solution per in-limit equivalent angle (theta + 2 pi k);
+        a continuous joint gives one angle, the equivalent nearest the seed, else in
+        (-pi, pi]. Sorted by distance |theta - seed| to `seed` (m,) when given, else by
+        branch (+ before -) and then theta.
+        limits=False: one solution per branch, angles in (-pi, pi], limits not applied
+        (the set other closed-form solvers return), in branch order.
+        Every solution's FK is within POSITION_TOLERANCE, ORIENTATION_TOLERANCE of the
+        target. An unreachable pose gives ().
+        """
+        target, seed = self._check(target_in_base, seed)
+        solutions = []
+        for theta, branch, singular in self._candidates(target, seed):
+            theta, errors = self._verified(theta, target)
+            if theta is None:
+                continue
+            if not limits:
+                solutions.append(Solution(np.array([wrap(v) for v in theta]), branch,
+                                          *errors, singular))
+                continue
+            for equivalent in self._equivalents(theta, seed):
+                solutions.append(Solution(np.array(equivalent), branch, *errors, singular))
+        if seed is None or not limits:
+            return tuple(sorted(solutions, key=_branch_key))
+        return tuple(sorted(solutions, key=lambda s: _distance(s.theta, seed)))
+
+    def closest(self, target_in_base, seed):
+        """
+        Return the in-limit `Solution` nearest `seed` (m,) [rad] (Euclidean), or None.
+
+        Candidates are verified nearest first, so usually one FK is computed. A free angle
+        of a singular pose takes the seed's value. None: the pose is unreachable, or no
+        solution is within the limits (`solve_all(target, limits=False)` tells which).
+        """
+        target, seed = self._check(target_in_base, seed)
+        ranked = []
+        for theta, branch, singular in self._candidates(target, seed):
+            nearest = self._nearest(theta, seed)
+            if nearest is not None:
+                ranked.append((_distance(nearest, seed), nearest, branch, singular))
+        ranked.sort(key=lambda entry: entry[0])
+        for _, theta, branch, singular in ranked:
+            verified, errors = self._verified(theta, target)
+            if verified is None:
+                continue
+            nearest = self._nearest(verified, seed)
+            if nearest is not None:
+                return Solution(np.array(nearest), branch, *errors, singular)
+        return None
+
+    # -- candidates, verification, limits ------------------------------------------------
+
+    def _check(self, target_in_base, seed):
+        """Return (target rows as nested lists (4, 4), seed list or None), validated."""
+        try:
+            target = np.asarray(target_in_base, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidInputError('the target is not a (4, 4) matrix of numbers') from None
+        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
+            raise InvalidInputError(f'the target must be a finite (4, 4) pose, not shape '
+                                    f'{target.shape}')
+        if seed is not None:
+            seed = self.model.check_joint_vector(seed).tolist()
+        return target.tolist(), seed
+
+    def _candidates(self, target, seed):
+        """Return the family's candidates as (theta (m,) list, Branch, singular)."""
+        if self._inverted:
+            target = _rigid_inverse(target)
+        e = _product(target, self._home_inverse)
+        rows = (tuple(e[0][:3]), tuple(e[1][:3]), tuple(e[2][:3]))
+        t = (e[0][3], e[1][3], e[2][3])
+        columns = self._columns
+        hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
+        candidates = []
+        for angles, signs, singular in self._solver.solve(rows, t, hint):
+            theta = self._theta_locked.tolist()
+            for column, angle in zip(columns, angles):
+                theta[column] = angle
+            if self._inverted:
+                signs = signs[::-1]
+            candidates.append((theta, Branch(*signs), singular or 0 in signs))
+        return candidates
+
+    def _verified(self, theta, target):
+        """
+        Return (theta, (position_error, orientation_error)) after polishing, or (None, None).
+
+        The FK is Pinocchio's, of the whole model; a solution off the floating-point floor
+        takes up to NEWTON_STEPS Newton steps on the solved joints.
+        """
+        errors = _pose_errors(self._tip_pose(theta), target)
+        steps = 0
+        while (errors[0] > POLISHED or errors[1] > POLISHED) and steps < NEWTON_STEPS:
+            if not all(math.isfinite(v) for v in errors):
+                return None, None
+            theta = self._newton_step(theta, target)
+            errors = _pose_errors(self._tip_pose(theta), target)
+            steps += 1
+        if errors[0] <= POSITION_TOLERANCE and errors[1] <= ORIENTATION_TOLERANCE:
+            return theta, errors
+        return None, None
+
+    def _tip_pose(self, theta):
+        """
+        Return tip_in_base (4 rows of 4 floats) of theta (m,) by Pinocchio's FK.
+
+        The model's own kinematics, not the chain the closed form was derived from, on this
+        instance's Data: a few Pinocchio calls, since this runs once per candidate.
+        """
+        q = np.array(theta) if self._q_is_theta else self.model.to_pinocchio_q(np.array(theta))
+        pin.forwardKinematics(self._pin_model, self._data, q)
+        placement = pin.updateFramePlacement(self._pin_model, self._data, self._tip_id)
+        if self._world_in_base is not None:
+            placement = self._world_in_base * placement
+        return placement.homogeneous.tolist()
+
+    def _newton_step(self, theta, target):
+        """Return theta (m,) after one Newton step on the solved joints (least squares)."""
+        theta = np.array(theta)
+        poses, jacobians = self._backend.tip_kinematics(theta)
+        error = pose_error(poses[0], np.array(target))
+        free = self._free
+        theta[free] -= np.linalg.lstsq(jacobians[0][:, free], error, rcond=None)[0]
+        return theta.tolist()
+
+    def _equivalents(self, theta, seed):
+        """Return every in-limit joint vector equivalent to theta modulo 2 pi (lists)."""
+        choices = []
+        for i, angle in enumerate(theta):
+            if self.model.joint_names[i] in self.locked:
+                choices.append((angle,))
+            elif self._continuous[i]:
+                centre = 0.0 if seed is None else seed[i]
+                choices.append((centre + wrap(angle - centre),))
+            else:
+                values = self._in_limits(i, angle)
+                if not values:
+                    return []
+                choices.append(values)
+        return [list(combination) for combination in itertools.product(*choices)]
+
+    def _in_limits(self, i, angle):
+        """Return the angles angle + 2 pi k within joint i's limits, ascending."""
+        lower, upper = self._lower[i], self._upper[i]
+        first = angle + TWO_PI * math.ceil((lower - angle) / TWO_PI)
+        values = []
+        while first <= upper:
+            if first >= lower:
+                values.append(first)
+            first += TWO_PI
+        return tuple(values)
+
+    def _nearest(self, theta, seed):
+        """Return the in-limit equivalent of theta nearest the seed (list), or None."""
+        nearest = []
+        for i, angle in enumerate(theta):
+            if self.model.joint_names[i] in self.locked:
+                nearest.append(angle)
+                continue
+            near = seed[i] + wrap(angle - seed[i])
+            if self._continuous[i]:
+                nearest.append(near)
+                continue
+            values = self._in_limits(i, near)
+            if not values:
+                return None
+            nearest.append(min(values, key=lambda value: abs(value - seed[i])))
+        return nearest
+
+
+def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE):
+    """
+    Return the `ClosedForm` of a one-tip RobotModel, or raise NoClosedFormError saying why.
+
+    locked: {joint name: value [rad]} held fixed (one joint of a 7-DOF arm), within its
+    limits; the solutions still give it, at that value. tolerance: how far from parallel
+    [1] or from meeting [m] axes may be and count as parallel or meeting.
+    """
+    return ClosedForm(model, locked, tolerance)
+
+
+def _product(a, b):
+    """Return the rigid product a b of 3x4 (or 4x4) row lists, as 3 rows of 4 floats."""
+    b0, b1, b2 = b[0], b[1], b[2]
+    rows = []
+    for row in a[:3]:
+        x, y, z, w = row[0], row[1], row[2], row[3]
+        rows.append((x * b0[0] + y * b1[0] + z * b2[0], x * b0[1] + y * b1[1] + z * b2[1],
+                     x * b0[2] + y * b1[2] + z * b2[2], x * b0[3] + y * b1[3] + z * b2[3] + w))
+    return rows
+
+
+def _rigid_inverse(pose):
+    """Return the inverse of a rigid pose (3 or 4 rows of 4 floats), as 3 rows of 4."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = pose[0], pose[1], pose[2]
+    return ((a, d, g, -(a * x + d * y + g * z)), (b, e, h, -(b * x + e * y + h * z)),
+            (c, f, i, -(c * x + f * y + i * z)))
+
+
+def _pose_errors(pose, target):
+    """
+    Return (position error [m], orientation error [rad]) of two rigid poses (rows).
+
+    The angle of R R_t^T as atan2(|skew part|, (trace - 1) / 2): exact near zero, where
+    acos of the trace alone loses half the digits.
+    """
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = pose[0], pose[1], pose[2]
+    (ta, tb, tc, tx), (td, te, tf, ty), (tg, th, ti, tz) = target[0], target[1], target[2]
+    position = math.sqrt((x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2)
+    # D = R R_t^T: D[i][j] = row i of R . row j of R_t
+    d01 = a * td + b * te + c * tf
+    d10 = d * ta + e * tb + f * tc
+    d02 = a * tg + b * th + c * ti
+    d20 = g * ta + h * tb + i * tc
+    d12 = d * tg + e * th + f * ti
+    d21 = g * td + h * te + i * tf
+    trace = (a * ta + b * tb + c * tc) + (d * td + e * te + f * tf) + (g * tg + h * th + i * ti)
+    sine = 0.5 * math.sqrt((d21 - d12) ** 2 + (d02 - d20) ** 2 + (d10 - d01) ** 2)
+    return position, math.atan2(sine, 0.5 * (trace - 1.0))
+
+
+def _distance(theta, seed):
+    """Return |theta - seed| (Euclidean, [rad]) of two sequences."""
+    return math.sqrt(sum((a - b) ** 2 for a, b in zip(theta, seed)))
+
+
+def _branch_key(solution):
+    """Sort key: branch signs + before -, then theta."""
+    return tuple(-sign for sign in solution.branch) + tuple(solution.theta.tolist())

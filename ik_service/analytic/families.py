@@ -1,0 +1,246 @@
+"""
+The kinematic families with a closed form, each a chain of subproblems, and the classifier.
+
+A family solver works on a 6R `Chain` (joints 1..6 below are its indices 0..5) and the
+product of its exponentials E = tip_in_base home^-1 (rotation rows (3 x (3,)), translation
+(3,)): `solve(rows, t, hint)` returns every candidate as (theta (6,) in chain order,
+(shoulder, elbow, wrist) signs, singular). Candidates are not verified here: the caller
+checks each by FK. Where the pose leaves an angle free (a singular pose: wrist axes
+aligned, wrist centre on the first axis), that angle takes hint's value and the
+candidate is marked singular.
+
+Families (with the tolerances of `classify`):
+- three_parallel: axes 2, 3, 4 parallel, axes 5 and 6 meet (UR3/5/10, Unitree Z1).
+  The height along the parallel axes of the point where axes 5 and 6 meet fixes joint 1
+  (subproblem 4), the same height of axis 6 fixes joint 5 (subproblem 4), then joint 6
+  (subproblem 1), the sum 2 + 3 + 4, and a planar two-link arm for 2 and 3 (subproblems 3
+  and 1).
+- spherical_wrist: axes 4, 5, 6 meet in a point (the wrist centre) and either axes 1 and 2
+  meet (joint 3 by subproblem 3, joints 1 and 2 by subproblem 2) or axes 2 and 3 are
+  parallel (joint 1 by subproblem 4, joint 3 by subproblem 3, joint 2 by subproblem 1);
+  the wrist then by subproblems 2 and 1.
+- spherical_shoulder, three_parallel_reversed: the two above for the inverted chain
+  (base_in_tip), e.g. axes 1, 2, 3 meeting in a point.
+"""
+
+from ik_service.analytic.chain import meeting_point, parallel, unit_normal
+from ik_service.analytic.subproblems import (
+    dot,
+    norm,
+    rotate,
+    rotation_about_two_axes,
+    rotation_onto,
+    rotation_to_distance,
+    rotation_to_height,
+    sub,
+)
+from ik_service.core.errors import NoClosedFormError
+
+# How far axes may be from parallel [1] or from meeting [m] and still count as such.
+GEOMETRY_TOLERANCE = 1e-8
+
+
+def _vector(array):
+    """Return a numpy (3,) as a tuple of Python floats."""
+    return tuple(float(value) for value in array)
+
+
+def _apply(rows, v):
+    """Return R v for R given by its rows."""
+    return (dot(rows[0], v), dot(rows[1], v), dot(rows[2], v))
+
+
+def _roots(found, free):
+    """Return the (angle, sign) roots of a subproblem, or the free angle when it had None."""
+    if found is None:
+        return ((free, 0),), True
+    return found, False
+
+
+class ThreeParallel:
+    """Axes 2, 3, 4 parallel and axes 5, 6 meeting: up to 8 solutions."""
+
+    family = 'three_parallel'
+
+    def __init__(self, chain, wrist_point):
+        """Precompute the chain's axes, points and the point where axes 5 and 6 meet."""
+        self.w = [_vector(a) for a in chain.axes]
+        self.p = [_vector(p) for p in chain.points]
+        self.q = _vector(wrist_point)
+        omega = self.w[1]
+        self.sign = [1.0 if dot(omega, self.w[j]) > 0 else -1.0 for j in range(6)]
+        self.normal = _vector(unit_normal(chain.axes[1]))
+        self.height = dot(omega, sub(self.q, self.p[0]))
+        self.upper_arm = sub(self.p[3], self.p[2])
+        self.shoulder_to_elbow = sub(self.p[1], self.p[2])
+
+    @staticmethod
+    def matches(chain, tolerance):
+        """Return the point where axes 5, 6 meet if the chain is of this family, else None."""
+        a = chain.axes
+        if not (parallel(a[1], a[2], tolerance) and parallel(a[1], a[3], tolerance)):
+            return None
+        if parallel(a[0], a[1], tolerance) or parallel(a[4], a[1], tolerance):
+            return None
+        return meeting_point(a[4:6], chain.points[4:6], tolerance)
+
+    def solve(self, rows, t, hint):
+        """Return the candidates (theta (6,), (shoulder, elbow, wrist), singular)."""
+        w, p, q, omega, sign = self.w, self.p, self.q, self.w[1], self.sign
+        y = _apply(rows, q)
+        y = (y[0] + t[0], y[1] + t[1], y[2] + t[2])
+        v = sub(y, p[0])
+        candidates = []
+        roots0, free0 = _roots(rotation_to_height(w[0], v, omega, self.height), hint[0])
+        for theta0, shoulder in roots0:
+            a = rotate(w[0], theta0, omega)
+            g = (rows[0][0] * a[0] + rows[1][0] * a[1] + rows[2][0] * a[2],
+                 rows[0][1] * a[0] + rows[1][1] * a[1] + rows[2][1] * a[2],
+                 rows[0][2] * a[0] + rows[1][2] * a[1] + rows[2][2] * a[2])
+            z = rotate(w[0], -theta0, v)
+            z = (z[0] + p[0][0], z[1] + p[0][1], z[2] + p[0][2])
+            roots4, free4 = _roots(rotation_to_height(w[4], omega, w[5], dot(g, w[5])),
+                                   hint[4])
+            for theta4, wrist in roots4:
+                theta5 = rotation_onto(w[5], g, rotate(w[4], -theta4, omega))
+                free5 = theta5 is None
+                if free5:
+                    theta5 = hint[5]
+                x = rotate(w[0], -theta0, _apply(rows, rotate(
+                    w[5], -theta5, rotate(w[4], -theta4, self.normal))))
+                total = rotation_onto(omega, self.normal, x)
+                r = rotate(omega, total, sub(q, p[3]))
+                target = (z[0] - r[0] - p[1][0], z[1] - r[1] - p[1][1], z[2] - r[2] - p[1][2])
+                roots2, free2 = _roots(rotation_to_distance(
+                    w[2], self.upper_arm, self.shoulder_to_elbow, norm(target)), hint[2])
+                for theta2, elbow in roots2:
+                    e = rotate(w[2], theta2, self.upper_arm)
+                    e = (e[0] - self.shoulder_to_elbow[0], e[1] - self.shoulder_to_elbow[1],
+                         e[2] - self.shoulder_to_elbow[2])
+                    theta1 = rotation_onto(w[1], e, target)
+                    free1 = theta1 is None
+                    if free1:
+                        theta1 = hint[1]
+                    theta3 = sign[3] * (total - sign[1] * theta1 - sign[2] * theta2)
+                    candidates.append((
+                        (theta0, theta1, theta2, theta3, theta4, theta5),
+                        (shoulder, elbow, wrist),
+                        free0 or free4 or free5 or free2 or free1))
+        return candidates
+
+
+class SphericalWrist:
+    """Axes 4, 5, 6 meeting in a point, and axes 1, 2 meeting or 2, 3 parallel: up to 8."""
+
+    family = 'spherical_wrist'
+
+    def __init__(self, chain, centre, shoulder_point):
+        """Precompute the wrist centre and the shoulder point (None: axes 2, 3 parallel)."""
+        self.w = [_vector(a) for a in chain.axes]
+        self.p = [_vector(p) for p in chain.points]
+        self.c = _vector(centre)
+        self.normal = _vector(unit_normal(chain.axes[5]))
+        self.forearm = sub(self.c, self.p[2])
+        self.s = None if shoulder_point is None else _vector(shoulder_point)
+        if self.s is None:
+            self.height = dot(self.w[1], sub(self.c, self.p[0]))
+            self.shoulder_to_elbow = sub(self.p[1], self.p[2])
+        else:
+            self.shoulder_to_elbow = sub(self.s, self.p[2])
+
+    @staticmethod
+    def matches(chain, tolerance):
+        """Return (wrist centre, shoulder point or None) if of this family, else None."""
+        a, points = chain.axes, chain.points
+        centre = meeting_point(a[3:6], points[3:6], tolerance)
+        if centre is None:
+            return None
+        shoulder = meeting_point(a[0:2], points[0:2], tolerance)
+        if shoulder is not None:
+            return centre, shoulder
+        if parallel(a[1], a[2], tolerance) and not parallel(a[0], a[1], tolerance):
+            return centre, None
+        return None
+
+    def _arm(self, y, hint):
+        """Return the (theta0, theta1, theta2, shoulder, elbow, singular) placing the centre."""
+        w, p = self.w, self.p
+        arms = []
+        if self.s is not None:
+            reach = sub(y, self.s)
+            roots2, free2 = _roots(rotation_to_distance(
+                w[2], self.forearm, self.shoulder_to_elbow, norm(reach)), hint[2])
+            for theta2, elbow in roots2:
+                e = sub(rotate(w[2], theta2, self.forearm), self.shoulder_to_elbow)
+                for theta0, theta1, shoulder in rotation_about_two_axes(
+                        w[0], w[1], e, reach, free=hint[0]):
+                    arms.append((theta0, theta1, theta2, shoulder, elbow, free2))
+            return arms
+        v = sub(y, p[0])
+        roots0, free0 = _roots(rotation_to_height(w[0], v, w[1], self.height), hint[0])
+        for theta0, shoulder in roots0:
+            z = rotate(w[0], -theta0, v)
+            reach = (z[0] + p[0][0] - p[1][0], z[1] + p[0][1] - p[1][1],
+                     z[2] + p[0][2] - p[1][2])
+            roots2, free2 = _roots(rotation_to_distance(
+                w[2], self.forearm, self.shoulder_to_elbow, norm(reach)), hint[2])
+            for theta2, elbow in roots2:
+                e = sub(rotate(w[2], theta2, self.forearm), self.shoulder_to_elbow)
+                theta1 = rotation_onto(w[1], e, reach)
+                free1 = theta1 is None
+                arms.append((theta0, hint[1] if free1 else theta1, theta2, shoulder, elbow,
+                             free0 or free2 or free1))
+        return arms
+
+    def solve(self, rows, t, hint):
+        """Return the candidates (theta (6,), (shoulder, elbow, wrist), singular)."""
+        w = self.w
+        y = _apply(rows, self.c)
+        y = (y[0] + t[0], y[1] + t[1], y[2] + t[2])
+        axis_out = _apply(rows, w[5])
+        normal_out = _apply(rows, self.normal)
+        candidates = []
+        for theta0, theta1, theta2, shoulder, elbow, singular in self._arm(y, hint):
+            u = rotate(w[2], -theta2, rotate(w[1], -theta1, rotate(w[0], -theta0, axis_out)))
+            x = rotate(w[2], -theta2, rotate(w[1], -theta1, rotate(w[0], -theta0, normal_out)))
+            for theta3, theta4, wrist in rotation_about_two_axes(w[3], w[4], w[5], u,
+                                                                 free=hint[3]):
+                theta5 = rotation_onto(w[5], self.normal,
+                                       rotate(w[4], -theta4, rotate(w[3], -theta3, x)))
+                free5 = theta5 is None
+                candidates.append((
+                    (theta0, theta1, theta2, theta3, theta4, hint[5] if free5 else theta5),
+                    (shoulder, elbow, wrist), singular or free5 or wrist == 0))
+        return candidates
+
+
+def classify(chain, tolerance=GEOMETRY_TOLERANCE):
+    """
+    Return (family solver, inverted) for a 6R chain, or raise NoClosedFormError.
+
+    inverted: the solver solves the inverted chain (base_in_tip). The error names what
+    each family needs.
+    """
+    if chain.n != 6:
+        raise NoClosedFormError(f'the closed forms solve 6 revolute joints; the chain has '
+                                f'{chain.n}: {list(chain.names)}')
+    for inverted, candidate in ((False, chain), (True, chain.inverted())):
+        found = ThreeParallel.matches(candidate, tolerance)
+        if found is not None:
+            return ThreeParallel(candidate, found), inverted
+        found = SphericalWrist.matches(candidate, tolerance)
+        if found is not None:
+            return SphericalWrist(candidate, *found), inverted
+    raise NoClosedFormError(
+        f'no closed form for the chain {list(chain.names)}: it has neither axes 2-4 '
+        'parallel with axes 5, 6 meeting (three_parallel), nor axes 4-6 meeting in a point '
+        'with axes 1, 2 meeting or 2, 3 parallel (spherical_wrist), nor either of these '
+        f'from the tip (tolerance {tolerance:g})')
+
+
+FAMILY_NAMES = {
+    (ThreeParallel, False): 'three_parallel',
+    (ThreeParallel, True): 'three_parallel_reversed',
+    (SphericalWrist, False): 'spherical_wrist',
+    (SphericalWrist, True): 'spherical_shoulder',
+}
