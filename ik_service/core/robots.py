@@ -13,6 +13,7 @@ from ik_service.core.errors import UnknownFrameError, URDFError
 # name -> (URDF path inside example-robot-data's robots/ folder, base frame, tip frames)
 EXAMPLE_ROBOTS = {
     'ur5': ('ur_description/urdf/ur5_robot.urdf', 'base_link', ('ee_link',)),
+    'ur10': ('ur_description/urdf/ur10_robot.urdf', 'base_link', ('ee_link',)),
     'panda': ('panda_description/urdf/panda.urdf', 'panda_link0', ('panda_hand_tcp',)),
     'xarm7': ('xarm_description/urdf/xarm7.urdf', 'link_base', ('link_eef',)),
     'kinova': ('kinova_description/robots/kinova.urdf', 'j2s6s200_link_base',
