@@ -241,9 +241,10 @@ def test_panda_with_joint_1_locked_has_no_closed_form():
 def test_a_curved_wrist_arm_is_refused():
     # A Jaco2 j2n6s-like arm: wrist axes tilted 60 degrees with offsets, so that neither
     # three axes meet nor three are parallel.
-    joints = [((0, 0, 0.15), (0, 0, 0), (0, 0, 1)), ((0, 0, 0.12), (1.5708, 0, 0), (0, 0, 1)),
-              ((0.41, 0, 0), (3.1416, 0, 0), (0, 0, 1)), ((0.2, 0, -0.01), (1.5708, 0, 0),
-                                                           (0, 0, 1)),
+    joints = [((0, 0, 0.15), (0, 0, 0), (0, 0, 1)),
+              ((0, 0, 0.12), (1.5708, 0, 0), (0, 0, 1)),
+              ((0.41, 0, 0), (3.1416, 0, 0), (0, 0, 1)),
+              ((0.2, 0, -0.01), (1.5708, 0, 0), (0, 0, 1)),
               ((0, -0.1, -0.08), (1.0472, 0, 0), (0, 0, 1)),
               ((0, -0.1, -0.08), (1.0472, 0, 0), (0, 0, 1))]
     links = ''.join(f'<link name="l{i}"/>' for i in range(7))

@@ -80,6 +80,7 @@ def test_interface_package_xml_is_a_rosidl_interface_package():
     assert {'geometry_msgs', 'rosidl_default_runtime'} <= _names(package.exec_depends)
     cmake = (INTERFACES / 'CMakeLists.txt').read_text()
     assert '"srv/SolveIK.srv"' in cmake
+    assert '"srv/SolveAll.srv"' in cmake
     assert 'DEPENDENCIES geometry_msgs' in cmake
 
 

@@ -31,6 +31,7 @@ from ik_service.ros.conversions import joint_state_message, RequestError
 from ik_service.ros.follower import Follower
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
+from ik_service.ros.solve_all import SolveAllService
 from ik_service.session import RobotSession
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
@@ -83,9 +84,13 @@ class IKServiceNode(Node):
 
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
-        self._companion('solver').create_service(
+        solver_node = self._companion('solver')
+        solver_node.create_service(
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
             qos_profile=SERVICE_QOS)
+        # ~/solve_all on the same thread: its closed forms hold Pinocchio Data of their own
+        SolveAllService(lambda: self._session).serve(
+            solver_node, self.resolve_service_name('~/solve_all'), SERVICE_QOS)
         follow_node = self._companion('follower')
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),

@@ -4,10 +4,12 @@ project(ik_service_interfaces)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SolveIK.srv"
-  DEPENDENCIES geometry_msgs
+  "srv/SolveAll.srv"
+  DEPENDENCIES geometry_msgs sensor_msgs
 )
 
 # ROS 2 from PyPI wheels: their exported targets name the include directories

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ik_service_interfaces</name>
   <version>0.1.0</version>
-  <description>Service definitions of ik_service: SolveIK, served at /ik_service/solve.</description>
+  <description>Service definitions of ik_service: SolveIK (/ik_service/solve) and SolveAll (/ik_service/solve_all).</description>
   <maintainer email="ik_service@example.com">ik_service developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>geometry_msgs</depend>
+  <depend>sensor_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
