@@ -101,6 +101,7 @@ class ClosedForm:
         order = chain.names[::-1] if self._inverted else chain.names
         self.solved_joints = tuple(chain.names)
         self._columns = [model.joint_index(name) for name in order]
+        self._in_order = self._columns == list(range(model.m))
         self._free = [i for i in range(model.m) if model.joint_names[i] not in self.locked]
         home = chain.inverted().home if self._inverted else chain.home
         self._home_inverse = np.linalg.inv(home).tolist()
@@ -115,6 +116,7 @@ class ClosedForm:
         self._lower = model.lower.tolist()
         self._upper = model.upper.tolist()
         self._continuous = [kind == 'continuous' for kind in model.joint_types]
+        self._fixed = [name in self.locked for name in model.joint_names]
 
     # -- the public calls -------------------------------------------------------------
 
@@ -180,12 +182,19 @@ class ClosedForm:
             target = np.asarray(target_in_base, dtype=np.float64)
         except (TypeError, ValueError):
             raise InvalidInputError('the target is not a (4, 4) matrix of numbers') from None
-        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
-            raise InvalidInputError(f'the target must be a finite (4, 4) pose, not shape '
+        if target.shape != (4, 4):
+            raise InvalidInputError(f'the target must be a (4, 4) pose, not shape '
                                     f'{target.shape}')
-        if seed is not None:
-            seed = self.model.check_joint_vector(seed).tolist()
-        return target.tolist(), seed
+        rows = target.tolist()
+        if not math.isfinite(math.fsum(rows[0] + rows[1] + rows[2])):  # any inf or nan
+            raise InvalidInputError('the target is not finite')
+        if seed is None:
+            return rows, None
+        if isinstance(seed, np.ndarray) and seed.shape == (self.model.m,):
+            seed = seed.tolist()
+            if math.isfinite(math.fsum(seed)):
+                return rows, seed
+        return rows, self.model.check_joint_vector(seed).tolist()
 
     def _candidates(self, target, seed):
         """Return the family's candidates as (theta (m,) list, Branch, singular)."""
@@ -198,9 +207,12 @@ class ClosedForm:
         hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
         candidates = []
         for angles, signs, singular in self._solver.solve(rows, t, hint):
-            theta = self._theta_locked.tolist()
-            for column, angle in zip(columns, angles):
-                theta[column] = angle
+            if self._in_order:
+                theta = list(angles)
+            else:
+                theta = list(self._theta_locked)
+                for column, angle in zip(columns, angles):
+                    theta[column] = angle
             if self._inverted:
                 signs = signs[::-1]
             candidates.append((theta, Branch(*signs), singular or 0 in signs))
@@ -252,7 +264,7 @@ class ClosedForm:
         """Return every in-limit joint vector equivalent to theta modulo 2 pi (lists)."""
         choices = []
         for i, angle in enumerate(theta):
-            if self.model.joint_names[i] in self.locked:
+            if self._fixed[i]:
                 choices.append((angle,))
             elif self._continuous[i]:
                 centre = 0.0 if seed is None else seed[i]
@@ -279,11 +291,12 @@ class ClosedForm:
         """Return the in-limit equivalent of theta nearest the seed (list), or None."""
         nearest = []
         for i, angle in enumerate(theta):
-            if self.model.joint_names[i] in self.locked:
+            lower, upper, fixed = self._lower[i], self._upper[i], self._fixed[i]
+            if fixed:
                 nearest.append(angle)
                 continue
             near = seed[i] + wrap(angle - seed[i])
-            if self._continuous[i]:
+            if lower <= near <= upper:      # continuous joints too: their limits are inf
                 nearest.append(near)
                 continue
             values = self._in_limits(i, near)

@@ -23,8 +23,12 @@ Families (with the tolerances of `classify`):
   (base_in_tip), e.g. axes 1, 2, 3 meeting in a point.
 """
 
+import math
+
 from ik_service.analytic.chain import meeting_point, parallel, unit_normal
 from ik_service.analytic.subproblems import (
+    cosine_roots,
+    cross,
     dot,
     norm,
     rotate,
@@ -58,21 +62,54 @@ def _roots(found, free):
 
 
 class ThreeParallel:
-    """Axes 2, 3, 4 parallel and axes 5, 6 meeting: up to 8 solutions."""
+    """
+    Axes 2, 3, 4 parallel and axes 5, 6 meeting: up to 8 solutions.
+
+    The hot path of UR-like arms, so the subproblems are taken with their constant parts
+    precomputed: subproblem 4 as a cos(theta) + b sin(theta) = c (`cosine_roots`), and the
+    joints about the parallel axes as a planar arm in the plane normal to them (basis u, v;
+    v = omega x u), where subproblems 1 and 3 are atan2 and one cosine law.
+    """
 
     family = 'three_parallel'
 
     def __init__(self, chain, wrist_point):
-        """Precompute the chain's axes, points and the point where axes 5 and 6 meet."""
-        self.w = [_vector(a) for a in chain.axes]
-        self.p = [_vector(p) for p in chain.points]
-        self.q = _vector(wrist_point)
-        omega = self.w[1]
-        self.sign = [1.0 if dot(omega, self.w[j]) > 0 else -1.0 for j in range(6)]
-        self.normal = _vector(unit_normal(chain.axes[1]))
-        self.height = dot(omega, sub(self.q, self.p[0]))
-        self.upper_arm = sub(self.p[3], self.p[2])
-        self.shoulder_to_elbow = sub(self.p[1], self.p[2])
+        """Precompute the chain's constants and the point q where axes 5 and 6 meet."""
+        w = [_vector(a) for a in chain.axes]
+        p = [_vector(point) for point in chain.points]
+        q = _vector(wrist_point)
+        omega = w[1]
+        self.w0, self.w4, self.w5, self.q = w[0], w[4], w[5], q
+        self.sign2 = 1.0 if dot(omega, w[2]) > 0 else -1.0
+        self.sign3 = 1.0 if dot(omega, w[3]) > 0 else -1.0
+        self.u = _vector(unit_normal(chain.axes[1]))
+        self.v = cross(omega, self.u)
+        # joint 1: (R0 omega) . (y - p0) = omega . (q - p0)   (subproblem 4)
+        k = dot(w[0], omega)
+        self.omega_along0, self.omega_normal0 = k, _minus(omega, k, w[0])
+        self.w0_x_omega = cross(w[0], omega)
+        self.height = dot(omega, sub(q, p[0]))
+        self.p0 = p[0]
+        self.p0_u, self.p0_v = dot(p[0], self.u), dot(p[0], self.v)
+        # joint 5: omega . R4 w5 = (R0 omega) . R_e w5   (subproblem 4, all constant)
+        k = dot(w[4], w[5])
+        self.cos4 = dot(omega, _minus(w[5], k, w[4]))
+        self.sin4 = dot(omega, cross(w[4], w[5]))
+        self.const4 = k * dot(omega, w[4])
+        k = dot(w[4], omega)
+        self.omega_along4, self.omega_normal4 = k, _minus(omega, k, w[4])
+        self.w4_x_omega = cross(w[4], omega)
+        # the planar arm: e = rot(phi) A + L must reach T (2D, in the u, v basis)
+        plane = [(dot(point, self.u), dot(point, self.v)) for point in p]
+        self.p1_2d = plane[1]
+        self.upper = (plane[3][0] - plane[2][0], plane[3][1] - plane[2][1])
+        self.lower = (plane[2][0] - plane[1][0], plane[2][1] - plane[1][1])
+        wrist = sub(q, p[3])
+        self.wrist_2d = (dot(wrist, self.u), dot(wrist, self.v))
+        a, b = self.upper, self.lower
+        self.elbow_cos = b[0] * a[0] + b[1] * a[1]
+        self.elbow_sin = b[1] * a[0] - b[0] * a[1]
+        self.elbow_const = 0.5 * (a[0] * a[0] + a[1] * a[1] + b[0] * b[0] + b[1] * b[1])
 
     @staticmethod
     def matches(chain, tolerance):
@@ -86,47 +123,67 @@ class ThreeParallel:
 
     def solve(self, rows, t, hint):
         """Return the candidates (theta (6,), (shoulder, elbow, wrist), singular)."""
-        w, p, q, omega, sign = self.w, self.p, self.q, self.w[1], self.sign
-        y = _apply(rows, q)
-        y = (y[0] + t[0], y[1] + t[1], y[2] + t[2])
-        v = sub(y, p[0])
+        w0, w4, w5, u, v = self.w0, self.w4, self.w5, self.u, self.v
+        y = _apply(rows, self.q)
+        arm = (y[0] + t[0] - self.p0[0], y[1] + t[1] - self.p0[1], y[2] + t[2] - self.p0[2])
+        along = self.omega_along0 * dot(arm, w0)
+        roots0 = cosine_roots(dot(arm, self.omega_normal0), dot(arm, self.w0_x_omega),
+                              self.height - along)
+        roots0, free0 = _roots(roots0, hint[0])
         candidates = []
-        roots0, free0 = _roots(rotation_to_height(w[0], v, omega, self.height), hint[0])
         for theta0, shoulder in roots0:
-            a = rotate(w[0], theta0, omega)
+            c0, s0 = math.cos(theta0), math.sin(theta0)
+            a = _turned(self.omega_along0, w0, c0, self.omega_normal0, s0, self.w0_x_omega)
             g = (rows[0][0] * a[0] + rows[1][0] * a[1] + rows[2][0] * a[2],
                  rows[0][1] * a[0] + rows[1][1] * a[1] + rows[2][1] * a[2],
                  rows[0][2] * a[0] + rows[1][2] * a[1] + rows[2][2] * a[2])
-            z = rotate(w[0], -theta0, v)
-            z = (z[0] + p[0][0], z[1] + p[0][1], z[2] + p[0][2])
-            roots4, free4 = _roots(rotation_to_height(w[4], omega, w[5], dot(g, w[5])),
+            turned_u, turned_v = rotate(w0, theta0, u), rotate(w0, theta0, v)
+            z_u = dot(arm, turned_u) + self.p0_u - self.p1_2d[0]
+            z_v = dot(arm, turned_v) + self.p0_v - self.p1_2d[1]
+            g5 = dot(g, w5)
+            roots4, free4 = _roots(cosine_roots(self.cos4, self.sin4, g5 - self.const4),
                                    hint[4])
             for theta4, wrist in roots4:
-                theta5 = rotation_onto(w[5], g, rotate(w[4], -theta4, omega))
-                free5 = theta5 is None
-                if free5:
-                    theta5 = hint[5]
-                x = rotate(w[0], -theta0, _apply(rows, rotate(
-                    w[5], -theta5, rotate(w[4], -theta4, self.normal))))
-                total = rotation_onto(omega, self.normal, x)
-                r = rotate(omega, total, sub(q, p[3]))
-                target = (z[0] - r[0] - p[1][0], z[1] - r[1] - p[1][1], z[2] - r[2] - p[1][2])
-                roots2, free2 = _roots(rotation_to_distance(
-                    w[2], self.upper_arm, self.shoulder_to_elbow, norm(target)), hint[2])
-                for theta2, elbow in roots2:
-                    e = rotate(w[2], theta2, self.upper_arm)
-                    e = (e[0] - self.shoulder_to_elbow[0], e[1] - self.shoulder_to_elbow[1],
-                         e[2] - self.shoulder_to_elbow[2])
-                    theta1 = rotation_onto(w[1], e, target)
-                    free1 = theta1 is None
-                    if free1:
-                        theta1 = hint[1]
-                    theta3 = sign[3] * (total - sign[1] * theta1 - sign[2] * theta2)
+                c4, s4 = math.cos(theta4), math.sin(theta4)
+                h = _turned(self.omega_along4, w4, c4, self.omega_normal4, -s4,
+                            self.w4_x_omega)
+                gh = dot(g, h)
+                free5 = 1.0 - g5 * g5 < 1e-24
+                theta5 = hint[5] if free5 else math.atan2(dot(w5, cross(g, h)),
+                                                          gh - g5 * dot(w5, h))
+                e = _apply(rows, rotate(w5, -theta5, rotate(w4, -theta4, u)))
+                total = math.atan2(dot(e, turned_v), dot(e, turned_u))
+                ct, st = math.cos(total), math.sin(total)
+                wx, wy = self.wrist_2d
+                tx, ty = z_u - (ct * wx - st * wy), z_v - (st * wx + ct * wy)
+                roots2 = cosine_roots(self.elbow_cos, self.elbow_sin,
+                                      0.5 * (tx * tx + ty * ty) - self.elbow_const)
+                roots2, free2 = _roots(roots2, self.sign2 * hint[2])
+                for phi, elbow in roots2:
+                    c2, s2 = math.cos(phi), math.sin(phi)
+                    ax, ay = self.upper
+                    ex = c2 * ax - s2 * ay + self.lower[0]
+                    ey = s2 * ax + c2 * ay + self.lower[1]
+                    free1 = ex * ex + ey * ey < 1e-24
+                    theta1 = hint[1] if free1 else math.atan2(ty, tx) - math.atan2(ey, ex)
+                    theta3 = self.sign3 * (total - theta1 - phi)
                     candidates.append((
-                        (theta0, theta1, theta2, theta3, theta4, theta5),
+                        (theta0, theta1, self.sign2 * phi, theta3, theta4, theta5),
                         (shoulder, elbow, wrist),
                         free0 or free4 or free5 or free2 or free1))
         return candidates
+
+
+def _minus(a, k, b):
+    """Return a - k b."""
+    return (a[0] - k * b[0], a[1] - k * b[1], a[2] - k * b[2])
+
+
+def _turned(along, axis, c, normal, s, side):
+    """Return along axis + c normal + s side: Rodrigues' formula with its parts precomputed."""
+    return (along * axis[0] + c * normal[0] + s * side[0],
+            along * axis[1] + c * normal[1] + s * side[1],
+            along * axis[2] + c * normal[2] + s * side[2])
 
 
 class SphericalWrist:

@@ -64,7 +64,7 @@ def rotation_onto(k, p, q):
     return math.atan2(dot(k, cross(p_normal, q_normal)), dot(p_normal, q_normal))
 
 
-def _cosine_roots(a, b, c):
+def cosine_roots(a, b, c):
     """
     Return the (angle, sign) roots of a cos(theta) + b sin(theta) = c.
 
@@ -94,7 +94,7 @@ def rotation_to_height(k, h, p, d):
     """
     kp = dot(k, p)
     along = dot(h, k) * kp
-    return _cosine_roots(dot(h, p) - along, dot(h, cross(k, p)), d - along)
+    return cosine_roots(dot(h, p) - along, dot(h, cross(k, p)), d - along)
 
 
 def rotation_to_distance(k, p, q, d):

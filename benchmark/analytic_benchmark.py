@@ -1,0 +1,242 @@
+"""
+Benchmark of the closed-form IK (ik_service.analytic) against EAIK and ik-geo, and our LM.
+
+Protocol (issue 15): per arm (UR5, UR10, Z1 of example-robot-data), N configurations uniform
+within the joint limits; Pinocchio's FK gives the target pose. Timed per pose, wall clock
+around each call, median and p95:
+- ours, all: `ClosedForm.solve_all(target, limits=False)`, one solution per branch, each
+  verified by FK (and Newton-polished where needed): the set EAIK and ik-geo return;
+- ours, all in limits: `solve_all(target, seed=mid)`, every in-limit solution with every
+  2 pi equivalent (up to 256 on a UR), sorted by distance to the seed (what
+  /ik_service/solve_all serves);
+- ours, closest: `closest(target, mid)`, the in-limit solution nearest the mid-range seed;
+- EAIK (eaik.IK_HP.HPRobot, built from the same joint axes and offsets): all solutions;
+- ik-geo: all solutions; `Robot.ur5()` (its own UR5 parameters, targets from its own FK of
+  the same configurations) on UR5; `Robot.three_parallel_two_intersecting` with our axes
+  and offsets on UR10 and Z1 (its `three_parallel` returns no exact solution on these);
+- our levenberg_marquardt: `Solver(PinocchioBackend(model))` with default SolverOptions,
+  5 ms timeout, mid-range seed; and the same seeded by the analytic closest solution
+  (does an analytic seed help the numerical method?).
+"found" is the share of poses whose solutions include the original configuration (modulo
+2 pi, to 1e-6); for the LM rows it is the verified success rate.
+
+Usage: .venv/bin/python benchmark/analytic_benchmark.py [--n 1000]
+Writes benchmark/results/analytic.md and analytic.json. Requires requirements-benchmark.txt.
+"""
+
+import argparse
+import json
+import os
+import time
+
+from ik_service.analytic import closed_form_for
+from ik_service.analytic.chain import Chain
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import load_example_robot
+from ik_service.solvers import Solver, SolverOptions
+import numpy as np
+from shared import machine_notes
+
+ROBOTS = ('ur5', 'ur10', 'z1')
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join(REPO, 'benchmark', 'results')
+TIMEOUT = 0.005
+FOUND = 1e-6
+
+
+def wrapped(theta):
+    """Return angles wrapped into (-pi, pi]."""
+    return np.pi - np.mod(np.pi - np.asarray(theta, dtype=float), 2 * np.pi)
+
+
+def contains(solutions, theta):
+    """Return whether one of the joint vectors `solutions` equals theta modulo 2 pi."""
+    return any(np.abs(wrapped(np.asarray(q) - theta)).max() < FOUND for q in solutions)
+
+
+def timed(call, items):
+    """Return (seconds per item (list), answers (list)) of call(item) over items."""
+    clock, times, answers = time.perf_counter, [], []
+    for item in items:
+        start = clock()
+        answers.append(call(item))
+        times.append(clock() - start)
+    return times, answers
+
+
+def summary(times, found):
+    """Return the figures of one row: median and p95 [us] and the found share."""
+    micro = np.array(times) * 1e6
+    return {'median_us': float(np.median(micro)), 'p95_us': float(np.percentile(micro, 95)),
+            'found': float(np.mean(found))}
+
+
+def eaik_solver(chain):
+    """Return EAIK's solve(target) -> joint vectors, on the chain's axes and offsets."""
+    from eaik.IK_HP import HPRobot
+
+    robot = HPRobot(chain.axes, offsets(chain))
+    home_rotation = chain.home[:3, :3]
+
+    def solve(target):
+        goal = target.copy()
+        goal[:3, :3] = target[:3, :3] @ home_rotation.T   # EAIK's tool: R = I at zero
+        answer = robot.IK(goal)
+        return [q for q, approximate in zip(answer.Q, answer.is_LS) if not approximate]
+
+    return solve
+
+
+def offsets(chain):
+    """Return the (n + 1, 3) offsets between consecutive axis points (IK-Geo's P)."""
+    return np.vstack([chain.points[0], np.diff(chain.points, axis=0),
+                      chain.home[:3, 3] - chain.points[-1]])
+
+
+def run_ik_geo(name, chain, thetas, targets):
+    """Return the ik-geo row: its time for all solutions and whether they hold theta."""
+    import ik_geo
+
+    if name == 'ur5':
+        robot, note = ik_geo.Robot.ur5(), 'Robot.ur5(), its own parameters and FK'
+        goals = [robot.forward_kinematics(theta.tolist()) for theta in thetas]
+    else:
+        robot = ik_geo.Robot.three_parallel_two_intersecting(chain.axes.tolist(),
+                                                             offsets(chain).tolist())
+        note = 'three_parallel_two_intersecting, our axes and offsets'
+        # ik-geo's rotation lists are column-major: pass R^T (of R home^T) as rows
+        goals = [((target[:3, :3] @ chain.home[:3, :3].T).T.tolist(),
+                  target[:3, 3].tolist()) for target in targets]
+    times, answers = timed(lambda goal: robot.get_ik(*goal), goals)
+    found = [contains([q for q, approximate in answer if not approximate], theta)
+             for answer, theta in zip(answers, thetas)]
+    row = summary(times, found)
+    row['note'] = note
+    return row
+
+
+def run_lm(model, targets, seeds):
+    """Return the LM row: default options, 5 ms, one seed per target; success = verified."""
+    solver = Solver(PinocchioBackend(model), SolverOptions(timeout=TIMEOUT))
+    solver.solve(targets[0], seeds[0])   # warm the cache, as a node would
+    times, results = timed(lambda pair: solver.solve(pair[0], pair[1]),
+                           list(zip(targets, seeds)))
+    row = summary(times, [result.success for result in results])
+    row['median_iterations'] = float(np.median([result.iterations for result in results]))
+    return row
+
+
+def run_robot(name, n, seed):
+    """Return the rows of one arm."""
+    model = load_example_robot(name)
+    backend = PinocchioBackend(model)
+    ik = closed_form_for(model)
+    chain = Chain.of_model(model)
+    rng = np.random.default_rng(seed)
+    thetas = [model.random_configuration(rng) for _ in range(n)]
+    targets = [backend.tip_poses(theta)[0] for theta in thetas]
+    mid = model.mid_configuration()
+    rows = {'family': ik.family}
+
+    times, answers = timed(lambda target: ik.solve_all(target, limits=False), targets)
+    rows['ours, all'] = summary(times, [contains([s.theta for s in answer], theta)
+                                        for answer, theta in zip(answers, thetas)])
+    rows['ours, all']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
+    times, answers = timed(lambda target: ik.solve_all(target, seed=mid), targets)
+    rows['ours, all in limits'] = summary(times, [contains([s.theta for s in answer], theta)
+                                                  for answer, theta in zip(answers, thetas)])
+    rows['ours, all in limits']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
+    times, closest = timed(lambda target: ik.closest(target, mid), targets)
+    rows['ours, closest'] = summary(times, [c is not None for c in closest])
+
+    try:
+        solve = eaik_solver(chain)
+    except ImportError as error:
+        rows['EAIK, all'] = {'error': str(error)}
+    else:
+        times, answers = timed(solve, targets)
+        rows['EAIK, all'] = summary(times, [contains(a, t) for a, t in zip(answers, thetas)])
+        rows['EAIK, all']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
+    try:
+        rows['ik-geo, all'] = run_ik_geo(name, chain, thetas, targets)
+    except ImportError as error:
+        rows['ik-geo, all'] = {'error': str(error)}
+
+    rows['levenberg_marquardt, mid seed'] = run_lm(model, targets, [mid] * n)
+    seeds = [mid if c is None else c.theta for c in closest]
+    rows['levenberg_marquardt, analytic seed'] = run_lm(model, targets, seeds)
+    lm = rows['levenberg_marquardt, mid seed']['median_us']
+    rows['ratio closest / LM (medians)'] = rows['ours, closest']['median_us'] / lm
+    if 'median_us' in rows.get('EAIK, all', {}):
+        eaik = rows['EAIK, all']['median_us']
+        rows['ratio all / EAIK (medians)'] = rows['ours, all']['median_us'] / eaik
+    return rows
+
+
+def markdown(results, args, notes):
+    """Return the results as a markdown report."""
+    lines = ['# Closed-form IK benchmark (issue 15)', '',
+             f'N = {args.n} poses per arm (FK of configurations uniform in the limits), '
+             'mid-range seed. Times are wall clock per pose from Python, median and p95 '
+             f"[us]. Machine: {notes['cpu']}, {notes['cores']} cores, Python "
+             f"{notes['python']}, load average at start {notes['load_average_at_start']} "
+             '(the machine is shared by several developers: compare rows of one run, as '
+             f"ratios). Commit {notes['commit']}. Command: `.venv/bin/python "
+             f'benchmark/analytic_benchmark.py --n {args.n}`.', '',
+             '"found": share of poses whose returned solutions include the original '
+             'configuration (mod 2 pi, 1e-6); for the LM rows, the verified success rate. '
+             'The "analytic seed" LM row is seeded by `closest` (its time excludes the '
+             'analytic solve).', '',
+             '| arm | family | row | median [us] | p95 [us] | found | solutions / pose |',
+             '|---|---|---|---|---|---|---|']
+    for robot, rows in results.items():
+        for label, row in rows.items():
+            if not isinstance(row, dict):
+                continue
+            if 'error' in row:
+                lines.append(f"| {robot} | {rows['family']} | {label} | n/a ({row['error']})"
+                             ' | | | |')
+                continue
+            extra = row.get('mean_solutions', row.get('median_iterations'))
+            extra = '' if extra is None else (f'{extra:.1f}' if 'mean_solutions' in row
+                                              else f'{extra:.0f} iterations')
+            lines.append(f"| {robot} | {rows['family']} | {label} | {row['median_us']:.1f} | "
+                         f"{row['p95_us']:.1f} | {100 * row['found']:.1f}% | {extra} |")
+    lines += ['', '| arm | ours all / EAIK all | ours closest / our LM (target <= 0.5) |',
+              '|---|---|---|']
+    for robot, rows in results.items():
+        eaik = rows.get('ratio all / EAIK (medians)')
+        lines.append(f"| {robot} | {'n/a' if eaik is None else f'{eaik:.2f}'} | "
+                     f"{rows['ratio closest / LM (medians)']:.2f} |")
+    notes_ik_geo = {robot: rows['ik-geo, all'].get('note') for robot, rows in results.items()}
+    lines += ['', 'ik-geo rows: ' + '; '.join(f'{robot}: {note}'
+                                              for robot, note in notes_ik_geo.items()), '']
+    return '\n'.join(lines)
+
+
+def main():
+    """Run the benchmark and write the results."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
+    parser.add_argument('--n', type=int, default=1000, help='poses per arm')
+    parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
+    parser.add_argument('--seed', type=int, default=0, help='seed of the pose sampling')
+    parser.add_argument('--output', default=RESULTS, help='results directory')
+    args = parser.parse_args()
+    os.makedirs(args.output, exist_ok=True)
+    notes = machine_notes()
+    results = {}
+    for robot in args.robots:
+        results[robot] = run_robot(robot, args.n, args.seed)
+        print(robot, json.dumps(results[robot], indent=1), flush=True)
+    notes['load_average_at_end'] = [round(value, 2) for value in os.getloadavg()]
+    report = markdown(results, args, notes)
+    print(report)
+    with open(os.path.join(args.output, 'analytic.md'), 'w', encoding='utf-8') as stream:
+        stream.write(report)
+    with open(os.path.join(args.output, 'analytic.json'), 'w', encoding='utf-8') as stream:
+        json.dump({'n': args.n, 'timeout_s': TIMEOUT, 'machine': notes, 'results': results},
+                  stream, indent=1)
+
+
+if __name__ == '__main__':
+    main()
