@@ -60,11 +60,18 @@ def native_extension():
     )
 
 
+def analytic_extension():
+    """Return the Extension of ik_service.analytic._native (plain CPython API, no deps)."""
+    return Extension('ik_service.analytic._native',
+                     sources=[os.path.join('src', 'analytic_native.cpp')],
+                     extra_compile_args=['-std=c++17', '-O3'], language='c++')
+
+
 setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    ext_modules=[native_extension()],
+    ext_modules=[native_extension(), analytic_extension()],
     data_files=[
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),

@@ -4,8 +4,8 @@
 #   2. pip install requirements.txt (skipped while requirements.txt is unchanged);
 #   3. build interfaces/ik_service_interfaces with plain cmake against the venv
 #      and install it into the venv (skipped while its sources are unchanged);
-#   4. pip install -e ., which compiles src/lm_native.cpp (skipped while setup.py,
-#      setup.cfg, package.xml and src/lm_native.cpp are unchanged).
+#   4. pip install -e ., which compiles src/lm_native.cpp and src/analytic_native.cpp
+#      (skipped while setup.py, setup.cfg, package.xml and src/*.cpp are unchanged).
 # Works as any user: nothing is written outside the repository.
 set -euo pipefail
 
@@ -101,9 +101,10 @@ fi
 
 # 4. ik_service itself, in develop mode.
 pkg_digest="$(digest "$req_digest" "$ROOT/setup.py" "$ROOT/setup.cfg" "$ROOT/package.xml" \
-  "$ROOT/src/lm_native.cpp")"
+  "$ROOT/src/lm_native.cpp" "$ROOT/src/analytic_native.cpp")"
 native_ok() {
-  "$PY" -c 'from ik_service.solvers import _lm_native' >/dev/null 2>&1
+  "$PY" -c 'from ik_service.solvers import _lm_native; from ik_service.analytic import _native' \
+    >/dev/null 2>&1
 }
 if stamp_is package "$pkg_digest" && [[ -x "$VENV/bin/ik_node" ]] && native_ok; then
   log "ik_service (editable) unchanged"
@@ -113,7 +114,7 @@ else
     -e "$ROOT" > "$PIP_LOG" 2>&1 ||
     { tail -n 40 "$PIP_LOG" >&2; die "pip install -e . failed (see $PIP_LOG)"; }
   [[ -x "$VENV/bin/ik_node" ]] || die "pip install -e . did not install $VENV/bin/ik_node"
-  native_ok || die "pip install -e . did not build ik_service.solvers._lm_native"
+  native_ok || die "pip install -e . did not build ik_service.solvers._lm_native and ik_service.analytic._native"
   write_stamp package "$pkg_digest"
 fi
 log "ready: $VENV"

@@ -10,7 +10,13 @@ import math
 from typing import NamedTuple
 
 from ik_service.analytic.chain import Chain
-from ik_service.analytic.families import classify, FAMILY_NAMES, GEOMETRY_TOLERANCE
+from ik_service.analytic import _native
+from ik_service.analytic.families import (
+    classify,
+    FAMILY_NAMES,
+    GEOMETRY_TOLERANCE,
+    ThreeParallel,
+)
 from ik_service.analytic.subproblems import wrap
 from ik_service.core.errors import InvalidInputError, NoClosedFormError
 from ik_service.core.pinocchio_backend import PinocchioBackend
@@ -50,6 +56,10 @@ class Branch(NamedTuple):
         return ' '.join(f'{name}{marks[sign]}' for name, sign in zip(self._fields, self))
 
 
+# Every Branch by its signs, made once.
+BRANCHES = {signs: Branch(*signs) for signs in itertools.product((1, -1, 0), repeat=3)}
+
+
 class Solution(NamedTuple):
     """
     One verified IK solution.
@@ -75,7 +85,7 @@ class ClosedForm:
     An instance holds scratch data (Pinocchio Data, a backend): use one per thread.
     """
 
-    def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE):
+    def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE, native=True):
         """Read and classify the chain; see `closed_form_for`."""
         self.model = model
         full = Chain.of_model(model)
@@ -97,11 +107,15 @@ class ClosedForm:
                 f'solve 6 revolute joints; lock {full.n - 6} with locked={{joint: value}}, '
                 f'one of {list(full.names)}')
         self._solver, self._inverted = classify(chain, tolerance)
+        self._native = None
         self.family = FAMILY_NAMES[type(self._solver), self._inverted]
         order = chain.names[::-1] if self._inverted else chain.names
         self.solved_joints = tuple(chain.names)
         self._columns = [model.joint_index(name) for name in order]
         self._in_order = self._columns == list(range(model.m))
+        if native and isinstance(self._solver, ThreeParallel) and self._in_order:
+            self._native = _native.three_parallel(
+                self._solver.native_constants(chain, model.lower, model.upper))
         self._free = [i for i in range(model.m) if model.joint_names[i] not in self.locked]
         home = chain.inverted().home if self._inverted else chain.home
         self._home_inverse = np.linalg.inv(home).tolist()
@@ -136,13 +150,14 @@ class ClosedForm:
         """
         target, seed = self._check(target_in_base, seed)
         solutions = []
-        for theta, branch, singular in self._candidates(target, seed):
-            theta, errors = self._verified(theta, target)
+        for theta, branch, singular, errors in self._candidates(target, seed):
+            theta, errors = self._verified(theta, target, errors)
             if theta is None:
                 continue
             if not limits:
-                solutions.append(Solution(np.array([wrap(v) for v in theta]), branch,
-                                          *errors, singular))
+                if self._native is None:  # the compiled path gives wrapped angles
+                    theta = [wrap(v) for v in theta]
+                solutions.append(Solution(np.array(theta), branch, *errors, singular))
                 continue
             for equivalent in self._equivalents(theta, seed):
                 solutions.append(Solution(np.array(equivalent), branch, *errors, singular))
@@ -159,17 +174,22 @@ class ClosedForm:
         solution is within the limits (`solve_all(target, limits=False)` tells which).
         """
         target, seed = self._check(target_in_base, seed)
-        ranked = []
-        for theta, branch, singular in self._candidates(target, seed):
-            nearest = self._nearest(theta, seed)
-            if nearest is not None:
-                ranked.append((_distance(nearest, seed), nearest, branch, singular))
-        ranked.sort(key=lambda entry: entry[0])
-        for _, theta, branch, singular in ranked:
-            verified, errors = self._verified(theta, target)
+        if self._native is not None:
+            ranked = [(theta, BRANCHES[signs], singular, (position, orientation))
+                      for theta, signs, singular, position, orientation
+                      in _native.ranked(self._native, target, seed)]
+        else:
+            ranked = []
+            for theta, branch, singular, errors in self._candidates(target, seed):
+                nearest = self._nearest(theta, seed)
+                if nearest is not None:
+                    ranked.append((nearest, branch, singular, errors))
+            ranked.sort(key=lambda entry: _distance(entry[0], seed))
+        for theta, branch, singular, errors in ranked:
+            verified, errors = self._verified(theta, target, errors)
             if verified is None:
                 continue
-            nearest = self._nearest(verified, seed)
+            nearest = self._nearest(verified, seed) if verified is not theta else theta
             if nearest is not None:
                 return Solution(np.array(nearest), branch, *errors, singular)
         return None
@@ -197,16 +217,25 @@ class ClosedForm:
         return rows, self.model.check_joint_vector(seed).tolist()
 
     def _candidates(self, target, seed):
-        """Return the family's candidates as (theta (m,) list, Branch, singular)."""
+        """
+        Return the family's candidates as (theta (m,) sequence, Branch, singular, errors).
+
+        errors: (position, orientation) of the compiled path's FK check, or None (not
+        checked yet: `_verified` does it).
+        """
+        columns = self._columns
+        hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
+        if self._native is not None:
+            return [(theta, BRANCHES[signs], singular, (position, orientation))
+                    for theta, signs, singular, position, orientation
+                    in _native.candidates(self._native, target, hint)]
         if self._inverted:
             target = _rigid_inverse(target)
         e = _product(target, self._home_inverse)
-        rows = (tuple(e[0][:3]), tuple(e[1][:3]), tuple(e[2][:3]))
-        t = (e[0][3], e[1][3], e[2][3])
-        columns = self._columns
-        hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
         candidates = []
-        for angles, signs, singular in self._solver.solve(rows, t, hint):
+        rows = (tuple(e[0][:3]), tuple(e[1][:3]), tuple(e[2][:3]))
+        for angles, signs, singular in self._solver.solve(rows, (e[0][3], e[1][3], e[2][3]),
+                                                          hint):
             if self._in_order:
                 theta = list(angles)
             else:
@@ -215,17 +244,20 @@ class ClosedForm:
                     theta[column] = angle
             if self._inverted:
                 signs = signs[::-1]
-            candidates.append((theta, Branch(*signs), singular or 0 in signs))
+            candidates.append((theta, BRANCHES[signs], singular or 0 in signs, None))
         return candidates
 
-    def _verified(self, theta, target):
+    def _verified(self, theta, target, errors=None):
         """
         Return (theta, (position_error, orientation_error)) after polishing, or (None, None).
 
-        The FK is Pinocchio's, of the whole model; a solution off the floating-point floor
-        takes up to NEWTON_STEPS Newton steps on the solved joints.
+        errors: those of the compiled path's own FK check (product of exponentials), or None:
+        then Pinocchio's FK of the whole model gives them. A solution off the floating-point
+        floor takes up to NEWTON_STEPS Newton steps on the solved joints, each checked by
+        Pinocchio's FK.
         """
-        errors = _pose_errors(self._tip_pose(theta), target)
+        if errors is None:
+            errors = _pose_errors(self._tip_pose(theta), target)
         steps = 0
         while (errors[0] > POLISHED or errors[1] > POLISHED) and steps < NEWTON_STEPS:
             if not all(math.isfinite(v) for v in errors):
@@ -306,15 +338,17 @@ class ClosedForm:
         return nearest
 
 
-def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE):
+def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE, native=True):
     """
     Return the `ClosedForm` of a one-tip RobotModel, or raise NoClosedFormError saying why.
 
     locked: {joint name: value [rad]} held fixed (one joint of a 7-DOF arm), within its
     limits; the solutions still give it, at that value. tolerance: how far from parallel
-    [1] or from meeting [m] axes may be and count as parallel or meeting.
+    [1] or from meeting [m] axes may be and count as parallel or meeting. native: whether
+    the three_parallel family runs its compiled hot path (src/analytic_native.cpp, the
+    default); False runs the Python reference (same candidates, see the parity test).
     """
-    return ClosedForm(model, locked, tolerance)
+    return ClosedForm(model, locked, tolerance, native)
 
 
 def _product(a, b):
@@ -362,6 +396,11 @@ def _distance(theta, seed):
     return math.sqrt(sum((a - b) ** 2 for a, b in zip(theta, seed)))
 
 
+# Branches in the order solve_all gives them: + before 0 before -, shoulder first.
+_BRANCH_RANK = {branch: rank for rank, branch in enumerate(
+    sorted(BRANCHES.values(), key=lambda branch: tuple(-sign for sign in branch)))}
+
+
 def _branch_key(solution):
     """Sort key: branch signs + before -, then theta."""
-    return tuple(-sign for sign in solution.branch) + tuple(solution.theta.tolist())
+    return _BRANCH_RANK[solution.branch], solution.theta.tolist()

@@ -39,6 +39,7 @@ from ik_service.analytic.subproblems import (
     sub,
 )
 from ik_service.core.errors import NoClosedFormError
+import numpy as np
 
 # How far axes may be from parallel [1] or from meeting [m] and still count as such.
 GEOMETRY_TOLERANCE = 1e-8
@@ -110,6 +111,28 @@ class ThreeParallel:
         self.elbow_cos = b[0] * a[0] + b[1] * a[1]
         self.elbow_sin = b[1] * a[0] - b[0] * a[1]
         self.elbow_const = 0.5 * (a[0] * a[0] + a[1] * a[1] + b[0] * b[0] + b[1] * b[1])
+
+    def native_constants(self, chain, lower, upper):
+        """
+        Return the flat tuple of floats src/analytic_native.cpp's `three_parallel` reads.
+
+        This family's constants, then home^-1 and home (3 rows of 4 each) and the 6 screws
+        (axis, point) of `chain`, the chain it was built on (the compiled FK checks on it),
+        then the joint limits (lower, upper) [rad] (6,) each, +-inf for continuous joints.
+        """
+        values = [*self.w0, *self.w4, *self.w5, *self.u, *self.v, *self.q, *self.p0,
+                  self.sign2, self.sign3, self.omega_along0, *self.omega_normal0,
+                  *self.w0_x_omega, self.height, self.p0_u, self.p0_v, self.cos4, self.sin4,
+                  self.const4, self.omega_along4, *self.omega_normal4, *self.w4_x_omega,
+                  *self.p1_2d, *self.upper, *self.lower, *self.wrist_2d, self.elbow_cos,
+                  self.elbow_sin, self.elbow_const]
+        for pose in (np.linalg.inv(chain.home), chain.home):
+            values += pose[:3].ravel().tolist()
+        for axis, point in zip(chain.axes, chain.points):
+            values += [*axis.tolist(), *point.tolist()]
+        for low, high in zip(lower, upper):
+            values += [low, high]
+        return tuple(float(value) for value in values)
 
     @staticmethod
     def matches(chain, tolerance):

@@ -1,0 +1,558 @@
+// Copyright 2025 ik_service developers
+//
+// Licensed under the Apache License, Version 2.0 (the "License");
+// you may not use this file except in compliance with the License.
+// You may obtain a copy of the License at
+//
+//     http://www.apache.org/licenses/LICENSE-2.0
+//
+// Unless required by applicable law or agreed to in writing, software
+// distributed under the License is distributed on an "AS IS" BASIS,
+// WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+// See the License for the specific language governing permissions and
+// limitations under the License.
+
+// ik_service.analytic._native: the compiled hot path of the three_parallel family.
+//
+// A port of ThreeParallel.solve (ik_service/analytic/families.py), which stays the
+// reference (test/test_analytic_native.py checks that both give the same candidates), and
+// of the check of every candidate: a product-of-exponentials FK of the 6 joints and its
+// position and orientation errors (closed_form.py's `_pose_errors`). Python builds the
+// constants once (ThreeParallel.native_constants) and keeps the polishing, the limits and
+// the results. Plain CPython API: floats in, tuples out, no numpy, no Pinocchio.
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace
+{
+
+constexpr double kRootTolerance = 1e-9;     // subproblems.ROOT_TOLERANCE
+constexpr double kDegenerate = 1e-12;       // subproblems.DEGENERATE
+constexpr double kPi = 3.14159265358979323846;
+constexpr char kCapsule[] = "ik_service.analytic._native.ThreeParallel";
+
+struct V3
+{
+  double x, y, z;
+};
+
+inline double dot(const V3 & a, const V3 & b) {return a.x * b.x + a.y * b.y + a.z * b.z;}
+inline V3 cross(const V3 & a, const V3 & b)
+{
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+
+// rot(k, theta) p by Rodrigues' formula
+inline V3 rotate(const V3 & k, double theta, const V3 & p)
+{
+  const double c = std::cos(theta), s = std::sin(theta);
+  const double along = dot(k, p) * (1.0 - c);
+  const V3 kp = cross(k, p);
+  return {c * p.x + s * kp.x + along * k.x, c * p.y + s * kp.y + along * k.y,
+    c * p.z + s * kp.z + along * k.z};
+}
+
+inline V3 turned(double along, const V3 & axis, double c, const V3 & normal, double s,
+  const V3 & side)
+{
+  return {along * axis.x + c * normal.x + s * side.x, along * axis.y + c * normal.y + s * side.y,
+    along * axis.z + c * normal.z + s * side.z};
+}
+
+struct Root
+{
+  double angle;
+  int sign;
+};
+
+// a cos(theta) + b sin(theta) = c: returns the number of roots (-1: a = b = 0)
+int cosine_roots(double a, double b, double c, Root * roots)
+{
+  const double r = std::hypot(a, b);
+  if (r < kDegenerate) {
+    return -1;
+  }
+  const double x = c / r;
+  const double phi = std::atan2(b, a);
+  if (x > 1.0 || x < -1.0) {
+    if (std::fabs(x) > 1.0 + kRootTolerance) {
+      return 0;
+    }
+    roots[0] = {x > 0 ? phi : phi + kPi, 0};
+    return 1;
+  }
+  const double delta = std::acos(x);
+  if (delta == 0.0 || delta == kPi) {
+    roots[0] = {phi + delta, 0};
+    return 1;
+  }
+  roots[0] = {phi + delta, 1};
+  roots[1] = {phi - delta, -1};
+  return 2;
+}
+
+// theta wrapped into (-pi, pi], as subproblems.wrap
+double wrap(double theta)
+{
+  theta = std::fmod(theta, 2.0 * kPi);
+  if (theta > kPi) {
+    return theta - 2.0 * kPi;
+  }
+  if (theta <= -kPi) {
+    return theta + 2.0 * kPi;
+  }
+  return theta;
+}
+
+// The roots of a subproblem, or the free angle (singular) when it had none to choose.
+int roots_or_free(int count, Root * roots, double free, bool * singular)
+{
+  if (count < 0) {
+    roots[0] = {free, 0};
+    *singular = true;
+    return 1;
+  }
+  *singular = false;
+  return count;
+}
+
+struct Candidate
+{
+  double theta[6];
+  int signs[3];
+  bool singular;
+  double position_error, orientation_error;
+};
+
+struct Rigid
+{
+  double r[3][3];
+  double t[3];
+};
+
+struct ThreeParallel
+{
+  V3 w0, w4, w5, u, v, q, p0;
+  double sign2, sign3;
+  double omega_along0;
+  V3 omega_normal0, w0_x_omega;
+  double height, p0_u, p0_v, cos4, sin4, const4, omega_along4;
+  V3 omega_normal4, w4_x_omega;
+  double p1_2d[2], upper[2], lower[2], wrist_2d[2];
+  double elbow_cos, elbow_sin, elbow_const;
+  Rigid home_inverse, home;
+  V3 axes[6], points[6];
+  double low[6], high[6];   // joint limits [rad]; +-inf for continuous joints
+
+  void solve(const Rigid & e, const double hint[6], std::vector<Candidate> & out) const;
+  void check(const Rigid & target, Candidate & candidate) const;
+};
+
+inline V3 apply(const double r[3][3], const V3 & v)
+{
+  return {r[0][0] * v.x + r[0][1] * v.y + r[0][2] * v.z,
+    r[1][0] * v.x + r[1][1] * v.y + r[1][2] * v.z,
+    r[2][0] * v.x + r[2][1] * v.y + r[2][2] * v.z};
+}
+
+inline V3 apply_transposed(const double r[3][3], const V3 & v)
+{
+  return {r[0][0] * v.x + r[1][0] * v.y + r[2][0] * v.z,
+    r[0][1] * v.x + r[1][1] * v.y + r[2][1] * v.z,
+    r[0][2] * v.x + r[1][2] * v.y + r[2][2] * v.z};
+}
+
+inline Rigid product(const Rigid & a, const Rigid & b)
+{
+  Rigid c;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      c.r[i][j] = a.r[i][0] * b.r[0][j] + a.r[i][1] * b.r[1][j] + a.r[i][2] * b.r[2][j];
+    }
+    c.t[i] = a.r[i][0] * b.t[0] + a.r[i][1] * b.t[1] + a.r[i][2] * b.t[2] + a.t[i];
+  }
+  return c;
+}
+
+void ThreeParallel::solve(const Rigid & e, const double hint[6],
+  std::vector<Candidate> & out) const
+{
+  const V3 y = apply(e.r, q);
+  const V3 arm = {y.x + e.t[0] - p0.x, y.y + e.t[1] - p0.y, y.z + e.t[2] - p0.z};
+  Root roots0[2];
+  bool free0;
+  const int n0 = roots_or_free(
+    cosine_roots(dot(arm, omega_normal0), dot(arm, w0_x_omega),
+    height - omega_along0 * dot(arm, w0), roots0), roots0, hint[0], &free0);
+  for (int i0 = 0; i0 < n0; ++i0) {
+    const double theta0 = roots0[i0].angle;
+    const double c0 = std::cos(theta0), s0 = std::sin(theta0);
+    const V3 a = turned(omega_along0, w0, c0, omega_normal0, s0, w0_x_omega);
+    const V3 g = apply_transposed(e.r, a);
+    const V3 turned_u = rotate(w0, theta0, u), turned_v = rotate(w0, theta0, v);
+    const double z_u = dot(arm, turned_u) + p0_u - p1_2d[0];
+    const double z_v = dot(arm, turned_v) + p0_v - p1_2d[1];
+    const double g5 = dot(g, w5);
+    Root roots4[2];
+    bool free4;
+    const int n4 = roots_or_free(cosine_roots(cos4, sin4, g5 - const4, roots4), roots4,
+        hint[4], &free4);
+    for (int i4 = 0; i4 < n4; ++i4) {
+      const double theta4 = roots4[i4].angle;
+      const double c4 = std::cos(theta4), s4 = std::sin(theta4);
+      const V3 h = turned(omega_along4, w4, c4, omega_normal4, -s4, w4_x_omega);
+      const bool free5 = 1.0 - g5 * g5 < 1e-24;
+      const double theta5 = free5 ? hint[5] :
+        std::atan2(dot(w5, cross(g, h)), dot(g, h) - g5 * dot(w5, h));
+      const V3 ev = apply(e.r, rotate(w5, -theta5, rotate(w4, -theta4, u)));
+      const double total = std::atan2(dot(ev, turned_v), dot(ev, turned_u));
+      const double ct = std::cos(total), st = std::sin(total);
+      const double tx = z_u - (ct * wrist_2d[0] - st * wrist_2d[1]);
+      const double ty = z_v - (st * wrist_2d[0] + ct * wrist_2d[1]);
+      Root roots2[2];
+      bool free2;
+      const int n2 = roots_or_free(
+        cosine_roots(elbow_cos, elbow_sin, 0.5 * (tx * tx + ty * ty) - elbow_const, roots2),
+        roots2, sign2 * hint[2], &free2);
+      for (int i2 = 0; i2 < n2; ++i2) {
+        const double phi = roots2[i2].angle;
+        const double c2 = std::cos(phi), s2 = std::sin(phi);
+        const double ex = c2 * upper[0] - s2 * upper[1] + lower[0];
+        const double ey = s2 * upper[0] + c2 * upper[1] + lower[1];
+        const bool free1 = ex * ex + ey * ey < 1e-24;
+        const double theta1 = free1 ? hint[1] : std::atan2(ty, tx) - std::atan2(ey, ex);
+        Candidate candidate;
+        candidate.theta[0] = theta0;
+        candidate.theta[1] = theta1;
+        candidate.theta[2] = sign2 * phi;
+        candidate.theta[3] = sign3 * (total - theta1 - phi);
+        candidate.theta[4] = theta4;
+        candidate.theta[5] = theta5;
+        candidate.signs[0] = roots0[i0].sign;
+        candidate.signs[1] = roots2[i2].sign;
+        candidate.signs[2] = roots4[i4].sign;
+        candidate.singular = free0 || free4 || free5 || free2 || free1 ||
+          roots0[i0].sign == 0 || roots2[i2].sign == 0 || roots4[i4].sign == 0;
+        out.push_back(candidate);
+      }
+    }
+  }
+}
+
+// The FK of the 6 joints (product of exponentials) and its errors to the target.
+void ThreeParallel::check(const Rigid & target, Candidate & candidate) const
+{
+  Rigid pose = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, {0, 0, 0}};
+  for (int j = 0; j < 6; ++j) {
+    const V3 & k = axes[j];
+    const V3 & p = points[j];
+    const double c = std::cos(candidate.theta[j]), s = std::sin(candidate.theta[j]);
+    const double w = 1.0 - c;
+    Rigid joint;
+    joint.r[0][0] = c + w * k.x * k.x;
+    joint.r[1][1] = c + w * k.y * k.y;
+    joint.r[2][2] = c + w * k.z * k.z;
+    joint.r[0][1] = w * k.x * k.y - s * k.z;
+    joint.r[1][0] = w * k.x * k.y + s * k.z;
+    joint.r[0][2] = w * k.x * k.z + s * k.y;
+    joint.r[2][0] = w * k.x * k.z - s * k.y;
+    joint.r[1][2] = w * k.y * k.z - s * k.x;
+    joint.r[2][1] = w * k.y * k.z + s * k.x;
+    const V3 moved = apply(joint.r, p);
+    joint.t[0] = p.x - moved.x;
+    joint.t[1] = p.y - moved.y;
+    joint.t[2] = p.z - moved.z;
+    pose = product(pose, joint);
+  }
+  pose = product(pose, home);
+  const double dx = pose.t[0] - target.t[0], dy = pose.t[1] - target.t[1];
+  const double dz = pose.t[2] - target.t[2];
+  candidate.position_error = std::sqrt(dx * dx + dy * dy + dz * dz);
+  double d[3][3];  // R R_t^T
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      d[i][j] = pose.r[i][0] * target.r[j][0] + pose.r[i][1] * target.r[j][1] +
+        pose.r[i][2] * target.r[j][2];
+    }
+  }
+  const double sx = d[2][1] - d[1][2], sy = d[0][2] - d[2][0], sz = d[1][0] - d[0][1];
+  candidate.orientation_error = std::atan2(0.5 * std::sqrt(sx * sx + sy * sy + sz * sz),
+      0.5 * (d[0][0] + d[1][1] + d[2][2] - 1.0));
+}
+
+// Read n floats from a Python sequence into out; false (with an exception set) otherwise.
+bool read_floats(PyObject * sequence, double * out, Py_ssize_t n, const char * what)
+{
+  PyObject * fast = PySequence_Fast(sequence, what);
+  if (fast == nullptr) {
+    return false;
+  }
+  if (PySequence_Fast_GET_SIZE(fast) != n) {
+    PyErr_Format(PyExc_ValueError, "%s: %zd values expected, got %zd", what, n,
+      PySequence_Fast_GET_SIZE(fast));
+    Py_DECREF(fast);
+    return false;
+  }
+  PyObject ** items = PySequence_Fast_ITEMS(fast);
+  for (Py_ssize_t i = 0; i < n; ++i) {
+    out[i] = PyFloat_AsDouble(items[i]);
+    if (out[i] == -1.0 && PyErr_Occurred()) {
+      Py_DECREF(fast);
+      return false;
+    }
+  }
+  Py_DECREF(fast);
+  return true;
+}
+
+// A pose given as 3 or 4 rows of 4 floats (nested lists).
+bool read_rigid(PyObject * rows, Rigid & pose)
+{
+  PyObject * fast = PySequence_Fast(rows, "the pose must be rows of 4 floats");
+  if (fast == nullptr) {
+    return false;
+  }
+  if (PySequence_Fast_GET_SIZE(fast) < 3) {
+    Py_DECREF(fast);
+    PyErr_SetString(PyExc_ValueError, "the pose must have at least 3 rows");
+    return false;
+  }
+  for (int i = 0; i < 3; ++i) {
+    double row[4];
+    if (!read_floats(PySequence_Fast_GET_ITEM(fast, i), row, 4, "a pose row")) {
+      Py_DECREF(fast);
+      return false;
+    }
+    pose.r[i][0] = row[0];
+    pose.r[i][1] = row[1];
+    pose.r[i][2] = row[2];
+    pose.t[i] = row[3];
+  }
+  Py_DECREF(fast);
+  return true;
+}
+
+void destroy(PyObject * capsule)
+{
+  delete static_cast<ThreeParallel *>(PyCapsule_GetPointer(capsule, kCapsule));
+}
+
+V3 v3(const double * values) {return {values[0], values[1], values[2]};}
+
+constexpr Py_ssize_t kConstants =
+  3 * 7 + 2 + 1 + 3 + 3 + 6 + 1 + 3 + 3 + 8 + 3 + 12 + 12 + 36 + 12;
+
+// three_parallel(constants) -> capsule; the order is ThreeParallel.native_constants'.
+PyObject * make(PyObject *, PyObject * args)
+{
+  PyObject * sequence;
+  if (!PyArg_ParseTuple(args, "O", &sequence)) {
+    return nullptr;
+  }
+  std::vector<double> c(kConstants);
+  if (!read_floats(sequence, c.data(), kConstants, "the three_parallel constants")) {
+    return nullptr;
+  }
+  auto * family = new ThreeParallel();
+  const double * x = c.data();
+  family->w0 = v3(x); x += 3;
+  family->w4 = v3(x); x += 3;
+  family->w5 = v3(x); x += 3;
+  family->u = v3(x); x += 3;
+  family->v = v3(x); x += 3;
+  family->q = v3(x); x += 3;
+  family->p0 = v3(x); x += 3;
+  family->sign2 = *x++;
+  family->sign3 = *x++;
+  family->omega_along0 = *x++;
+  family->omega_normal0 = v3(x); x += 3;
+  family->w0_x_omega = v3(x); x += 3;
+  family->height = *x++;
+  family->p0_u = *x++;
+  family->p0_v = *x++;
+  family->cos4 = *x++;
+  family->sin4 = *x++;
+  family->const4 = *x++;
+  family->omega_along4 = *x++;
+  family->omega_normal4 = v3(x); x += 3;
+  family->w4_x_omega = v3(x); x += 3;
+  for (double * pair : {family->p1_2d, family->upper, family->lower, family->wrist_2d}) {
+    pair[0] = *x++;
+    pair[1] = *x++;
+  }
+  family->elbow_cos = *x++;
+  family->elbow_sin = *x++;
+  family->elbow_const = *x++;
+  for (Rigid * pose : {&family->home_inverse, &family->home}) {
+    for (int i = 0; i < 3; ++i) {
+      pose->r[i][0] = *x++;
+      pose->r[i][1] = *x++;
+      pose->r[i][2] = *x++;
+      pose->t[i] = *x++;
+    }
+  }
+  for (int j = 0; j < 6; ++j) {
+    family->axes[j] = v3(x); x += 3;
+    family->points[j] = v3(x); x += 3;
+  }
+  for (int j = 0; j < 6; ++j) {
+    family->low[j] = *x++;
+    family->high[j] = *x++;
+  }
+  PyObject * capsule = PyCapsule_New(family, kCapsule, destroy);
+  if (capsule == nullptr) {
+    delete family;
+  }
+  return capsule;
+}
+
+// ((theta (6,)), (shoulder, elbow, wrist), singular, position_error, orientation_error)
+PyObject * as_tuple(const Candidate & candidate, const double t[6])
+{
+  return Py_BuildValue(
+    "(dddddd)(iii)Odd", t[0], t[1], t[2], t[3], t[4], t[5], candidate.signs[0],
+    candidate.signs[1], candidate.signs[2], candidate.singular ? Py_True : Py_False,
+    candidate.position_error, candidate.orientation_error);
+}
+
+// candidates(capsule, target_rows, hint) -> tuple of ((theta0..5), (shoulder, elbow, wrist),
+// singular, position_error, orientation_error): angles wrapped into (-pi, pi], errors of the
+// FK above.
+PyObject * candidates(PyObject *, PyObject * args)
+{
+  PyObject * capsule, * rows, * hint_sequence;
+  if (!PyArg_ParseTuple(args, "OOO", &capsule, &rows, &hint_sequence)) {
+    return nullptr;
+  }
+  const auto * family = static_cast<const ThreeParallel *>(
+    PyCapsule_GetPointer(capsule, kCapsule));
+  Rigid target;
+  double hint[6];
+  if (family == nullptr || !read_rigid(rows, target) ||
+    !read_floats(hint_sequence, hint, 6, "the hint"))
+  {
+    return nullptr;
+  }
+  std::vector<Candidate> found;
+  found.reserve(8);
+  family->solve(product(target, family->home_inverse), hint, found);
+  PyObject * result = PyTuple_New(static_cast<Py_ssize_t>(found.size()));
+  if (result == nullptr) {
+    return nullptr;
+  }
+  for (std::size_t i = 0; i < found.size(); ++i) {
+    Candidate & candidate = found[i];
+    family->check(target, candidate);
+    double t[6];
+    for (int j = 0; j < 6; ++j) {
+      t[j] = wrap(candidate.theta[j]);
+    }
+    PyObject * item = as_tuple(candidate, t);
+    if (item == nullptr) {
+      Py_DECREF(result);
+      return nullptr;
+    }
+    PyTuple_SET_ITEM(result, static_cast<Py_ssize_t>(i), item);
+  }
+  return result;
+}
+
+// The equivalent of angle (mod 2 pi) within [low, high] nearest seed; false if none.
+bool nearest_in_limits(double angle, double seed, double low, double high, double * out)
+{
+  const double near = seed + wrap(angle - seed);
+  if (low <= near && near <= high) {
+    *out = near;
+    return true;
+  }
+  bool found = false;
+  double best = 0.0;
+  for (double value = near + 2.0 * kPi * std::ceil((low - near) / (2.0 * kPi));
+    value <= high; value += 2.0 * kPi)
+  {
+    if (value >= low && (!found || std::fabs(value - seed) < std::fabs(best - seed))) {
+      best = value;
+      found = true;
+    }
+  }
+  *out = best;
+  return found;
+}
+
+// ranked(capsule, target_rows, seed) -> the candidates as `candidates` gives them, each at
+// its in-limit equivalent nearest the seed (those with none dropped), nearest first.
+PyObject * ranked(PyObject *, PyObject * args)
+{
+  PyObject * capsule, * rows, * seed_sequence;
+  if (!PyArg_ParseTuple(args, "OOO", &capsule, &rows, &seed_sequence)) {
+    return nullptr;
+  }
+  const auto * family = static_cast<const ThreeParallel *>(
+    PyCapsule_GetPointer(capsule, kCapsule));
+  Rigid target;
+  double seed[6];
+  if (family == nullptr || !read_rigid(rows, target) ||
+    !read_floats(seed_sequence, seed, 6, "the seed"))
+  {
+    return nullptr;
+  }
+  std::vector<Candidate> found;
+  found.reserve(8);
+  family->solve(product(target, family->home_inverse), seed, found);
+  std::vector<std::pair<double, std::size_t>> order;
+  for (std::size_t i = 0; i < found.size(); ++i) {
+    Candidate & candidate = found[i];
+    double distance = 0.0;
+    bool inside = true;
+    for (int j = 0; j < 6 && inside; ++j) {
+      inside = nearest_in_limits(candidate.theta[j], seed[j], family->low[j], family->high[j],
+          &candidate.theta[j]);
+      distance += (candidate.theta[j] - seed[j]) * (candidate.theta[j] - seed[j]);
+    }
+    if (inside) {
+      order.emplace_back(distance, i);
+    }
+  }
+  std::stable_sort(order.begin(), order.end(),
+    [](const auto & a, const auto & b) {return a.first < b.first;});
+  PyObject * result = PyTuple_New(static_cast<Py_ssize_t>(order.size()));
+  if (result == nullptr) {
+    return nullptr;
+  }
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    Candidate & candidate = found[order[i].second];
+    family->check(target, candidate);
+    const double * t = candidate.theta;
+    PyObject * item = as_tuple(candidate, t);
+    if (item == nullptr) {
+      Py_DECREF(result);
+      return nullptr;
+    }
+    PyTuple_SET_ITEM(result, static_cast<Py_ssize_t>(i), item);
+  }
+  return result;
+}
+
+PyMethodDef kMethods[] = {
+  {"three_parallel", make, METH_VARARGS,
+    "three_parallel(constants) -> capsule of ThreeParallel.native_constants()."},
+  {"candidates", candidates, METH_VARARGS,
+    "candidates(capsule, target_rows, hint) -> ((theta (6,)), (shoulder, elbow, wrist), "
+    "singular, position_error, orientation_error) per candidate, after an FK check."},
+  {"ranked", ranked, METH_VARARGS,
+    "ranked(capsule, target_rows, seed) -> the candidates at their in-limit equivalents "
+    "nearest the seed, nearest first."},
+  {nullptr, nullptr, 0, nullptr}};
+
+PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_native",
+  "The compiled hot path of the three_parallel closed form (see src/analytic_native.cpp).", -1,
+  kMethods, nullptr, nullptr, nullptr, nullptr};
+
+}  // namespace
+
+PyMODINIT_FUNC PyInit__native(void) {return PyModule_Create(&kModule);}

@@ -1,0 +1,58 @@
+"""The compiled three_parallel path against its Python reference: the same solutions."""
+
+from ik_service.analytic import closed_form_for
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import load_example_robot
+import numpy as np
+import pytest
+
+POSES = 200
+
+
+@pytest.fixture(scope='module', params=['ur5', 'ur10', 'z1'])
+def pair(request):
+    """Return (compiled, Python) closed forms of one arm and its backend."""
+    model = load_example_robot(request.param)
+    compiled, python = closed_form_for(model), closed_form_for(model, native=False)
+    return compiled, python, PinocchioBackend(model)
+
+
+def assert_same(compiled, python):
+    """Assert two tuples of Solution are the same solutions, in the same order."""
+    assert len(compiled) == len(python)
+    for a, b in zip(compiled, python):
+        assert a.branch == b.branch and a.singular == b.singular
+        assert np.abs(a.theta - b.theta).max() < 1e-12
+
+
+def test_the_compiled_path_is_used_on_three_parallel_arms(pair):
+    compiled, python, _ = pair
+    assert compiled._native is not None and python._native is None
+
+
+def test_every_solution_is_the_same(pair):
+    compiled, python, backend = pair
+    rng = np.random.default_rng(11)
+    model = compiled.model
+    for _ in range(POSES):
+        theta = model.random_configuration(rng)
+        target = backend.tip_poses(theta)[0]
+        assert_same(compiled.solve_all(target, limits=False),
+                    python.solve_all(target, limits=False))
+        seed = model.random_configuration(rng)
+        assert_same(compiled.solve_all(target, seed=seed), python.solve_all(target, seed=seed))
+        a, b = compiled.closest(target, seed), python.closest(target, seed)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert_same((a,), (b,))
+
+
+@pytest.mark.parametrize('theta', [[0.3, -1.0, 1.2, 0.4, 0.0, 0.5],     # wrist aligned
+                                   [0.3, -1.0, 0.0, 0.4, 0.9, 0.5]])    # arm stretched
+def test_singular_poses_are_the_same(theta):
+    model = load_example_robot('ur5')
+    compiled, python = closed_form_for(model), closed_form_for(model, native=False)
+    target = PinocchioBackend(model).tip_poses(np.array(theta))[0]
+    assert_same(compiled.solve_all(target, seed=theta), python.solve_all(target, seed=theta))
+    assert_same(compiled.solve_all(target, limits=False), python.solve_all(target, limits=False))
+    assert_same((compiled.closest(target, theta),), (python.closest(target, theta),))
