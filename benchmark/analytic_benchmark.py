@@ -15,8 +15,8 @@ around each call, median and p95:
   the same configurations) on UR5; `Robot.three_parallel_two_intersecting` with our axes
   and offsets on UR10 and Z1 (its `three_parallel` returns no exact solution on these);
 - our levenberg_marquardt: `Solver(PinocchioBackend(model))` with default SolverOptions,
-  5 ms timeout, mid-range seed; and the same seeded by the analytic closest solution
-  (does an analytic seed help the numerical method?).
+  5 ms timeout, mid-range seed; the same seeded by the analytic closest solution (LM time
+  only), and closest + LM timed together (does an analytic seed help the numerical method?).
 "found" is the share of poses whose solutions include the original configuration (modulo
 2 pi, to 1e-6); for the LM rows it is the verified success rate.
 
@@ -165,6 +165,15 @@ def run_robot(name, n, seed):
     rows['levenberg_marquardt, mid seed'] = run_lm(model, targets, [mid] * n)
     seeds = [mid if c is None else c.theta for c in closest]
     rows['levenberg_marquardt, analytic seed'] = run_lm(model, targets, seeds)
+    solver = Solver(PinocchioBackend(model), SolverOptions(timeout=TIMEOUT))
+
+    def seeded(target):
+        found = ik.closest(target, mid)
+        return solver.solve(target, mid if found is None else found.theta)
+
+    times, results = timed(seeded, targets)
+    rows['closest, then levenberg_marquardt from it'] = summary(
+        times, [result.success for result in results])
     lm = rows['levenberg_marquardt, mid seed']['median_us']
     rows['ratio closest / LM (medians)'] = rows['ours, closest']['median_us'] / lm
     if 'median_us' in rows.get('EAIK, all', {}):
@@ -186,7 +195,7 @@ def markdown(results, args, notes):
              '"found": share of poses whose returned solutions include the original '
              'configuration (mod 2 pi, 1e-6); for the LM rows, the verified success rate. '
              'The "analytic seed" LM row is seeded by `closest` (its time excludes the '
-             'analytic solve).', '',
+             'analytic solve; the "closest, then" row times both).', '',
              '| arm | family | row | median [us] | p95 [us] | found | solutions / pose |',
              '|---|---|---|---|---|---|---|']
     for robot, rows in results.items():

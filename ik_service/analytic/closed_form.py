@@ -9,8 +9,8 @@ import itertools
 import math
 from typing import NamedTuple
 
-from ik_service.analytic.chain import Chain
 from ik_service.analytic import _native
+from ik_service.analytic.chain import Chain
 from ik_service.analytic.families import (
     classify,
     FAMILY_NAMES,
@@ -149,7 +149,7 @@ class ClosedForm:
         target. An unreachable pose gives ().
         """
         target, seed = self._check(target_in_base, seed)
-        solutions = []
+        solutions, rows, kinds = [], [], []
         for theta, branch, singular, errors in self._candidates(target, seed):
             theta, errors = self._verified(theta, target, errors)
             if theta is None:
@@ -159,11 +159,18 @@ class ClosedForm:
                     theta = [wrap(v) for v in theta]
                 solutions.append(Solution(np.array(theta), branch, *errors, singular))
                 continue
-            for equivalent in self._equivalents(theta, seed):
-                solutions.append(Solution(np.array(equivalent), branch, *errors, singular))
-        if seed is None or not limits:
+            equivalents = self._equivalents(theta, seed)
+            rows.extend(equivalents)
+            kinds.extend([(branch, errors, singular)] * len(equivalents))
+        if not limits or not rows:
             return tuple(sorted(solutions, key=_branch_key))
-        return tuple(sorted(solutions, key=lambda s: _distance(s.theta, seed)))
+        thetas = np.array(rows)     # (k, m): one array, each Solution a row of it
+        solutions = [Solution(theta, branch, *errors, singular)
+                     for theta, (branch, errors, singular) in zip(thetas, kinds)]
+        if seed is None:
+            return tuple(sorted(solutions, key=_branch_key))
+        order = np.argsort(np.linalg.norm(thetas - seed, axis=1), kind='stable')
+        return tuple(solutions[i] for i in order.tolist())
 
     def closest(self, target_in_base, seed):
         """
