@@ -142,32 +142,32 @@ class ClosedForm:
         more than 2 pi gives one solution per in-limit equivalent angle (theta + 2 pi k);
         a continuous joint gives one angle, the equivalent nearest the seed, else in
         (-pi, pi]. Sorted by distance |theta - seed| to `seed` (m,) when given, else by
-        branch (+ before -) and then theta.
+        branch (shoulder, elbow, wrist signs; + before 0 before -), ties as found.
         limits=False: one solution per branch, angles in (-pi, pi], limits not applied
         (the set other closed-form solvers return), in branch order.
         Every solution's FK is within POSITION_TOLERANCE, ORIENTATION_TOLERANCE of the
         target. An unreachable pose gives ().
         """
         target, seed = self._check(target_in_base, seed)
-        solutions, rows, kinds = [], [], []
+        rows, kinds = [], []
         for theta, branch, singular, errors in self._candidates(target, seed):
-            theta, errors = self._verified(theta, target, errors)
-            if theta is None:
-                continue
+            if errors is None or errors[0] > POLISHED or errors[1] > POLISHED:
+                theta, errors = self._verified(theta, target, errors)
+                if theta is None:
+                    continue
             if not limits:
-                if self._native is None:  # the compiled path gives wrapped angles
-                    theta = [wrap(v) for v in theta]
-                solutions.append(Solution(np.array(theta), branch, *errors, singular))
+                rows.append(theta if self._native else [wrap(v) for v in theta])
+                kinds.append((branch, errors, singular))
                 continue
             equivalents = self._equivalents(theta, seed)
             rows.extend(equivalents)
             kinds.extend([(branch, errors, singular)] * len(equivalents))
-        if not limits or not rows:
-            return tuple(sorted(solutions, key=_branch_key))
+        if not rows:
+            return ()
         thetas = np.array(rows)     # (k, m): one array, each Solution a row of it
         solutions = [Solution(theta, branch, *errors, singular)
                      for theta, (branch, errors, singular) in zip(thetas, kinds)]
-        if seed is None:
+        if seed is None or not limits:
             return tuple(sorted(solutions, key=_branch_key))
         order = np.argsort(np.linalg.norm(thetas - seed, axis=1), kind='stable')
         return tuple(solutions[i] for i in order.tolist())
@@ -409,5 +409,5 @@ _BRANCH_RANK = {branch: rank for rank, branch in enumerate(
 
 
 def _branch_key(solution):
-    """Sort key: branch signs + before -, then theta."""
-    return _BRANCH_RANK[solution.branch], solution.theta.tolist()
+    """Sort key: branch signs, + before 0 before -."""
+    return _BRANCH_RANK[solution.branch]
