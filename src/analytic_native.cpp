@@ -411,18 +411,29 @@ PyObject * make(PyObject *, PyObject * args)
   return capsule;
 }
 
-// ((theta (6,)), (shoulder, elbow, wrist), singular, position_error, orientation_error)
+// The rank of a branch: its index in itertools.product((1, 0, -1), repeat=3), the order of
+// closed_form.BRANCHES (shoulder, elbow, wrist; + before 0 before -).
+int rank(const Candidate & candidate)
+{
+  int value = 0;
+  for (int sign : candidate.signs) {
+    value = 3 * value + (sign > 0 ? 0 : (sign == 0 ? 1 : 2));
+  }
+  return value;
+}
+
+// ((theta (6,)), branch rank, singular, position_error, orientation_error)
 PyObject * as_tuple(const Candidate & candidate, const double t[6])
 {
   return Py_BuildValue(
-    "(dddddd)(iii)Odd", t[0], t[1], t[2], t[3], t[4], t[5], candidate.signs[0],
-    candidate.signs[1], candidate.signs[2], candidate.singular ? Py_True : Py_False,
-    candidate.position_error, candidate.orientation_error);
+    "(dddddd)iOdd", t[0], t[1], t[2], t[3], t[4], t[5], rank(candidate),
+    candidate.singular ? Py_True : Py_False, candidate.position_error,
+    candidate.orientation_error);
 }
 
-// candidates(capsule, target_rows, hint) -> tuple of ((theta0..5), (shoulder, elbow, wrist),
-// singular, position_error, orientation_error): angles wrapped into (-pi, pi], errors of the
-// FK above.
+// candidates(capsule, target_rows, hint) -> tuple of ((theta0..5), branch rank, singular,
+// position_error, orientation_error) in branch order: angles wrapped into (-pi, pi], errors
+// of the FK above.
 PyObject * candidates(PyObject *, PyObject * args)
 {
   PyObject * capsule, * rows, * hint_sequence;
@@ -441,6 +452,8 @@ PyObject * candidates(PyObject *, PyObject * args)
   std::vector<Candidate> found;
   found.reserve(8);
   family->solve(product(target, family->home_inverse), hint, found);
+  std::stable_sort(found.begin(), found.end(),
+    [](const Candidate & a, const Candidate & b) {return rank(a) < rank(b);});
   PyObject * result = PyTuple_New(static_cast<Py_ssize_t>(found.size()));
   if (result == nullptr) {
     return nullptr;
@@ -542,8 +555,8 @@ PyMethodDef kMethods[] = {
   {"three_parallel", make, METH_VARARGS,
     "three_parallel(constants) -> capsule of ThreeParallel.native_constants()."},
   {"candidates", candidates, METH_VARARGS,
-    "candidates(capsule, target_rows, hint) -> ((theta (6,)), (shoulder, elbow, wrist), "
-    "singular, position_error, orientation_error) per candidate, after an FK check."},
+    "candidates(capsule, target_rows, hint) -> ((theta (6,)), branch rank, singular, "
+    "position_error, orientation_error) per candidate, in branch order, after an FK check."},
   {"ranked", ranked, METH_VARARGS,
     "ranked(capsule, target_rows, seed) -> the candidates at their in-limit equivalents "
     "nearest the seed, nearest first."},

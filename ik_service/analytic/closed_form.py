@@ -56,8 +56,10 @@ class Branch(NamedTuple):
         return ' '.join(f'{name}{marks[sign]}' for name, sign in zip(self._fields, self))
 
 
-# Every Branch by its signs, made once.
-BRANCHES = {signs: Branch(*signs) for signs in itertools.product((1, -1, 0), repeat=3)}
+# Every Branch, made once, in the order solve_all gives them: + before 0 before -, shoulder
+# first; a branch's index here is its rank (src/analytic_native.cpp computes the same).
+BRANCHES = tuple(Branch(*signs) for signs in itertools.product((1, 0, -1), repeat=3))
+_RANK = {tuple(branch): rank for rank, branch in enumerate(BRANCHES)}
 
 
 class Solution(NamedTuple):
@@ -150,25 +152,28 @@ class ClosedForm:
         """
         target, seed = self._check(target_in_base, seed)
         rows, kinds = [], []
-        for theta, branch, singular, errors in self._candidates(target, seed):
-            if errors is None or errors[0] > POLISHED or errors[1] > POLISHED:
+        for theta, rank, singular, position, orientation in self._candidates(target, seed):
+            errors = (position, orientation)
+            if position is None or position > POLISHED or orientation > POLISHED:
                 theta, errors = self._verified(theta, target, errors)
                 if theta is None:
                     continue
             if not limits:
                 rows.append(theta if self._native else [wrap(v) for v in theta])
-                kinds.append((branch, errors, singular))
+                kinds.append((rank, errors, singular))
                 continue
             equivalents = self._equivalents(theta, seed)
             rows.extend(equivalents)
-            kinds.extend([(branch, errors, singular)] * len(equivalents))
+            kinds.extend([(rank, errors, singular)] * len(equivalents))
         if not rows:
             return ()
         thetas = np.array(rows)     # (k, m): one array, each Solution a row of it
-        solutions = [Solution(theta, branch, *errors, singular)
-                     for theta, (branch, errors, singular) in zip(thetas, kinds)]
+        solutions = [Solution(theta, BRANCHES[rank], errors[0], errors[1], singular)
+                     for theta, (rank, errors, singular) in zip(thetas, kinds)]
         if seed is None or not limits:
-            return tuple(sorted(solutions, key=_branch_key))
+            if self._native is None:    # the compiled path gives them in branch order
+                solutions.sort(key=lambda solution: _RANK[solution.branch])
+            return tuple(solutions)
         order = np.argsort(np.linalg.norm(thetas - seed, axis=1), kind='stable')
         return tuple(solutions[i] for i in order.tolist())
 
@@ -182,23 +187,21 @@ class ClosedForm:
         """
         target, seed = self._check(target_in_base, seed)
         if self._native is not None:
-            ranked = [(theta, BRANCHES[signs], singular, (position, orientation))
-                      for theta, signs, singular, position, orientation
-                      in _native.ranked(self._native, target, seed)]
+            ranked = _native.ranked(self._native, target, seed)
         else:
             ranked = []
-            for theta, branch, singular, errors in self._candidates(target, seed):
+            for theta, rank, singular, *errors in self._candidates(target, seed):
                 nearest = self._nearest(theta, seed)
                 if nearest is not None:
-                    ranked.append((nearest, branch, singular, errors))
+                    ranked.append((nearest, rank, singular, *errors))
             ranked.sort(key=lambda entry: _distance(entry[0], seed))
-        for theta, branch, singular, errors in ranked:
+        for theta, rank, singular, *errors in ranked:
             verified, errors = self._verified(theta, target, errors)
             if verified is None:
                 continue
             nearest = self._nearest(verified, seed) if verified is not theta else theta
             if nearest is not None:
-                return Solution(np.array(nearest), branch, *errors, singular)
+                return Solution(np.array(nearest), BRANCHES[rank], *errors, singular)
         return None
 
     # -- candidates, verification, limits ------------------------------------------------
@@ -225,17 +228,16 @@ class ClosedForm:
 
     def _candidates(self, target, seed):
         """
-        Return the family's candidates as (theta (m,) sequence, Branch, singular, errors).
+        Return the candidates as (theta (m,), branch rank, singular, position, orientation).
 
-        errors: (position, orientation) of the compiled path's FK check, or None (not
+        position, orientation: the errors [m], [rad] of the compiled path's own FK check,
+        which also gives the candidates in branch order; None from the Python path (not
         checked yet: `_verified` does it).
         """
         columns = self._columns
         hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
         if self._native is not None:
-            return [(theta, BRANCHES[signs], singular, (position, orientation))
-                    for theta, signs, singular, position, orientation
-                    in _native.candidates(self._native, target, hint)]
+            return _native.candidates(self._native, target, hint)
         if self._inverted:
             target = _rigid_inverse(target)
         e = _product(target, self._home_inverse)
@@ -251,7 +253,7 @@ class ClosedForm:
                     theta[column] = angle
             if self._inverted:
                 signs = signs[::-1]
-            candidates.append((theta, BRANCHES[signs], singular or 0 in signs, None))
+            candidates.append((theta, _RANK[signs], singular or 0 in signs, None, None))
         return candidates
 
     def _verified(self, theta, target, errors=None):
@@ -263,7 +265,7 @@ class ClosedForm:
         floor takes up to NEWTON_STEPS Newton steps on the solved joints, each checked by
         Pinocchio's FK.
         """
-        if errors is None:
+        if errors is None or errors[0] is None:
             errors = _pose_errors(self._tip_pose(theta), target)
         steps = 0
         while (errors[0] > POLISHED or errors[1] > POLISHED) and steps < NEWTON_STEPS:
@@ -401,13 +403,3 @@ def _pose_errors(pose, target):
 def _distance(theta, seed):
     """Return |theta - seed| (Euclidean, [rad]) of two sequences."""
     return math.sqrt(sum((a - b) ** 2 for a, b in zip(theta, seed)))
-
-
-# Branches in the order solve_all gives them: + before 0 before -, shoulder first.
-_BRANCH_RANK = {branch: rank for rank, branch in enumerate(
-    sorted(BRANCHES.values(), key=lambda branch: tuple(-sign for sign in branch)))}
-
-
-def _branch_key(solution):
-    """Sort key: branch signs, + before 0 before -."""
-    return _BRANCH_RANK[solution.branch]
