@@ -13,12 +13,14 @@ around each call, median and p95:
 - EAIK (eaik.IK_HP.HPRobot, built from the same joint axes and offsets): all solutions;
 - ik-geo: all solutions; `Robot.ur5()` (its own UR5 parameters, targets from its own FK of
   the same configurations) on UR5; `Robot.three_parallel_two_intersecting` with our axes
-  and offsets on UR10 and Z1 (its `three_parallel` returns no exact solution on these);
+  and offsets on UR10 and Z1 (its `three_parallel` returns no exact solution on these, and
+  this one's do not hold the original configuration either: its time only);
 - our levenberg_marquardt: `Solver(PinocchioBackend(model))` with default SolverOptions,
   5 ms timeout, mid-range seed; the same seeded by the analytic closest solution (LM time
   only), and closest + LM timed together (does an analytic seed help the numerical method?).
-"found" is the share of poses whose solutions include the original configuration (modulo
-2 pi, to 1e-6); for the LM rows it is the verified success rate.
+The rows take turns, chunk by chunk of 50 poses, so the machine's load weighs on all rows
+alike. "found" is the share of poses whose solutions include the original configuration
+(modulo 2 pi, to 1e-6); for the LM rows it is the verified success rate.
 
 Usage: .venv/bin/python benchmark/analytic_benchmark.py [--n 1000]
 Writes benchmark/results/analytic.md and analytic.json. Requires requirements-benchmark.txt.
@@ -42,6 +44,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TIMEOUT = 0.005
 FOUND = 1e-6
+CHUNK = 50
+ROWS = ('ours, all', 'ours, all in limits', 'ours, closest', 'EAIK, all', 'ik-geo, all',
+        'levenberg_marquardt, mid seed', 'levenberg_marquardt, analytic seed',
+        'closest, then levenberg_marquardt from it')
 
 
 def wrapped(theta):
@@ -52,16 +58,6 @@ def wrapped(theta):
 def contains(solutions, theta):
     """Return whether one of the joint vectors `solutions` equals theta modulo 2 pi."""
     return any(np.abs(wrapped(np.asarray(q) - theta)).max() < FOUND for q in solutions)
-
-
-def timed(call, items):
-    """Return (seconds per item (list), answers (list)) of call(item) over items."""
-    clock, times, answers = time.perf_counter, [], []
-    for item in items:
-        start = clock()
-        answers.append(call(item))
-        times.append(clock() - start)
-    return times, answers
 
 
 def summary(times, found):
@@ -93,8 +89,8 @@ def offsets(chain):
                       chain.home[:3, 3] - chain.points[-1]])
 
 
-def run_ik_geo(name, chain, thetas, targets):
-    """Return the ik-geo row: its time for all solutions and whether they hold theta."""
+def ik_geo_solver(name, chain, thetas, targets):
+    """Return (solve(i) -> joint vectors of pose i, note) of ik-geo."""
     import ik_geo
 
     if name == 'ur5':
@@ -107,27 +103,20 @@ def run_ik_geo(name, chain, thetas, targets):
         # ik-geo's rotation lists are column-major: pass R^T (of R home^T) as rows
         goals = [((target[:3, :3] @ chain.home[:3, :3].T).T.tolist(),
                   target[:3, 3].tolist()) for target in targets]
-    times, answers = timed(lambda goal: robot.get_ik(*goal), goals)
-    found = [contains([q for q, approximate in answer if not approximate], theta)
-             for answer, theta in zip(answers, thetas)]
-    row = summary(times, found)
-    row['note'] = note
-    return row
 
+    def solve(i):
+        return [q for q, approximate in robot.get_ik(*goals[i]) if not approximate]
 
-def run_lm(model, targets, seeds):
-    """Return the LM row: default options, 5 ms, one seed per target; success = verified."""
-    solver = Solver(PinocchioBackend(model), SolverOptions(timeout=TIMEOUT))
-    solver.solve(targets[0], seeds[0])   # warm the cache, as a node would
-    times, results = timed(lambda pair: solver.solve(pair[0], pair[1]),
-                           list(zip(targets, seeds)))
-    row = summary(times, [result.success for result in results])
-    row['median_iterations'] = float(np.median([result.iterations for result in results]))
-    return row
+    return solve, note
 
 
 def run_robot(name, n, seed):
-    """Return the rows of one arm."""
+    """
+    Return the rows of one arm.
+
+    In turns: every row solves a chunk of CHUNK poses (warm, as in a loop), then the next
+    row the same chunk, so that the load of this shared machine weighs on every row alike.
+    """
     model = load_example_robot(name)
     backend = PinocchioBackend(model)
     ik = closed_form_for(model)
@@ -136,50 +125,84 @@ def run_robot(name, n, seed):
     thetas = [model.random_configuration(rng) for _ in range(n)]
     targets = [backend.tip_poses(theta)[0] for theta in thetas]
     mid = model.mid_configuration()
-    rows = {'family': ik.family}
+    lm = Solver(PinocchioBackend(model), SolverOptions(timeout=TIMEOUT))
+    lm.solve(targets[0], mid)   # warm the cache, as a node would
+    closest = {}
 
-    times, answers = timed(lambda target: ik.solve_all(target, limits=False), targets)
-    rows['ours, all'] = summary(times, [contains([s.theta for s in answer], theta)
-                                        for answer, theta in zip(answers, thetas)])
-    rows['ours, all']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
-    times, answers = timed(lambda target: ik.solve_all(target, seed=mid), targets)
-    rows['ours, all in limits'] = summary(times, [contains([s.theta for s in answer], theta)
-                                                  for answer, theta in zip(answers, thetas)])
-    rows['ours, all in limits']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
-    times, closest = timed(lambda target: ik.closest(target, mid), targets)
-    rows['ours, closest'] = summary(times, [c is not None for c in closest])
+    def nearest(i):
+        closest[i] = ik.closest(targets[i], mid)
+        return closest[i]
 
+    def seed_of(i):
+        return mid if closest[i] is None else closest[i].theta
+
+    def holds(i):
+        return lambda solutions: contains([getattr(s, 'theta', s) for s in solutions],
+                                          thetas[i])
+
+    calls = {   # label: (call(i), found(answer, i), figure(answer) or None)
+        'ours, all': (lambda i: ik.solve_all(targets[i], limits=False),
+                      lambda a, i: holds(i)(a), len),
+        'ours, all in limits': (lambda i: ik.solve_all(targets[i], seed=mid),
+                                lambda a, i: holds(i)(a), len),
+        'ours, closest': (nearest, lambda a, i: a is not None, None),
+        'levenberg_marquardt, mid seed': (lambda i: lm.solve(targets[i], mid),
+                                          lambda a, i: a.success, lambda a: a.iterations),
+        'levenberg_marquardt, analytic seed': (lambda i: lm.solve(targets[i], seed_of(i)),
+                                               lambda a, i: a.success,
+                                               lambda a: a.iterations),
+        'closest, then levenberg_marquardt from it': (
+            lambda i: lm.solve(targets[i], _theta_or(ik.closest(targets[i], mid), mid)),
+            lambda a, i: a.success, None),
+    }
+    errors, notes = {}, {}
     try:
         solve = eaik_solver(chain)
+        calls['EAIK, all'] = (lambda i: solve(targets[i]), lambda a, i: holds(i)(a), len)
     except ImportError as error:
-        rows['EAIK, all'] = {'error': str(error)}
-    else:
-        times, answers = timed(solve, targets)
-        rows['EAIK, all'] = summary(times, [contains(a, t) for a, t in zip(answers, thetas)])
-        rows['EAIK, all']['mean_solutions'] = float(np.mean([len(a) for a in answers]))
+        errors['EAIK, all'] = str(error)
     try:
-        rows['ik-geo, all'] = run_ik_geo(name, chain, thetas, targets)
+        solve_geo, notes['ik-geo, all'] = ik_geo_solver(name, chain, thetas, targets)
+        calls['ik-geo, all'] = (solve_geo, lambda a, i: holds(i)(a), len)
     except ImportError as error:
-        rows['ik-geo, all'] = {'error': str(error)}
+        errors['ik-geo, all'] = str(error)
 
-    rows['levenberg_marquardt, mid seed'] = run_lm(model, targets, [mid] * n)
-    seeds = [mid if c is None else c.theta for c in closest]
-    rows['levenberg_marquardt, analytic seed'] = run_lm(model, targets, seeds)
-    solver = Solver(PinocchioBackend(model), SolverOptions(timeout=TIMEOUT))
-
-    def seeded(target):
-        found = ik.closest(target, mid)
-        return solver.solve(target, mid if found is None else found.theta)
-
-    times, results = timed(seeded, targets)
-    rows['closest, then levenberg_marquardt from it'] = summary(
-        times, [result.success for result in results])
-    lm = rows['levenberg_marquardt, mid seed']['median_us']
-    rows['ratio closest / LM (medians)'] = rows['ours, closest']['median_us'] / lm
-    if 'median_us' in rows.get('EAIK, all', {}):
+    clock = time.perf_counter
+    times = {label: [] for label in calls}
+    found = {label: [] for label in calls}
+    figures = {label: [] for label in calls}
+    for first in range(0, n, CHUNK):
+        for label, (call, judge, figure) in calls.items():
+            for i in range(first, min(first + CHUNK, n)):
+                start = clock()
+                answer = call(i)
+                times[label].append(clock() - start)
+                found[label].append(judge(answer, i))
+                if figure is not None:
+                    figures[label].append(figure(answer))
+    rows = {'family': ik.family}
+    for label in ROWS:
+        if label in errors:
+            rows[label] = {'error': errors[label]}
+            continue
+        rows[label] = summary(times[label], found[label])
+        if figures[label]:
+            key = 'mean_solutions' if 'levenberg' not in label else 'median_iterations'
+            average = np.mean if key == 'mean_solutions' else np.median
+            rows[label][key] = float(average(figures[label]))
+        if label in notes:
+            rows[label]['note'] = notes[label]
+    lm_median = rows['levenberg_marquardt, mid seed']['median_us']
+    rows['ratio closest / LM (medians)'] = rows['ours, closest']['median_us'] / lm_median
+    if 'median_us' in rows['EAIK, all']:
         eaik = rows['EAIK, all']['median_us']
         rows['ratio all / EAIK (medians)'] = rows['ours, all']['median_us'] / eaik
     return rows
+
+
+def _theta_or(solution, default):
+    """Return a Solution's theta, or `default` when there is none."""
+    return default if solution is None else solution.theta
 
 
 def markdown(results, args, notes):

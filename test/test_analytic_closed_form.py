@@ -87,6 +87,11 @@ def test_every_solution_reaches_the_target(sample):
 
 
 def test_the_solutions_are_those_of_eaik(sample):
+    assert_the_solutions_are_those_of_eaik(sample)
+
+
+def assert_the_solutions_are_those_of_eaik(sample):
+    """Assert that EAIK, on the same joint axes and offsets, finds the same solutions."""
     hp_robot = pytest.importorskip(
         'eaik.IK_HP', reason='EAIK (test-only comparison, requirements.txt) is not '
         'installed').HPRobot
@@ -205,8 +210,10 @@ def test_a_malformed_target_or_seed_is_rejected(ur5):
 
 
 def test_kinova_jaco2_spherical_is_a_spherical_wrist_with_continuous_joints():
+    # j2s6s200, the spherical-wrist Jaco2 of example-robot-data (EAIK classifies it so too)
     sample = Sample('kinova', poses=100)
     assert sample.ik.family == 'spherical_wrist'
+    assert_the_solutions_are_those_of_eaik(sample)
     model = sample.model
     for theta, target, solutions in zip(sample.thetas, sample.targets, sample.solutions):
         assert min(np.abs(wrapped(s.theta - theta)).max() for s in solutions) < SAME
