@@ -431,9 +431,10 @@ PyObject * as_tuple(const Candidate & candidate, const double t[6])
     candidate.orientation_error);
 }
 
-// candidates(capsule, target_rows, hint) -> tuple of ((theta0..5), branch rank, singular,
-// position_error, orientation_error) in branch order: angles wrapped into (-pi, pi], errors
-// of the FK above.
+// candidates(capsule, target_rows, hint) -> (thetas, meta, worst): thetas the k x 6 angles as
+// bytes of float64 (row-major, wrapped into (-pi, pi]), meta one (branch rank, singular,
+// position_error, orientation_error) per row, in branch order, errors of the FK above;
+// worst the largest of those errors (0 for none).
 PyObject * candidates(PyObject *, PyObject * args)
 {
   PyObject * capsule, * rows, * hint_sequence;
@@ -454,25 +455,36 @@ PyObject * candidates(PyObject *, PyObject * args)
   family->solve(product(target, family->home_inverse), hint, found);
   std::stable_sort(found.begin(), found.end(),
     [](const Candidate & a, const Candidate & b) {return rank(a) < rank(b);});
-  PyObject * result = PyTuple_New(static_cast<Py_ssize_t>(found.size()));
-  if (result == nullptr) {
+  std::vector<double> thetas(6 * found.size());
+  double worst = 0.0;
+  PyObject * meta = PyTuple_New(static_cast<Py_ssize_t>(found.size()));
+  if (meta == nullptr) {
     return nullptr;
   }
   for (std::size_t i = 0; i < found.size(); ++i) {
     Candidate & candidate = found[i];
     family->check(target, candidate);
-    double t[6];
     for (int j = 0; j < 6; ++j) {
-      t[j] = wrap(candidate.theta[j]);
+      thetas[6 * i + j] = wrap(candidate.theta[j]);
     }
-    PyObject * item = as_tuple(candidate, t);
+    worst = std::max({worst, candidate.position_error, candidate.orientation_error});
+    PyObject * item = Py_BuildValue(
+      "iOdd", rank(candidate), candidate.singular ? Py_True : Py_False,
+      candidate.position_error, candidate.orientation_error);
     if (item == nullptr) {
-      Py_DECREF(result);
+      Py_DECREF(meta);
       return nullptr;
     }
-    PyTuple_SET_ITEM(result, static_cast<Py_ssize_t>(i), item);
+    PyTuple_SET_ITEM(meta, static_cast<Py_ssize_t>(i), item);
   }
-  return result;
+  PyObject * bytes = PyBytes_FromStringAndSize(
+    reinterpret_cast<const char *>(thetas.data()),
+    static_cast<Py_ssize_t>(thetas.size() * sizeof(double)));
+  if (bytes == nullptr) {
+    Py_DECREF(meta);
+    return nullptr;
+  }
+  return Py_BuildValue("NNd", bytes, meta, worst);
 }
 
 // The equivalent of angle (mod 2 pi) within [low, high] nearest seed; false if none.
@@ -555,8 +567,8 @@ PyMethodDef kMethods[] = {
   {"three_parallel", make, METH_VARARGS,
     "three_parallel(constants) -> capsule of ThreeParallel.native_constants()."},
   {"candidates", candidates, METH_VARARGS,
-    "candidates(capsule, target_rows, hint) -> ((theta (6,)), branch rank, singular, "
-    "position_error, orientation_error) per candidate, in branch order, after an FK check."},
+    "candidates(capsule, target_rows, hint) -> (k x 6 float64 bytes, ((branch rank, "
+    "singular, position_error, orientation_error), ...), largest error), FK-checked."},
   {"ranked", ranked, METH_VARARGS,
     "ranked(capsule, target_rows, seed) -> the candidates at their in-limit equivalents "
     "nearest the seed, nearest first."},

@@ -66,9 +66,10 @@ class Solution(NamedTuple):
     """
     One verified IK solution.
 
-    theta: (m,) joint vector [rad]; branch: its `Branch`; position_error [m] and
-    orientation_error [rad]: of its FK to the target; singular: the pose is singular for
-    this branch (branches meet, or an angle is free and took the seed's or 0).
+    theta: (m,) joint vector [rad] (read-only from solve_all: rows of one array);
+    branch: its `Branch`; position_error [m] and orientation_error [rad]: of its FK to the
+    target; singular: the pose is singular for this branch (branches meet, or an angle is
+    free and took the seed's or 0).
     """
 
     theta: np.ndarray
@@ -151,28 +152,34 @@ class ClosedForm:
         target. An unreachable pose gives ().
         """
         target, seed = self._check(target_in_base, seed)
+        thetas, meta, worst = self._candidates(target, seed)
+        if not limits and worst <= POLISHED:     # the candidates as they are: no copy
+            return tuple([_new(Solution, (theta, BRANCHES[rank], position, orientation,
+                                          singular))
+                          for theta, (rank, singular, position, orientation)
+                          in zip(thetas, meta)])
         rows, kinds = [], []
-        for theta, rank, singular, position, orientation in self._candidates(target, seed):
+        for theta, (rank, singular, position, orientation) in zip(thetas, meta):
             errors = (position, orientation)
             if position is None or position > POLISHED or orientation > POLISHED:
                 theta, errors = self._verified(theta, target, errors)
                 if theta is None:
                     continue
+                theta = self._wrapped(theta)
             if not limits:
-                rows.append(theta if self._native else [wrap(v) for v in theta])
+                rows.append(theta)
                 kinds.append((rank, errors, singular))
                 continue
-            equivalents = self._equivalents(theta, seed)
+            equivalents = self._equivalents(theta.tolist(), seed)
             rows.extend(equivalents)
             kinds.extend([(rank, errors, singular)] * len(equivalents))
         if not rows:
             return ()
         thetas = np.array(rows)     # (k, m): one array, each Solution a row of it
-        solutions = [Solution(theta, BRANCHES[rank], errors[0], errors[1], singular)
+        thetas.flags.writeable = False
+        solutions = [_new(Solution, (theta, BRANCHES[rank], errors[0], errors[1], singular))
                      for theta, (rank, errors, singular) in zip(thetas, kinds)]
         if seed is None or not limits:
-            if self._native is None:    # the compiled path gives them in branch order
-                solutions.sort(key=lambda solution: _RANK[solution.branch])
             return tuple(solutions)
         order = np.argsort(np.linalg.norm(thetas - seed, axis=1), kind='stable')
         return tuple(solutions[i] for i in order.tolist())
@@ -190,7 +197,8 @@ class ClosedForm:
             ranked = _native.ranked(self._native, target, seed)
         else:
             ranked = []
-            for theta, rank, singular, *errors in self._candidates(target, seed):
+            thetas, meta, _ = self._candidates(target, seed)
+            for theta, (rank, singular, *errors) in zip(thetas.tolist(), meta):
                 nearest = self._nearest(theta, seed)
                 if nearest is not None:
                     ranked.append((nearest, rank, singular, *errors))
@@ -228,33 +236,41 @@ class ClosedForm:
 
     def _candidates(self, target, seed):
         """
-        Return the candidates as (theta (m,), branch rank, singular, position, orientation).
+        Return the candidates as (thetas (k, m) read-only, meta, worst), in branch order.
 
-        position, orientation: the errors [m], [rad] of the compiled path's own FK check,
-        which also gives the candidates in branch order; None from the Python path (not
-        checked yet: `_verified` does it).
+        thetas: angles [rad] in (-pi, pi] (locked joints at their value); meta: one
+        (branch rank, singular, position, orientation) per row, position and orientation
+        the errors [m], [rad] of the compiled path's own FK check, or None from the Python
+        path (not checked yet: `_verified` does it); worst: the largest error (inf when
+        not checked).
         """
         columns = self._columns
         hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
         if self._native is not None:
-            return _native.candidates(self._native, target, hint)
+            thetas, meta, worst = _native.candidates(self._native, target, hint)
+            return np.frombuffer(thetas).reshape(-1, 6), meta, worst
         if self._inverted:
             target = _rigid_inverse(target)
         e = _product(target, self._home_inverse)
-        candidates = []
+        found = []
         rows = (tuple(e[0][:3]), tuple(e[1][:3]), tuple(e[2][:3]))
         for angles, signs, singular in self._solver.solve(rows, (e[0][3], e[1][3], e[2][3]),
                                                           hint):
-            if self._in_order:
-                theta = list(angles)
-            else:
-                theta = list(self._theta_locked)
-                for column, angle in zip(columns, angles):
-                    theta[column] = angle
+            theta = self._theta_locked.tolist()
+            for column, angle in zip(columns, angles):
+                theta[column] = wrap(angle)
             if self._inverted:
                 signs = signs[::-1]
-            candidates.append((theta, _RANK[signs], singular or 0 in signs, None, None))
-        return candidates
+            found.append((_RANK[signs], theta, singular or 0 in signs))
+        found.sort(key=lambda entry: entry[0])
+        thetas = np.array([theta for _, theta, _ in found]).reshape(-1, self.model.m)
+        thetas.flags.writeable = False
+        return thetas, [(rank, singular, None, None) for rank, _, singular in found], math.inf
+
+    def _wrapped(self, theta):
+        """Return theta (m,) as an array, solved joints wrapped into (-pi, pi]."""
+        return np.array([value if fixed else wrap(value)
+                         for value, fixed in zip(theta, self._fixed)])
 
     def _verified(self, theta, target, errors=None):
         """
@@ -398,6 +414,9 @@ def _pose_errors(pose, target):
     trace = (a * ta + b * tb + c * tc) + (d * td + e * te + f * tf) + (g * tg + h * th + i * ti)
     sine = 0.5 * math.sqrt((d21 - d12) ** 2 + (d02 - d20) ** 2 + (d10 - d01) ** 2)
     return position, math.atan2(sine, 0.5 * (trace - 1.0))
+
+
+_new = tuple.__new__     # a NamedTuple without its Python-level __new__: the hot path
 
 
 def _distance(theta, seed):
