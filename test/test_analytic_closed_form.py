@@ -199,6 +199,16 @@ def test_an_unreachable_pose_has_no_solution(ur5):
     assert ik.closest(target, np.zeros(6)) is None
 
 
+def test_absurd_targets_have_no_solution(ur5):
+    ik, _ = ur5
+    huge = np.eye(4)
+    huge[:3, 3] = 1e300
+    assert ik.solve_all(huge) == () and ik.closest(huge, np.zeros(6)) is None
+    skewed = np.eye(4)
+    skewed[0, 1] = 0.5    # not a rotation: no FK reaches it
+    assert ik.solve_all(skewed, limits=False) == ()
+
+
 def test_a_malformed_target_or_seed_is_rejected(ur5):
     ik, _ = ur5
     with pytest.raises(InvalidInputError):
@@ -207,6 +217,8 @@ def test_a_malformed_target_or_seed_is_rejected(ur5):
         ik.solve_all(np.eye(3))
     with pytest.raises(InvalidInputError):
         ik.closest(np.eye(4), np.zeros(5))
+    with pytest.raises(InvalidInputError):
+        ik.closest(np.eye(4), np.full(6, np.inf))
 
 
 def test_kinova_jaco2_spherical_is_a_spherical_wrist_with_continuous_joints():

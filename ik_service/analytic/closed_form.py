@@ -215,7 +215,12 @@ class ClosedForm:
     # -- candidates, verification, limits ------------------------------------------------
 
     def _check(self, target_in_base, seed):
-        """Return (target rows as nested lists (4, 4), seed list or None), validated."""
+        """
+        Return (target rows as nested lists (4, 4), seed list or None), validated.
+
+        The target's last row is not read; a target that is not a rigid pose has no
+        solution (no FK matches it).
+        """
         try:
             target = np.asarray(target_in_base, dtype=np.float64)
         except (TypeError, ValueError):
@@ -224,14 +229,14 @@ class ClosedForm:
             raise InvalidInputError(f'the target must be a (4, 4) pose, not shape '
                                     f'{target.shape}')
         rows = target.tolist()
-        if not math.isfinite(math.fsum(rows[0] + rows[1] + rows[2])):  # any inf or nan
+        if not all(map(math.isfinite, rows[0] + rows[1] + rows[2])):
             raise InvalidInputError('the target is not finite')
         if seed is None:
             return rows, None
         if isinstance(seed, np.ndarray) and seed.shape == (self.model.m,):
-            seed = seed.tolist()
-            if math.isfinite(math.fsum(seed)):
-                return rows, seed
+            values = seed.tolist()
+            if all(map(math.isfinite, values)):
+                return rows, values
         return rows, self.model.check_joint_vector(seed).tolist()
 
     def _candidates(self, target, seed):
