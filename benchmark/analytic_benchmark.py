@@ -215,6 +215,8 @@ def markdown(results, args, notes):
              '(the machine is shared by several developers: compare rows of one run, as '
              f"ratios). Commit {notes['commit']}. Command: `.venv/bin/python "
              f'benchmark/analytic_benchmark.py --n {args.n}`.', '',
+             f'Rows take turns, chunk by chunk of {CHUNK} poses (warm within a chunk), so '
+             'that the load weighs on all alike. '
              '"found": share of poses whose returned solutions include the original '
              'configuration (mod 2 pi, 1e-6); for the LM rows, the verified success rate. '
              'The "analytic seed" LM row is seeded by `closest` (its time excludes the '
@@ -242,7 +244,9 @@ def markdown(results, args, notes):
                      f"{rows['ratio closest / LM (medians)']:.2f} |")
     notes_ik_geo = {robot: rows['ik-geo, all'].get('note') for robot, rows in results.items()}
     lines += ['', 'ik-geo rows: ' + '; '.join(f'{robot}: {note}'
-                                              for robot, note in notes_ik_geo.items()), '']
+                                              for robot, note in notes_ik_geo.items())
+              + '. Where its "found" is 0 %, its solutions do not reach the pose: its time '
+              'only.', '']
     return '\n'.join(lines)
 
 
