@@ -120,7 +120,7 @@ def run_robot(name, n, seed):
     model = load_example_robot(name)
     backend = PinocchioBackend(model)
     ik = closed_form_for(model)
-    chain = Chain.of_model(model)
+    chain = Chain.of_model(model, backend)
     rng = np.random.default_rng(seed)
     thetas = [model.random_configuration(rng) for _ in range(n)]
     targets = [backend.tip_poses(theta)[0] for theta in thetas]

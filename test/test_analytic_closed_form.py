@@ -95,7 +95,7 @@ def assert_the_solutions_are_those_of_eaik(sample):
     hp_robot = pytest.importorskip(
         'eaik.IK_HP', reason='EAIK (test-only comparison, requirements.txt) is not '
         'installed').HPRobot
-    chain = Chain.of_model(sample.model)
+    chain = Chain.of_model(sample.model, sample.backend)
     offsets = np.vstack([chain.points[0], np.diff(chain.points, axis=0),
                          chain.home[:3, 3] - chain.points[-1]])
     eaik = hp_robot(chain.axes, offsets)
@@ -295,7 +295,8 @@ def test_a_locked_joint_must_exist_and_be_within_its_limits():
 @pytest.mark.parametrize('name', ['ur5', 'z1', 'kinova'])
 def test_the_chain_read_from_the_model_has_the_model_fk(name):
     model = load_example_robot(name)
-    chain, backend = Chain.of_model(model), PinocchioBackend(model)
+    backend = PinocchioBackend(model)
+    chain = Chain.of_model(model, backend)
     rng = np.random.default_rng(7)
     for _ in range(20):
         theta = model.random_configuration(rng)

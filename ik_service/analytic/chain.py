@@ -5,8 +5,8 @@ Product of exponentials, every quantity in the BASE frame at theta = 0:
     tip_in_base(theta) = exp([S_1] theta_1) ... exp([S_n] theta_n) home
 joint i turns about the unit axis `axes[i]` (3,) through the point `points[i]` (3,) [m];
 `home` (4, 4) is tip_in_base at zero. exp([S] theta) is the rotation R = rot(axis, theta)
-with translation (I - R) point. The chain is read from the model's reduced Pinocchio model,
-so it is the model's kinematics, not a second description of the robot.
+with translation (I - R) point. The chain is read from the model's kinematics backend at
+zero, so it is the model's kinematics, not a second description of the robot.
 """
 
 import math
@@ -28,10 +28,12 @@ class Chain:
         self.n = len(self.names)
 
     @classmethod
-    def of_model(cls, model):
+    def of_model(cls, model, backend):
         """
-        Read the chain of a one-tip RobotModel at theta = 0 from its Pinocchio model.
+        Read the chain of a one-tip RobotModel at theta = 0 from its kinematics backend.
 
+        At zero, the tip Jacobian's column i is [w_i x (tip - p_i); w_i] (base axes), so
+        w_i x v_i = -(tip - p_i) normal to w_i, and tip + w_i x v_i is a point of axis i.
         Raises NoClosedFormError for several tips or a prismatic joint.
         """
         if len(model.tip_frames) != 1:
@@ -43,21 +45,12 @@ class Chain:
         if prismatic:
             raise NoClosedFormError(
                 f'closed forms solve revolute joints; prismatic joints {prismatic}')
-        pin_model = model.pinocchio_model
-        data = pin_model.createData()
-        pin.computeJointJacobians(pin_model, data, model.to_pinocchio_q(np.zeros(model.m)))
-        pin.updateFramePlacements(pin_model, data)
-        base = data.oMf[pin_model.getFrameId(model.base_frame, pin.BODY)]
-        tip = data.oMf[pin_model.getFrameId(model.tip_frames[0], pin.BODY)]
-        rotation, origin = base.rotation, base.translation
-        axes, points = [], []
-        for name in model.joint_names:
-            joint = pin_model.joints[pin_model.getJointId(name)]
-            twist = data.J[:, joint.idx_v]          # spatial twist [v; w] in world, unit rate
-            v, w = twist[:3], twist[3:]
-            axes.append(rotation.T @ w)
-            points.append(rotation.T @ (np.cross(w, v) - origin))   # v = -w x p, |w| = 1
-        return cls(axes, points, (base.inverse() * tip).homogeneous, model.joint_names)
+        zero = np.zeros(model.m)
+        home = backend.tip_poses(zero)[0]
+        jacobian = backend.tip_jacobians(zero)[0]
+        axes = jacobian[3:].T
+        points = home[:3, 3] + np.cross(axes, jacobian[:3].T)
+        return cls(axes, points, home, model.joint_names)
 
     def locked(self, index, value):
         """

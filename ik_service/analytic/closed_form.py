@@ -22,7 +22,6 @@ from ik_service.core.errors import InvalidInputError, NoClosedFormError
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import pose_error
 import numpy as np
-import pinocchio as pin
 
 TWO_PI = 2.0 * math.pi
 
@@ -85,13 +84,14 @@ class ClosedForm:
 
     Attributes: model; family (str, see ik_service.analytic.families); locked ({joint
     name: value [rad]}); solved_joints (the 6 joint names the closed form solves).
-    An instance holds scratch data (Pinocchio Data, a backend): use one per thread.
+    An instance holds scratch data (its own PinocchioBackend): use one per thread.
     """
 
     def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE, native=True):
         """Read and classify the chain; see `closed_form_for`."""
         self.model = model
-        full = Chain.of_model(model)
+        self._backend = PinocchioBackend(model)
+        full = Chain.of_model(model, self._backend)
         self.locked = dict(locked or {})
         self._theta_locked = np.zeros(model.m)
         chain = full
@@ -122,14 +122,6 @@ class ClosedForm:
         self._free = [i for i in range(model.m) if model.joint_names[i] not in self.locked]
         home = chain.inverted().home if self._inverted else chain.home
         self._home_inverse = np.linalg.inv(home).tolist()
-        self._backend = PinocchioBackend(model)
-        self._pin_model = model.pinocchio_model
-        self._data = self._pin_model.createData()
-        self._tip_id = self._pin_model.getFrameId(model.tip_frames[0], pin.BODY)
-        self._q_is_theta = model.nq == model.m
-        pin.framesForwardKinematics(self._pin_model, self._data, pin.neutral(self._pin_model))
-        base = self._data.oMf[self._pin_model.getFrameId(model.base_frame, pin.BODY)]
-        self._world_in_base = None if base.isIdentity() else base.inverse()
         self._lower = model.lower.tolist()
         self._upper = model.upper.tolist()
         self._continuous = [kind == 'continuous' for kind in model.joint_types]
@@ -282,9 +274,9 @@ class ClosedForm:
         Return (theta, (position_error, orientation_error)) after polishing, or (None, None).
 
         errors: those of the compiled path's own FK check (product of exponentials), or None:
-        then Pinocchio's FK of the whole model gives them. A solution off the floating-point
-        floor takes up to NEWTON_STEPS Newton steps on the solved joints, each checked by
-        Pinocchio's FK.
+        then the backend's fresh FK of the whole model (Pinocchio) gives them. A solution
+        off the floating-point floor takes up to NEWTON_STEPS Newton steps on the solved
+        joints, each checked by that FK.
         """
         if errors is None or errors[0] is None:
             errors = _pose_errors(self._tip_pose(theta), target)
@@ -300,18 +292,11 @@ class ClosedForm:
         return None, None
 
     def _tip_pose(self, theta):
-        """
-        Return tip_in_base (4 rows of 4 floats) of theta (m,) by Pinocchio's FK.
-
-        The model's own kinematics, not the chain the closed form was derived from, on this
-        instance's Data: a few Pinocchio calls, since this runs once per candidate.
-        """
-        q = np.array(theta) if self._q_is_theta else self.model.to_pinocchio_q(np.array(theta))
-        pin.forwardKinematics(self._pin_model, self._data, q)
-        placement = pin.updateFramePlacement(self._pin_model, self._data, self._tip_id)
-        if self._world_in_base is not None:
-            placement = self._world_in_base * placement
-        return placement.homogeneous.tolist()
+        """Return tip_in_base (3 rows of 4 floats) of theta (m,) by the backend's fresh FK."""
+        position, rotation = self._backend.verification_poses(
+            np.asarray(theta, dtype=np.float64), (0,))[0]
+        (x, y, z), rows = position.tolist(), rotation.tolist()
+        return (rows[0] + [x], rows[1] + [y], rows[2] + [z])
 
     def _newton_step(self, theta, target):
         """Return theta (m,) after one Newton step on the solved joints (least squares)."""
