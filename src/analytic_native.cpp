@@ -431,28 +431,42 @@ PyObject * as_tuple(const Candidate & candidate, const double t[6])
     candidate.orientation_error);
 }
 
+// The common part of `candidates` and `ranked`: parse (capsule, target_rows, hint) and
+// solve; hint (the seed) is copied to `hint_out` when given. False with an exception set.
+bool solve_call(PyObject * args, const ThreeParallel ** family, Rigid * target,
+  std::vector<Candidate> & found, double * hint_out = nullptr)
+{
+  PyObject * capsule, * rows, * hint_sequence;
+  if (!PyArg_ParseTuple(args, "OOO", &capsule, &rows, &hint_sequence)) {
+    return false;
+  }
+  *family = static_cast<const ThreeParallel *>(PyCapsule_GetPointer(capsule, kCapsule));
+  double hint[6];
+  if (*family == nullptr || !read_rigid(rows, *target) ||
+    !read_floats(hint_sequence, hint, 6, "the hint"))
+  {
+    return false;
+  }
+  found.reserve(8);
+  (*family)->solve(product(*target, (*family)->home_inverse), hint, found);
+  if (hint_out != nullptr) {
+    std::copy(hint, hint + 6, hint_out);
+  }
+  return true;
+}
+
 // candidates(capsule, target_rows, hint) -> (thetas, meta, worst): thetas the k x 6 angles as
 // bytes of float64 (row-major, wrapped into (-pi, pi]), meta one (branch rank, singular,
 // position_error, orientation_error) per row, in branch order, errors of the FK above;
 // worst the largest of those errors (0 for none).
 PyObject * candidates(PyObject *, PyObject * args)
 {
-  PyObject * capsule, * rows, * hint_sequence;
-  if (!PyArg_ParseTuple(args, "OOO", &capsule, &rows, &hint_sequence)) {
-    return nullptr;
-  }
-  const auto * family = static_cast<const ThreeParallel *>(
-    PyCapsule_GetPointer(capsule, kCapsule));
+  const ThreeParallel * family;
   Rigid target;
-  double hint[6];
-  if (family == nullptr || !read_rigid(rows, target) ||
-    !read_floats(hint_sequence, hint, 6, "the hint"))
-  {
+  std::vector<Candidate> found;
+  if (!solve_call(args, &family, &target, found)) {
     return nullptr;
   }
-  std::vector<Candidate> found;
-  found.reserve(8);
-  family->solve(product(target, family->home_inverse), hint, found);
   std::stable_sort(found.begin(), found.end(),
     [](const Candidate & a, const Candidate & b) {return rank(a) < rank(b);});
   std::vector<double> thetas(6 * found.size());
@@ -513,22 +527,13 @@ bool nearest_in_limits(double angle, double seed, double low, double high, doubl
 // its in-limit equivalent nearest the seed (those with none dropped), nearest first.
 PyObject * ranked(PyObject *, PyObject * args)
 {
-  PyObject * capsule, * rows, * seed_sequence;
-  if (!PyArg_ParseTuple(args, "OOO", &capsule, &rows, &seed_sequence)) {
-    return nullptr;
-  }
-  const auto * family = static_cast<const ThreeParallel *>(
-    PyCapsule_GetPointer(capsule, kCapsule));
+  const ThreeParallel * family;
   Rigid target;
+  std::vector<Candidate> found;
   double seed[6];
-  if (family == nullptr || !read_rigid(rows, target) ||
-    !read_floats(seed_sequence, seed, 6, "the seed"))
-  {
+  if (!solve_call(args, &family, &target, found, seed)) {
     return nullptr;
   }
-  std::vector<Candidate> found;
-  found.reserve(8);
-  family->solve(product(target, family->home_inverse), seed, found);
   std::vector<std::pair<double, std::size_t>> order;
   for (std::size_t i = 0; i < found.size(); ++i) {
     Candidate & candidate = found[i];
