@@ -13,12 +13,12 @@ from ik_service.core.errors import UnknownRobotError, URDFError
 # name -> (URDF path inside example-robot-data's robots/ folder, base frame, tip frames)
 EXAMPLE_ROBOTS = {
     'ur5': ('ur_description/urdf/ur5_robot.urdf', 'base_link', ('ee_link',)),
-    'ur10': ('ur_description/urdf/ur10_robot.urdf', 'base_link', ('ee_link',)),
     'panda': ('panda_description/urdf/panda.urdf', 'panda_link0', ('panda_hand_tcp',)),
     'xarm7': ('xarm_description/urdf/xarm7.urdf', 'link_base', ('link_eef',)),
     'kinova': ('kinova_description/robots/kinova.urdf', 'j2s6s200_link_base',
                ('j2s6s200_end_effector',)),
     'z1': ('z1_description/urdf/z1.urdf', 'link00', ('gripperStator',)),
+    'ur10': ('ur_description/urdf/ur10_robot.urdf', 'base_link', ('ee_link',)),
     'allegro': ('allegro_hand_description/urdf/allegro_right_hand.urdf', 'palm_link',
                 ('link_3.0_tip', 'link_7.0_tip', 'link_11.0_tip', 'link_15.0_tip')),
     'talos_arms': ('talos_data/robots/talos_reduced.urdf', 'base_link',
