@@ -12,8 +12,9 @@ import time
 from builtin_interfaces.msg import Time
 from ik_service.analytic import closed_form_for
 from ik_service.core import InvalidInputError, NoClosedFormError, UnknownJointError
-from ik_service.ros.conversions import joint_state_message, RequestError, seed_from_names
-from ik_service.ros.service import _model, error_response, target_of
+from ik_service.ros.conversions import joint_state_message, RequestError
+from ik_service.ros.planning import _tip as tip_of
+from ik_service.ros.service import error_response, model_for_tips, seed_of, target_of
 from ik_service_interfaces.srv import SolveAll
 
 Response = SolveAll.Response
@@ -49,16 +50,9 @@ class SolveAllService:
             return error_response(response, Response.NO_ROBOT_MODEL,
                                   'no robot model is loaded yet', started)
         try:
-            tip = request.tip_frame or session.tip_frame
-            if tip not in session.model.frame_names:
-                raise RequestError(Response.INVALID_LINK_NAME,
-                                   f"unknown tip frame '{tip}'; frames are: "
-                                   f"{', '.join(session.model.frame_names)}")
-            model = _model(session, (tip,))
-            seed = (seed_from_names(request.seed_names, request.seed_positions, model,
-                                    session.all_joint_names)
-                    if request.seed_names or request.seed_positions
-                    else model.mid_configuration())
+            tip = tip_of(session, request)
+            model = model_for_tips(session, (tip,))
+            seed = seed_of(session, model, request, None)
             target = target_of(session, model, seed, tip, request.target,
                                'target').target_in_base
             locked = {name: float(seed[model.joint_index(name)])
