@@ -1,7 +1,7 @@
 """
-The ik_service node: the SolveIK service, target following and joint-state publishing.
+The ik_service node: the SolveIK service, target following, joint states, markers, diagnostics.
 
-Executors, callback groups and threads (three, so that service calls, parameter changes and
+Executors, callback groups and threads (four, so that service calls, parameter changes and
 the target stream never wait on one another):
 - a MultiThreadedExecutor runs the node itself: the parameter services in the default
   callback group, robot_description and the robot's joint states in a second group;
@@ -13,7 +13,10 @@ the target stream never wait on one another):
   MultiThreadedExecutor's waiting thread to a worker cost 0.2 ms of a 1 ms round trip here;
 - target following runs on a third thread: a companion node `<name>_follower` holds the
   target subscription (depth 1) and the joint-state publisher, spun the same way.
-  rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here.
+  rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here;
+- the markers and /diagnostics timers run on a fourth: a companion `<name>_monitor`, spun
+  the same way (a wake of the node's MultiThreadedExecutor costs about 1 ms of the GIL,
+  which a 10 Hz timer there would take from the other threads).
 Shared state is an immutable RobotSession and a settings snapshot, both replaced by
 reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
 """
@@ -24,11 +27,13 @@ import signal
 import sys
 import threading
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from ik_service.core import IKError
-from ik_service.ros import parameters
-from ik_service.ros.conversions import joint_state_message, RequestError
+from ik_service.ros import diagnostics, parameters
+from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
 from ik_service.ros.follower import Follower
+from ik_service.ros.markers import MarkerPublisher
 from ik_service.ros.planner import Planner
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
@@ -49,6 +54,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 
 Settings = collections.namedtuple('Settings', 'values options')
@@ -56,6 +62,12 @@ Settings = collections.namedtuple('Settings', 'values options')
 # Calls are answered one at a time: up to 100 requests (and replies) wait in line, where the
 # services default (keep last 10) would drop requests of an eleventh concurrent caller.
 SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Targets: newest only, and best effort so that best-effort publishers (teleop devices) match
+# as well as reliable ones.
+TARGET_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Markers: the newest array, kept for a late RViz.
+MARKER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class StartupError(Exception):
@@ -75,6 +87,8 @@ class IKServiceNode(Node):
         self._solution_lock = threading.Lock()
         self._follower = Follower()
         self._robot_joints = None
+        self._solves = diagnostics.Window()
+        self._followed = diagnostics.Window()
         try:
             self._settings = Settings(values, options_from_parameters(values))
             self._session = self._session_from_parameters(values)
@@ -85,6 +99,7 @@ class IKServiceNode(Node):
 
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
+        self._warm_ups = []
         solver_node = self._companion('solver')
         solver_node.create_service(
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
@@ -94,25 +109,33 @@ class IKServiceNode(Node):
             solver_node, self.resolve_service_name('~/solve_all'), SERVICE_QOS)
         self._planner = Planner(self, self._companion('planner', threads=2), SERVICE_QOS)
         follow_node = self._companion('follower')
+        monitor = self._companion('monitor')
+        self._markers = MarkerPublisher(monitor.create_publisher(
+            MarkerArray, self.resolve_topic_name('~/markers'), MARKER_QOS), self.get_clock())
+        self._marker_timer = monitor.create_timer(1.0, self._draw_markers)
+        self._schedule_markers(values['markers.max_rate'])
+        self._diagnostics = monitor.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        monitor.create_timer(1.0, self._publish_diagnostics)
         self._joint_states = follow_node.create_publisher(
             JointState, self.resolve_topic_name(values['following.joint_states_output_topic']),
             10)
         follow_node.create_subscription(
             PoseStamped, self.resolve_topic_name('~/target_pose'), self._on_target,
-            QoSProfile(depth=1))
+            TARGET_QOS)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, values['robot_description_topic'],
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
         self._subscribe_robot_joints(input_group, values)
-        for _, _, thread in self._companions:
-            thread.start()
         if self._session is not None:
-            self._log_model('loaded')
+            # before the threads start: their first callback is the warm-up, not a call
+            self._model_loaded('loaded')
         else:
             topic = values['robot_description_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
+        for _, _, thread in self._companions:
+            thread.start()
 
     def _companion(self, role, threads=1):
         """
@@ -132,6 +155,7 @@ class IKServiceNode(Node):
         executor.add_node(node)
         thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
         self._companions.append((node, executor, thread))
+        self._warm_ups.append(node.create_guard_condition(self._warm_up))
         return node
 
     def _subscribe_robot_joints(self, group, values):
@@ -165,12 +189,63 @@ class IKServiceNode(Node):
             return None
         return RobotSession(urdf, values['base_frame'], values['tip_frame'], source)
 
-    def _log_model(self, verb):
-        """Log the loaded robot in one line."""
+    def _model_loaded(self, verb):
+        """Log the robot just loaded, warn of a doubtful set-up, warm every solving thread."""
         model = self._session.model
-        self.get_logger().info(
+        logger = self.get_logger()
+        logger.info(
             f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
             f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
+        if len(model.tip_candidates) > 1:
+            logger.warn(
+                f"tip_frame '' chose '{model.tip_frames[0]}' among chain ends as long: "
+                f'{list(model.tip_candidates)}; set tip_frame to choose')
+        if (model.m >= diagnostics.POSITION_ONLY_WARNING_JOINTS
+                and self._settings.options.orientation_weight == 0):
+            logger.warn(
+                f'a {model.m}-joint chain solved position only (solver.orientation_weight '
+                '0): the orientation of the tip is left free; set solver.orientation_weight '
+                '(e.g. 1.0) to solve 6-D poses')
+        for guard in self._warm_ups:
+            guard.trigger()
+
+    def _warm_up(self):
+        """Solve once on this thread with the current robot and settings (a guard condition)."""
+        session = self._session
+        if session is None:
+            return
+        try:
+            session.warm_up(self._settings.options)
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'warm-up failed: {exc!r}')
+
+    def _publish_diagnostics(self):
+        """Publish /diagnostics: the model, the solves and the following (a timer, 1 Hz)."""
+        try:
+            name = self.get_fully_qualified_name()
+            self._diagnostics.publish(diagnostics.diagnostic_array(
+                self.get_clock().now().to_msg(), [
+                    diagnostics.model_status(name, self._session, self._settings.options),
+                    diagnostics.solver_status(name, self._solves.snapshot(), CODE_NAMES,
+                                              SolveIK.Response.FAILURE),
+                    diagnostics.following_status(name, self._followed.snapshot())]))
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=10.0)
+
+    def _schedule_markers(self, max_rate):
+        """Draw the markers `max_rate` times a second [Hz] on their timer (0: never)."""
+        if max_rate > 0:
+            self._marker_timer.timer_period_ns = int(1e9 / max_rate)
+            self._marker_timer.reset()
+        else:
+            self._marker_timer.cancel()
+
+    def _draw_markers(self):
+        """Publish the markers of the newest outcome (the marker timer); never raises."""
+        try:
+            self._markers.flush()
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'markers failed: {exc!r}', throttle_duration_sec=10.0)
 
     def _on_set_parameters(self, changes):
         """Validate a parameter change as a whole: new options, and the new robot if any."""
@@ -199,10 +274,13 @@ class IKServiceNode(Node):
         """Apply the change validated just before, at once: settings and robot together."""
         if self._pending is None:
             return
+        previous_rate = self._settings.values['markers.max_rate']
         (self._settings, session), self._pending = self._pending, None
+        if self._settings.values['markers.max_rate'] != previous_rate:
+            self._schedule_markers(self._settings.values['markers.max_rate'])
         if session is not self._session:
             self._session = session
-            self._log_model('swapped to')
+            self._model_loaded('swapped to')
 
     def _on_robot_description(self, message):
         """Load a robot from the topic when no parameter names one; keep the old on error."""
@@ -219,7 +297,7 @@ class IKServiceNode(Node):
             return
         verb = 'loaded' if self._session is None else 'swapped to'
         self._session = session
-        self._log_model(verb)
+        self._model_loaded(verb)
 
     def _on_robot_joints(self, message):
         """Keep the newest joint states of the real robot, by joint name."""
@@ -260,6 +338,12 @@ class IKServiceNode(Node):
             answer.message = f'internal error: {exc!r}'
         if solution is not None:
             self.remember(solution)
+        self._solves.record(answer.success, answer.solve_time, answer.error_code,
+                            answer.message)
+        if answer.positions and self._settings.values['markers.max_rate'] > 0:
+            self._markers.offer(session, (request.tip_frame or session.tip_frame,)
+                                + tuple(request.extra_tip_frames), answer.positions,
+                                answer.tip_errors, answer.success)
         return answer
 
     def destroy_node(self):
@@ -272,9 +356,10 @@ class IKServiceNode(Node):
             node.destroy_node()
         return super().destroy_node()
 
-    def _on_target(self, message):
+    def _on_target(self, message, info):
         """Follow one target pose; nothing escapes the callback (it would stop the spin)."""
         try:
+            self._followed.note_sequence(info['publication_sequence_number'])
             self._follow(message)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'following failed unexpectedly: {exc!r}')
@@ -290,8 +375,10 @@ class IKServiceNode(Node):
             theta, result = self._follower.update(session, settings.options, settings.values,
                                                   message, self._robot_theta(session))
         except (RequestError, IKError) as exc:
+            self._followed.record(False)
             self.get_logger().warn(f'target_pose rejected: {exc}', throttle_duration_sec=1.0)
             return
+        self._followed.record(result.success, result.elapsed)
         if not result.success:
             self.get_logger().warn(
                 f'target_pose unreachable ({result.reason}, position error '
@@ -301,6 +388,9 @@ class IKServiceNode(Node):
         if theta is not None:
             self._joint_states.publish(
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
+        if settings.values['markers.max_rate'] > 0:
+            self._markers.offer(session, (session.tip_frame,), result.theta,
+                                result.tip_errors, result.success)
 
 
 def spin(executor):
