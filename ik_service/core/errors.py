@@ -61,3 +61,7 @@ class UnknownRobotError(UnknownNameError):
     """A named example robot does not exist."""
 
     kind = 'robot'
+
+
+class NoClosedFormError(IKError):
+    """The chain has no closed-form IK among the analytic families; the message says why."""

@@ -18,6 +18,7 @@ EXAMPLE_ROBOTS = {
     'kinova': ('kinova_description/robots/kinova.urdf', 'j2s6s200_link_base',
                ('j2s6s200_end_effector',)),
     'z1': ('z1_description/urdf/z1.urdf', 'link00', ('gripperStator',)),
+    'ur10': ('ur_description/urdf/ur10_robot.urdf', 'base_link', ('ee_link',)),
     'allegro': ('allegro_hand_description/urdf/allegro_right_hand.urdf', 'palm_link',
                 ('link_3.0_tip', 'link_7.0_tip', 'link_11.0_tip', 'link_15.0_tip')),
     'talos_arms': ('talos_data/robots/talos_reduced.urdf', 'base_link',

@@ -37,6 +37,7 @@ from ik_service.ros.markers import MarkerPublisher
 from ik_service.ros.planner import Planner
 from ik_service.ros.resources import resolve_path
 from ik_service.ros.service import handle, options_from_parameters
+from ik_service.ros.solve_all import SolveAllService
 from ik_service.session import RobotSession
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
@@ -99,9 +100,13 @@ class IKServiceNode(Node):
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
         self._warm_ups = []
-        self._companion('solver').create_service(
+        solver_node = self._companion('solver')
+        solver_node.create_service(
             SolveIK, self.resolve_service_name('~/solve'), self._on_solve,
             qos_profile=SERVICE_QOS)
+        # ~/solve_all on the same thread: its closed forms hold Pinocchio Data of their own
+        SolveAllService(lambda: self._session).serve(
+            solver_node, self.resolve_service_name('~/solve_all'), SERVICE_QOS)
         self._planner = Planner(self, self._companion('planner', threads=2), SERVICE_QOS)
         follow_node = self._companion('follower')
         monitor = self._companion('monitor')
