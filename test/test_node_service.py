@@ -8,13 +8,12 @@ from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
 from ik_service.core.robots import example_robot
+from ik_service.solvers.registry import STEP_METHODS
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import pytest
 
 Response = SolveIK.Response
-METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
-           'levenberg_marquardt', 'newton')
 
 
 @pytest.fixture(scope='module')
@@ -79,7 +78,7 @@ def test_minimal_request_on_the_default_robot(two_link_node, ros_client):
     assert np.linalg.norm(tip[:3, 3] - [1.2, 0.5, 0.0]) < 1e-5
 
 
-@pytest.mark.parametrize('method', METHODS)
+@pytest.mark.parametrize('method', STEP_METHODS)
 def test_every_method_through_the_service(two_link_node, ros_client, method):
     request = request_at(0.3, -1.1, method=method)
     request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.5, 0.5]

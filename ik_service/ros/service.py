@@ -186,7 +186,7 @@ def handle(session, options, request, response, last_solution):
                            else FAILURE_CODES.get(result.reason, Response.NO_IK_SOLUTION))
     fill_residuals(response, result.tip_errors)
     response.free_axes = free_axes(options)
-    response.message = _message(result, options, response)
+    response.message = _message(result, response)
     response.joint_names = list(model.joint_names)
     response.positions = result.theta.tolist()
     response.iterations = int(result.iterations)
@@ -224,13 +224,15 @@ def fill_residuals(response, tip_errors):
     response.position_error, response.orientation_error = position, orientation
 
 
-def _message(result, options, response):
+def _message(result, response):
     """Return the human-readable message of a solver result whose residuals `response` has."""
     residual = (f'position error {response.position_error:.3g} m, orientation error '
                 f'{response.orientation_error:.3g} rad')
     if response.free_axes:
         residual += (f"; {' '.join(response.free_axes)} left free (position only: "
                      'orientation_weight 0), the orientation error is not solved for')
+    note = f'; {result.note}' if result.note else ''
     if result.success:
-        return f'solved by {options.method} in {result.iterations} iterations ({residual})'
-    return f'{result.reason}: best effort has {residual}'
+        return (f'solved by {result.method} in {result.iterations} iterations '
+                f'({residual}{note})')
+    return f'{result.reason}: best effort has {residual}{note}'

@@ -15,17 +15,21 @@ def _methods():
                                       LevenbergMarquardt, Newton)}
 
 
-METHOD_NAMES = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
+# The iterative methods, each a Step of the search.
+STEP_METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
                 'levenberg_marquardt', 'newton')
+# The closed-form method (ik_service.solvers.closed_form), for chains that admit one.
+ANALYTIC = 'analytic'
+METHOD_NAMES = STEP_METHODS + (ANALYTIC,)
 DEFAULT_METHOD = 'levenberg_marquardt'
 _REGISTRY = {}
 
 
 def method_class(name):
-    """Return the Step subclass of method `name`; UnknownMethodError lists the valid names."""
+    """Return the Step subclass of iterative method `name`; UnknownMethodError lists them."""
     if not _REGISTRY:
         _REGISTRY.update(_methods())
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise UnknownMethodError(name, METHOD_NAMES) from None
+        raise UnknownMethodError(name, STEP_METHODS) from None

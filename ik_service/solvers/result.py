@@ -39,6 +39,8 @@ class IKResult(typing.NamedTuple):
     tip_errors: (k, 6) raw error twists [m, m, m, rad, rad, rad] of the verification FK,
         one row per target, in the order given.
     detail: what was wrong with the input ('invalid_input'), else ''.
+    note: how the answer came about when it is not by `method` alone (method 'analytic'
+        answered by the numerical fallback, and why), else ''.
     `message` is the human-readable summary, built when it is read.
     """
 
@@ -53,15 +55,17 @@ class IKResult(typing.NamedTuple):
     method: str
     tip_errors: np.ndarray
     detail: str = ''
+    note: str = ''
 
     @property
     def message(self):
         """Return a one-line summary: the reason, the residuals and the search's counts."""
         if self.detail:
             return f'{self.reason}: {self.detail}'
-        return (f'{self.reason}: position error {self.position_error:.3g} m, orientation '
-                f'error {self.orientation_error:.3g} rad after {self.iterations} iterations '
-                f'and {self.restarts} restarts')
+        summary = (f'{self.reason}: position error {self.position_error:.3g} m, orientation '
+                   f'error {self.orientation_error:.3g} rad after {self.iterations} '
+                   f'iterations and {self.restarts} restarts')
+        return f'{summary} ({self.note})' if self.note else summary
 
 
 def _tip_errors(backend, targets, theta):

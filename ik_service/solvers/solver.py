@@ -3,10 +3,11 @@
 import time
 
 from ik_service.core.errors import InvalidInputError
+from ik_service.solvers.closed_form import ClosedFormSearch
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.problem import Problem
-from ik_service.solvers.registry import method_class
+from ik_service.solvers.registry import ANALYTIC, DEFAULT_METHOD, method_class
 from ik_service.solvers.result import IKResult, INVALID_INPUT
 from ik_service.solvers.search import Search
 from ik_service.solvers.targets import as_targets
@@ -25,7 +26,8 @@ class Solver:
     by later calls (a few of them are cached), which is what makes a 1 kHz stream cheap.
     That search is the compiled one (`ik_service.solvers.compiled`) where it supports the
     options and the backend, else the reference `ik_service.solvers.search.Search` with
-    the method's step.
+    the method's step; method 'analytic' is `ik_service.solvers.closed_form`, which falls
+    back on the default method's search.
     """
 
     def __init__(self, backend, options=None):
@@ -90,16 +92,23 @@ class Solver:
             problem = Problem(self.backend, targets, options.orientation_weight)
             if problem.n == 0:
                 raise InvalidInputError('every weight of every target is zero: nothing to solve')
-            if CompiledSearch.supports(self.backend, options):
-                search = CompiledSearch(problem, options)
+            if options.method == ANALYTIC:
+                fallback = self._iterative(problem, options.replace(method=DEFAULT_METHOD))
+                search = ClosedFormSearch(problem, options, fallback)
             else:
-                search = Search(problem, options, method_class(options.method)(problem, options))
+                search = self._iterative(problem, options)
             if len(self._searches) >= _CACHE_SIZE:
                 self._searches.clear()
             self._searches[key] = search
         else:
             search.problem.set_targets(targets)
         return search
+
+    def _iterative(self, problem, options):
+        """Return the search of an iterative method: compiled where it can be."""
+        if CompiledSearch.supports(self.backend, options):
+            return CompiledSearch(problem, options)
+        return Search(problem, options, method_class(options.method)(problem, options))
 
     def try_solve(self, targets, seed=None, options=None):
         """Like `solve`, but an InvalidInputError becomes a result with reason 'invalid_input'."""
