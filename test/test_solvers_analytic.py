@@ -1,20 +1,10 @@
 """Method 'analytic': the nearest in-limit closed-form solution, or the numerical fallback."""
 
+from conftest import backend_of
 from ik_service.analytic import closed_form_for
-from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.robots import load_example_robot
 from ik_service.solvers import IKTarget, METHOD_NAMES, Solver, SolverOptions
 import numpy as np
 import pytest
-
-_BACKENDS = {}
-
-
-def backend_of(robot):
-    """Return a cached PinocchioBackend of an example robot."""
-    if robot not in _BACKENDS:
-        _BACKENDS[robot] = PinocchioBackend(load_example_robot(robot))
-    return _BACKENDS[robot]
 
 
 def analytic_solver(robot, **options):
