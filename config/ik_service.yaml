@@ -22,7 +22,7 @@
     tip_frame: ""
     solver:
       # jacobian_transpose | gauss_newton | damped_least_squares |
-      # levenberg_marquardt | newton
+      # levenberg_marquardt | newton | analytic (closed form where the chain has one)
       method: levenberg_marquardt
       # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt, the fixed
       # lambda of damped_least_squares, the initial shift r of newton, the step bound mu

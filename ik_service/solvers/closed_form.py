@@ -51,7 +51,7 @@ class ClosedFormSearch:
                 self.why = f'no closed form for this chain ({error})'
 
     def run(self, seed, start_time):
-        """Return the `IKResult` of the nearest in-limit closed-form solution, or the fallback's."""
+        """Return the IKResult of the nearest in-limit closed-form solution, or the fallback's."""
         why = self.why
         if self.closed_form is not None:
             target = self.problem.targets[0].target_in_base
