@@ -77,3 +77,27 @@ def test_several_tips_are_solved_numerically_and_say_so():
     targets = [IKTarget(frame, poses[i]) for i, frame in enumerate(model.tip_frames)]
     result = solver.solve(targets)
     assert result.success and 'the closed form solves one tip, not 2' in result.note
+
+
+def test_a_path_solved_in_closed_form_keeps_one_branch():
+    """Each point's nearest solution to the previous one: the branch never flips."""
+    from ik_service.solvers import solve_path
+
+    backend = backend_of('ur5')
+    model = backend.model
+    closed_form = closed_form_for(model)
+    seed = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.4])
+    start = backend.tip_poses(seed)[0]
+    end = start.copy()
+    end[:3, 3] += [0.0, 0.15, 0.1]
+    path = solve_path(backend, [end], seed, SolverOptions(method='analytic', timeout=5.0),
+                      jump_threshold=0.1)
+    assert path.reason == 'success' and path.fraction == 1.0
+    branches = set()
+    for theta in path.theta:
+        pose = backend.tip_poses(theta)[0]
+        solutions = closed_form.solve_all(pose, limits=False)
+        nearest = min(solutions, key=lambda s: np.abs(np.angle(np.exp(1j * (s.theta - theta))))
+                      .max())
+        branches.add(nearest.branch)
+    assert len(branches) == 1
