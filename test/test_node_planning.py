@@ -139,8 +139,11 @@ def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_cli
     result.add_done_callback(lambda _: finished.set())
     assert finished.wait(30.0)
     assert result.result().result.success and result.result().result.fraction == 1.0
+    # feedback is a topic: the last messages may come after the result, so only its order
+    # and its contents are checked
     assert feedback and [f[0] for f in feedback] == sorted(f[0] for f in feedback)
-    assert feedback[-1][:2] == (20, 20)
+    assert all(total == 20 and 1 <= done <= 20 and fraction == done / 20
+               for done, total, fraction in feedback)
     # a long path, canceled at its first feedback
     long_goal = line_request(model, backend, [0.0, 0.25, 0.0], request=SolvePathAction.Goal(),
                              max_step=1e-4)

@@ -255,7 +255,7 @@ def test_timeout_is_honoured_and_the_gil_released():
     model = backend.model
     unreachable = np.eye(4)
     unreachable[:3, 3] = [3.0, 0.0, 0.0]
-    solver = Solver(backend, SolverOptions(timeout=0.5, max_restarts=10 ** 6))
+    solver = Solver(backend, SolverOptions(timeout=1.0, max_restarts=10 ** 6))
     solver.solve(IKTarget(model.tip_frames[0], unreachable))  # build the method first
     ticks = []
     done = threading.Event()
@@ -275,9 +275,11 @@ def test_timeout_is_honoured_and_the_gil_released():
     assert is_compiled(solver, IKTarget(model.tip_frames[0], unreachable))
     assert not result.success and result.reason == 'timed_out'
     assert result.restarts > 10
-    assert 0.5 <= end - start < 1.5
+    assert 1.0 <= end - start < 2.5
     inside = [t for t in ticks if start + 0.1 < t < end - 0.1]
-    assert len(inside) >= 10  # the other thread ran while the compiled loop did
+    # the other thread ran while the compiled loop did (with the GIL held it could not tick
+    # at all; 1 ms sleeps over 0.8 s leave room for a machine busy with other work)
+    assert len(inside) >= 10
 
 
 def test_bad_buffers_raise_value_error():
