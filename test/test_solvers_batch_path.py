@@ -1,5 +1,7 @@
 """Batches of independent targets and Cartesian paths, from the core (no ROS)."""
 
+import re
+
 from conftest import backend_of
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
 from ik_service.solvers import IKTarget, Solver, SolverOptions
@@ -70,7 +72,7 @@ def test_a_batch_with_an_unreachable_target_reports_it_in_its_row():
     (np.zeros((0, 4, 4)), None, 'N >= 1'),
     (np.zeros((3, 4)), None, '(N, 4, 4)'),
     ('x', None, 'numbers'),
-    (np.full((2, 4, 4), np.nan), None, 'target'),
+    (np.full((2, 4, 4), np.nan), None, '2 of poses are not finite rigid transforms'),
     (None, np.zeros((2, 3)), 'seeds must be None'),
     (None, np.full(6, np.nan), 'finite'),
 ])
@@ -78,7 +80,7 @@ def test_bad_batches_are_refused(poses, seeds, words):
     backend = backend_of('ur5')
     if poses is None:
         poses = random_poses(backend, 3)
-    with pytest.raises(InvalidInputError, match=words.replace('(', r'\(').replace(')', r'\)')):
+    with pytest.raises(InvalidInputError, match=re.escape(words)):
         solve_batch(backend, poses, seeds)
 
 
@@ -149,8 +151,8 @@ def test_a_jump_beyond_the_threshold_is_a_failure_not_a_branch_flip():
 
 
 @pytest.mark.parametrize('changes, error, words', [
-    ({'waypoints': []}, InvalidInputError, 'w >= 1'),
-    ({'waypoints': [np.full((4, 4), np.nan)]}, InvalidInputError, 'target'),
+    ({'waypoints': []}, InvalidInputError, 'waypoints must be an (N, 4, 4) array with N >= 1'),
+    ({'waypoints': [np.full((4, 4), np.nan)]}, InvalidInputError, 'the first waypoints[0]'),
     ({'velocity_scaling': 0.0}, InvalidInputError, 'velocity_scaling must be finite and > 0'),
     ({'velocity_scaling': 2.0}, InvalidInputError, 'in (0, 1]'),
     ({'max_step': -1.0}, InvalidInputError, 'max_step'),
@@ -162,7 +164,7 @@ def test_bad_paths_are_refused(changes, error, words):
     backend = backend_of('panda')
     arguments = {'waypoints': [backend.tip_poses(PANDA_START)[0]], 'seed': PANDA_START}
     arguments.update(changes)
-    with pytest.raises(error, match=words.replace('(', r'\(').replace(']', r'\]')):
+    with pytest.raises(error, match=re.escape(words)):
         solve_path(backend, **arguments)
 
 

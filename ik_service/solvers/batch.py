@@ -20,7 +20,7 @@ from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.result import reason_of
 from ik_service.solvers.solver import Solver
-from ik_service.solvers.targets import IKTarget, rigid_poses
+from ik_service.solvers.targets import IKTarget, rigid_stack
 import numpy as np
 
 # Fewer targets than this per worker are not worth another thread.
@@ -47,24 +47,6 @@ class BatchResult(typing.NamedTuple):
     restarts: np.ndarray
     elapsed: float
     workers: int
-
-
-def _poses(poses):
-    """Return poses as an (N, 4, 4) float64 array of rigid poses; InvalidInputError if not."""
-    try:
-        array = np.array(poses, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidInputError('poses must be an (N, 4, 4) array of numbers') from None
-    if array.ndim != 3 or array.shape[1:] != (4, 4) or len(array) == 0:
-        raise InvalidInputError(f'poses must be an (N, 4, 4) array with N >= 1, not shape '
-                                f'{array.shape}')
-    bad = np.flatnonzero(~rigid_poses(array))
-    if bad.size:
-        raise InvalidInputError(
-            f'{bad.size} target poses are not finite rigid transforms (their rotation must '
-            'be orthonormal to 1e-6 with determinant 1 and their last row [0, 0, 0, 1]), '
-            f'the first at index {bad[0]}')
-    return array
 
 
 def _seeds(model, seeds, count):
@@ -153,7 +135,7 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
     if not isinstance(options, SolverOptions):
         raise InvalidInputError('options must be a SolverOptions')
     frame = model.tip_frames[0] if tip_frame is None else tip_frame
-    poses = _poses(poses)
+    poses = rigid_stack(poses, 'poses')
     seeds = _seeds(model, seeds, len(poses))
     solver = Solver(backend, options)
     solver.search_for(IKTarget(frame, poses[0]))  # UnknownFrameError before any thread

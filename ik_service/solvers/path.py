@@ -20,7 +20,7 @@ import typing
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.solver import Solver
-from ik_service.solvers.targets import IKTarget
+from ik_service.solvers.targets import IKTarget, rigid_stack
 import numpy as np
 import pinocchio as pin
 
@@ -124,15 +124,7 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     model = backend.model
     options = SolverOptions() if options is None else options
     frame = model.tip_frames[0] if tip_frame is None else tip_frame
-    try:
-        waypoints = np.array(waypoints, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidInputError('waypoints must be a (w, 4, 4) array of poses') from None
-    if waypoints.ndim != 3 or waypoints.shape[1:] != (4, 4) or len(waypoints) == 0:
-        raise InvalidInputError(f'waypoints must be (w, 4, 4) with w >= 1, not shape '
-                                f'{waypoints.shape}')
-    for pose in waypoints:
-        IKTarget(frame, pose)  # InvalidInputError for a non-rigid or non-finite pose
+    waypoints = rigid_stack(waypoints, 'waypoints')
     max_step = _positive('max_step', max_step, 'm')
     max_rotation_step = _positive('max_rotation_step', max_rotation_step, 'rad')
     jump_threshold = _positive('jump_threshold', jump_threshold, 'rad or m')

@@ -72,6 +72,28 @@ def rigid_poses(poses):
     return finite & last & orthonormal & proper
 
 
+def rigid_stack(poses, name):
+    """
+    Return poses as an (N, 4, 4) float64 array of rigid poses, N >= 1.
+
+    Raises InvalidInputError naming `name` for anything else: not numbers, another shape,
+    none, or a pose that is not finite and rigid (`rigid_poses`; the first bad index said).
+    """
+    try:
+        array = np.array(poses, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{name} must be an (N, 4, 4) array of numbers') from None
+    if array.ndim != 3 or array.shape[1:] != (4, 4) or len(array) == 0:
+        raise InvalidInputError(f'{name} must be an (N, 4, 4) array with N >= 1, not shape '
+                                f'{array.shape}')
+    bad = np.flatnonzero(~rigid_poses(array))
+    if bad.size:
+        raise InvalidInputError(
+            f'{bad.size} of {name} are not finite rigid transforms (a rotation orthonormal '
+            f'to 1e-6 with determinant 1, a last row [0, 0, 0, 1]), the first {name}[{bad[0]}]')
+    return array
+
+
 class IKTarget:
     """
     The desired pose of one tip frame.
