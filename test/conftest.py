@@ -161,3 +161,18 @@ def backend_of(robot):
             model = load_example_robot(robot)
         _BACKENDS[robot] = PinocchioBackend(model)
     return _BACKENDS[robot]
+
+
+def example_node(robot, namespace, extra=()):
+    """
+    Return a NodeProcess of ik_node on an example robot, in `namespace`.
+
+    The robot's standard base and tip, solving 6-D poses (orientation_weight 1); extra:
+    more ROS arguments.
+    """
+    from ik_service.core.robots import example_robot
+
+    path, base, tips = example_robot(robot)
+    return NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={path}',
+                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
+                        '-p', 'solver.orientation_weight:=1.0', *extra])

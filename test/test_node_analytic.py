@@ -2,10 +2,10 @@
 
 import signal
 
-from conftest import NodeProcess
+from conftest import example_node
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion
-from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.core.robots import load_example_robot
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import pytest
@@ -19,10 +19,7 @@ SERVICE = NODE + '/solve'
 @pytest.fixture(scope='module')
 def ur5_node():
     """Start ik_node on example-robot-data's UR5 in the /ur5 namespace, 6-D."""
-    path, base, tips = example_robot('ur5')
-    node = NodeProcess(['-r', '__ns:=/ur5', '-p', f'robot_description_file:={path}',
-                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
-                        '-p', 'solver.orientation_weight:=1.0'])
+    node = example_node('ur5', '/ur5')
     yield node
     node.assert_stops_cleanly(signal.SIGINT)
 

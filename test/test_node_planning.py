@@ -4,11 +4,11 @@ import math
 import signal
 import threading
 
-from conftest import NodeProcess
+from conftest import example_node
 from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
-from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.core.robots import load_example_robot
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolveBatch, SolvePath
@@ -25,10 +25,7 @@ START = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 @pytest.fixture(scope='module')
 def panda_node():
     """Start ik_node on example-robot-data's Panda in the /planning namespace, 6-D."""
-    path, base, tips = example_robot('panda')
-    node = NodeProcess(['-r', '__ns:=/planning', '-p', f'robot_description_file:={path}',
-                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
-                        '-p', 'solver.orientation_weight:=1.0'])
+    node = example_node('panda', '/planning')
     yield node
     node.assert_stops_cleanly(signal.SIGINT)
 

@@ -3,7 +3,7 @@
 import math
 import signal
 
-from conftest import NodeProcess, TWO_LINK_URDF, wait_for
+from conftest import example_node, NodeProcess, TWO_LINK_URDF, wait_for
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
@@ -27,10 +27,7 @@ def two_link_node():
 @pytest.fixture(scope='module')
 def panda_node():
     """Start ik_node on example-robot-data's Panda in the /panda namespace."""
-    path, base, tips = example_robot('panda')
-    node = NodeProcess(['-r', '__ns:=/panda', '-p', f'robot_description_file:={path}',
-                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
-                        '-p', 'solver.orientation_weight:=1.0'])
+    node = example_node('panda', '/panda')
     yield node
     node.assert_stops_cleanly(signal.SIGTERM)
 
