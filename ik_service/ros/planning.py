@@ -36,7 +36,7 @@ PATH_DEFAULTS = {'max_step': 'path.max_step', 'max_rotation_step': 'path.max_rot
                  'velocity_scaling': 'path.velocity_scaling'}
 
 
-def _tip(session, request):
+def tip_of(session, request):
     """Return the request's tip frame (its own or the node's); RequestError if unknown."""
     tip = request.tip_frame or session.tip_frame
     if tip not in session.model.frame_names:
@@ -83,7 +83,7 @@ def handle_path(session, options, values, request, response, last_solution, prog
         if not request.waypoints:
             raise RequestError(response.INVALID_REQUEST,
                                'waypoints is empty: give at least one pose')
-        tip = _tip(session, request)
+        tip = tip_of(session, request)
         model = model_for_tips(session, (tip,))
         seed = seed_of(session, model, request, last_solution)
         poses = [target_of(session, model, seed, tip, waypoint, f'waypoints[{i}]')
@@ -170,7 +170,7 @@ def handle_batch(session, options, values, request, response):
             raise RequestError(response.INVALID_REQUEST,
                                f'{count} targets: a batch takes at most {limit} '
                                '(parameter batch.max_targets)')
-        tip = _tip(session, request)
+        tip = tip_of(session, request)
         model = model_for_tips(session, (tip,))
         seeds = _batch_seeds(session, model, request, count)
         try:

@@ -13,7 +13,7 @@ from builtin_interfaces.msg import Time
 from ik_service.analytic import closed_form_for
 from ik_service.core import InvalidInputError, NoClosedFormError, UnknownJointError
 from ik_service.ros.conversions import joint_state_message, RequestError
-from ik_service.ros.planning import _tip as tip_of
+from ik_service.ros.planning import tip_of
 from ik_service.ros.service import error_response, model_for_tips, seed_of, target_of
 from ik_service_interfaces.srv import SolveAll
 
