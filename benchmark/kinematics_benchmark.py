@@ -23,9 +23,9 @@ import statistics
 import timeit
 
 from ik_service.core.model import RobotModel
-from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import load_example_robot
+from ik_service.reference.numpy_backend import NumpyBackend
 import numpy as np
 import pinocchio
 

@@ -113,8 +113,8 @@ def test_no_movable_joint_between_base_and_tip():
 @pytest.mark.parametrize('text, message', [
     ('', 'empty'),
     ('<robot name="x"><link name="a"></robot>', 'not well-formed'),
-    ('<model/>', 'not <robot>'),
-    ('<robot name="x"><link name="a"/><link name="b"/></robot>', 'exactly one root link'),
+    ('<model/>', 'must be <robot>, not <model>'),
+    ('<robot name="x"><link name="a"/><link name="b"/></robot>', '2 root links'),
 ])
 def test_malformed_urdf(text, message):
     with pytest.raises(URDFError, match=message):
@@ -171,9 +171,7 @@ def test_core_imports_no_ros():
     code = ('import sys, ik_service.core, ik_service.core.pinocchio_backend, '
             'ik_service.core.pose, ik_service.core.robots, ik_service.session\n'
             'import importlib.util\n'
-            'if importlib.util.find_spec("ik_service.solvers"): import ik_service.solvers\n'
-            'if importlib.util.find_spec("ik_service.core.numpy_backend"):\n'
-            '    import ik_service.core.numpy_backend\n'
+            'import ik_service.solvers, ik_service.reference.cross_check\n'
             'bad = [m for m in sys.modules if m.startswith("rclpy") or m.endswith("_msgs")'
             ' or "_msgs." in m]\n'
             'assert not bad, bad\n'

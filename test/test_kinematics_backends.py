@@ -12,10 +12,10 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from ik_service.core import InvalidInputError, RobotModel, UnknownFrameError
-from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import load_example_robot
-from ik_service.core.urdf import parse_urdf
+from ik_service.reference.numpy_backend import NumpyBackend
+from ik_service.reference.urdf import parse_urdf
 import numpy as np
 import pytest
 
@@ -304,16 +304,17 @@ def test_numpy_backend_needs_only_the_choice_of_joints_from_the_model(name):
         np.testing.assert_array_equal(got, expected)
 
 
-@pytest.mark.parametrize('module', ('numpy_backend.py', 'urdf.py'))
-def test_numpy_backend_and_urdf_reader_never_import_pinocchio(module):
-    source = (REPO_ROOT / 'ik_service' / 'core' / module).read_text(encoding='utf-8')
+@pytest.mark.parametrize('module', ('numpy_backend.py', 'urdf.py', 'cross_check.py'))
+def test_the_reference_never_imports_pinocchio(module):
+    source = (REPO_ROOT / 'ik_service' / 'reference' / module).read_text(encoding='utf-8')
     imported = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             imported.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
             imported.add(node.module)
-    assert imported <= {'dataclasses', 'math', 'xml.etree.ElementTree', 'numpy',
-                        'ik_service.core.backend', 'ik_service.core.errors',
-                        'ik_service.core.urdf'}
+    assert imported <= {'dataclasses', 'math', 'os', 'stat', 'time', 'typing',
+                        'xml.etree.ElementTree', 'numpy', 'ik_service.core.backend',
+                        'ik_service.core.errors', 'ik_service.reference.numpy_backend',
+                        'ik_service.reference.urdf'}
     assert not any('pinocchio' in name for name in imported)

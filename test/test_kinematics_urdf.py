@@ -4,7 +4,7 @@ import math
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError, URDFError
 from ik_service.core.robots import example_robot, EXAMPLE_ROBOTS, load_example_robot
-from ik_service.core.urdf import (
+from ik_service.reference.urdf import (
     axis_angle_to_matrix,
     parse_urdf,
     parse_urdf_file,
@@ -192,9 +192,9 @@ def _joint(attributes='name="j" type="revolute"', parent='base', child='a',
 
 
 BAD_URDFS = {
-    'empty': ('', 'malformed URDF XML'),
-    'unclosed': ('<robot name="x"><link name="a"></robot>', 'malformed URDF XML: mismatched tag'),
-    'not xml': ('hello', 'malformed URDF XML: syntax error'),
+    'empty': ('', 'the URDF is empty'),
+    'unclosed': ('<robot name="x"><link name="a"></robot>', 'not well-formed XML: mismatched tag'),
+    'not xml': ('hello', 'not well-formed XML: syntax error'),
     'wrong root': ('<sdf><link name="a"/></sdf>', 'root element must be <robot>, not <sdf>'),
     'no links': (_robot(''), 'URDF has no <link> element'),
     'link without name': (_robot('<link/>'), "link has no 'name' attribute"),
@@ -274,7 +274,7 @@ def test_bad_urdf_raises_urdf_error_with_a_clear_message(case):
 
 
 def test_non_text_input_is_a_urdf_error():
-    with pytest.raises(URDFError, match='URDF XML must be a non-empty str or bytes'):
+    with pytest.raises(URDFError, match='the URDF must be str or bytes, not NoneType'):
         parse_urdf(None)
 
 

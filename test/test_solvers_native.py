@@ -12,9 +12,9 @@ import threading
 import time
 
 from ik_service.core.model import RobotModel
-from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot, load_example_robot
+from ik_service.reference.numpy_backend import NumpyBackend
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers import levenberg_marquardt
 from ik_service.solvers.problem import Problem

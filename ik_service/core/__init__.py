@@ -3,6 +3,7 @@
 from ik_service.core.errors import (
     IKError,
     InvalidInputError,
+    KinematicsMismatchError,
     NoMovableJointError,
     UnknownFrameError,
     UnknownJointError,
@@ -14,6 +15,7 @@ from ik_service.core.model import RobotModel
 __all__ = [
     'IKError',
     'InvalidInputError',
+    'KinematicsMismatchError',
     'NoMovableJointError',
     'RobotModel',
     'UnknownFrameError',

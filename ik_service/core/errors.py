@@ -18,6 +18,17 @@ class URDFError(IKError):
     """The URDF is malformed, or uses a feature the solver does not support on the solved chain."""
 
 
+class KinematicsMismatchError(URDFError):
+    """Pinocchio and the reference kinematics disagree on a loaded robot: it is refused."""
+
+    def __init__(self, message, joint, fk_error, jacobian_error):
+        """Keep the message, the worst `joint` and the largest FK and Jacobian differences."""
+        super().__init__(message)
+        self.joint = joint
+        self.fk_error = fk_error
+        self.jacobian_error = jacobian_error
+
+
 class InvalidInputError(IKError, ValueError):
     """An argument has the wrong shape, is not finite, or is out of its valid range."""
 

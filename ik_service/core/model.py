@@ -16,8 +16,13 @@ at their neutral placement.
 Mimic joints: a mimic joint on a base->tip chain is rejected with a `URDFError`, since the
 solver treats every active joint as independent; mimic joints off the chains are locked
 at multiplier * leader + offset from their leader's locked value.
+
+The URDF is read and checked once, by the project's one reader (`ik_service.reference.urdf`:
+one parent per link, one root, no cycle, finite origins, non-zero axes, ordered limits),
+before Pinocchio builds it; every failure is a `URDFError`.
 """
 
+import copy
 import xml.etree.ElementTree as ElementTree
 
 from ik_service.core.errors import (
@@ -27,6 +32,7 @@ from ik_service.core.errors import (
     UnknownJointError,
     URDFError,
 )
+from ik_service.reference.urdf import MAX_FILE_BYTES, parse_urdf, read_urdf_file
 import numpy as np
 import pinocchio as pin
 
@@ -45,78 +51,55 @@ _JOINT_TYPES = {
     'JointModelPrismaticUnaligned': 'prismatic',
 }
 
-
-def _parse_xml(urdf_xml):
-    """Parse the URDF text with the standard library, to fail clearly before Pinocchio does."""
-    if not isinstance(urdf_xml, str) or not urdf_xml.strip():
-        raise URDFError('the URDF is empty')
-    try:
-        root = ElementTree.fromstring(urdf_xml)
-    except ElementTree.ParseError as exc:
-        raise URDFError(f'the URDF is not well-formed XML: {exc}') from None
-    if root.tag != 'robot':
-        raise URDFError(f"the URDF's root element is <{root.tag}>, not <robot>")
-    return root
+# A continuous joint's seed farther than this from 0 [rad] is reduced modulo 2 pi: unwrapping
+# an answer toward it would cost the precision verification needs (ulp(1e6) ~ 1e-10 rad).
+CONTINUOUS_SEED_LIMIT = 1e6
 
 
-def _root_link(robot_xml):
-    """Return the name of the URDF's root link (the one link that is nobody's child)."""
-    links = [link.get('name') for link in robot_xml.findall('link')]
-    children = {child.get('link') for joint in robot_xml.findall('joint')
-                for child in joint.findall('child')}
-    roots = [name for name in links if name not in children]
-    if len(roots) != 1:
-        raise URDFError(f'the URDF must have exactly one root link, it has {roots}')
-    return roots[0]
-
-
-def _for_pinocchio(robot_xml, urdf_xml):
+def _for_pinocchio(tree, urdf_xml):
     """
     Return URDF text Pinocchio can reduce: fixed joints named like a link are renamed.
 
     Pinocchio gives both a frame; a frame name shared by a joint and a link breaks
     buildReducedModel (Unitree's Z1 has one). Fixed joints never reach the joint vector,
-    so renaming them changes nothing a caller sees.
+    so renaming them changes nothing a caller sees. `tree` is the URDFModel of `urdf_xml`.
     """
-    links = {link.get('name') for link in robot_xml.findall('link')}
-    clashes = [joint for joint in robot_xml.findall('joint')
-               if joint.get('type') == 'fixed' and joint.get('name') in links]
+    clashes = [joint.name for joint in tree.joints.values()
+               if joint.kind == 'fixed' and joint.name in tree.child_joints]
     if not clashes:
         return urdf_xml
-    for joint in clashes:
-        joint.set('name', joint.get('name') + '__fixed_joint')
-    return ElementTree.tostring(robot_xml, encoding='unicode')
+    document = copy.deepcopy(tree.document)  # the tree is shared: rename in a copy
+    for element in document.findall('joint'):
+        if element.get('name') in clashes:
+            element.set('name', element.get('name') + '__fixed_joint')
+    return ElementTree.tostring(document, encoding='unicode')
 
 
-def _mimic_joints(robot_xml):
-    """Return {mimic joint: (leader joint, multiplier, offset)} of the URDF."""
-    mimics = {}
-    for joint in robot_xml.findall('joint'):
-        element = joint.find('mimic')
-        if element is None:
-            continue
-        try:
-            mimics[joint.get('name')] = (element.get('joint'),
-                                         float(element.get('multiplier', 1.0)),
-                                         float(element.get('offset', 0.0)))
-        except ValueError:
-            raise URDFError(f"mimic of joint '{joint.get('name')}' has a non-numeric "
-                            'multiplier or offset') from None
-    return mimics
+def build_full_model(urdf_xml, tree):
+    """Return Pinocchio's model of the whole URDF `urdf_xml` (URDFModel `tree`) or URDFError."""
+    try:
+        return pin.buildModelFromXML(_for_pinocchio(tree, urdf_xml))
+    except (RuntimeError, ValueError) as exc:
+        raise URDFError(f'Pinocchio cannot build the URDF: {exc}') from None
 
 
 class RobotModel:
     """A URDF reduced to the active joints between a base frame and one or more tip frames."""
 
-    def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None):
-        """Build the model from URDF text; see `from_urdf_string`."""
-        robot_xml = _parse_xml(urdf_xml)
-        root_link = _root_link(robot_xml)
-        try:
-            full = pin.buildModelFromXML(_for_pinocchio(robot_xml, urdf_xml))
-        except (RuntimeError, ValueError) as exc:
-            raise URDFError(f'Pinocchio cannot build the URDF: {exc}') from None
+    def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None, tree=None,
+                 full=None):
+        """
+        Build the model from URDF text; see `from_urdf_string`.
+
+        tree, full: the URDFModel of `urdf_xml` (`parse_urdf`) and Pinocchio's model of the
+            whole URDF (`build_full_model`) if the caller has them already (models of one
+            robot for other tips share them, and Pinocchio never changes `full`), else None.
+        """
+        tree = parse_urdf(urdf_xml) if tree is None else tree
+        root_link = tree.root
+        full = build_full_model(urdf_xml, tree) if full is None else full
         self.urdf_xml = urdf_xml
+        self.urdf_tree = tree
         self.frame_names = tuple(f.name for f in full.frames if f.type == pin.BODY)
         self.base_frame = base_frame or root_link
         base_joint = full.frames[self._body_id(full, self.base_frame)].parentJoint
@@ -143,7 +126,8 @@ class RobotModel:
             chains.append(chain)
         active = sorted(set().union(*chains))
 
-        mimic = _mimic_joints(robot_xml)
+        mimic = {joint.name: (joint.mimic.joint, joint.mimic.multiplier, joint.mimic.offset)
+                 for joint in tree.joints.values() if joint.mimic is not None}
         types = []
         for j in active:
             name = full.names[j]
@@ -186,14 +170,10 @@ class RobotModel:
         return cls(urdf_xml, base_frame, tip_frames, reference)
 
     @classmethod
-    def from_urdf_file(cls, path, base_frame=None, tip_frames=None, reference=None):
-        """Build a model from a URDF file; arguments as in `from_urdf_string`."""
-        try:
-            with open(path, encoding='utf-8') as stream:
-                urdf_xml = stream.read()
-        except OSError as exc:
-            raise URDFError(f"cannot read URDF file '{path}': {exc.strerror}") from None
-        return cls(urdf_xml, base_frame, tip_frames, reference)
+    def from_urdf_file(cls, path, base_frame=None, tip_frames=None, reference=None,
+                       max_bytes=MAX_FILE_BYTES):
+        """Build a model from a URDF file (see `read_urdf_file`); else as `from_urdf_string`."""
+        return cls(read_urdf_file(path, max_bytes), base_frame, tip_frames, reference)
 
     def _body_id(self, full, frame):
         """Return the Pinocchio frame id of link `frame`, or raise UnknownFrameError."""
@@ -320,6 +300,24 @@ class RobotModel:
         theta = np.empty(self.m)
         theta[self._scalar_theta] = q[self._scalar_q]
         theta[self._cont_theta] = np.arctan2(q[self._cont_q + 1], q[self._cont_q])
+        return theta
+
+    def reduce_turns(self, theta):
+        """
+        Return theta (m,) with far continuous joints reduced modulo 2 pi into [-pi, pi].
+
+        Only continuous joints beyond +-CONTINUOUS_SEED_LIMIT [rad] change: a seed of 1e12 rad
+        would otherwise pull the answer's unwrapping so far that its FK loses precision, while
+        a multi-turn seed of a few turns keeps its turns. theta is not validated here.
+        """
+        if self._cont_theta.size == 0:
+            return theta
+        angles = theta[self._cont_theta]
+        far = np.abs(angles) > CONTINUOUS_SEED_LIMIT
+        if not far.any():
+            return theta
+        theta = np.array(theta, dtype=np.float64)
+        theta[self._cont_theta[far]] = np.remainder(angles[far] + np.pi, 2 * np.pi) - np.pi
         return theta
 
     def mid_configuration(self):

@@ -1,7 +1,7 @@
 """
 The in-repo kinematics backend: numpy only, on the project's own URDF reader.
 
-It re-reads ``model.urdf_xml`` with `ik_service.core.urdf` and never calls Pinocchio. From the
+It reads ``model.urdf_xml`` with `ik_service.reference.urdf` and never calls Pinocchio. From the
 `RobotModel` it takes only the choice of the active joints (``joint_names``, also the column
 order), the values of the locked ones (``locked_joints``), ``base_frame`` and ``tip_frames``;
 it is the independent cross-check of `PinocchioBackend`.
@@ -23,7 +23,7 @@ Floating and planar joints off the chains stay at their neutral (identity) place
 
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import URDFError
-from ik_service.core.urdf import parse_urdf, SCALAR_JOINT_TYPES
+from ik_service.reference.urdf import parse_urdf, SCALAR_JOINT_TYPES
 import numpy as np
 
 _BASE = -1
@@ -32,10 +32,14 @@ _BASE = -1
 class NumpyBackend(KinematicsBackend):
     """FK and geometric Jacobians by chaining the URDF's joint transforms with numpy."""
 
-    def __init__(self, model):
-        """Parse ``model.urdf_xml``; precompute the chains and constant transforms of `model`."""
+    def __init__(self, model, tree=None):
+        """
+        Parse ``model.urdf_xml``; precompute the chains and constant transforms of `model`.
+
+        tree: the URDFModel of ``model.urdf_xml`` if already parsed (saves the parse), or None.
+        """
         super().__init__(model)
-        self._tree = parse_urdf(model.urdf_xml)
+        self._tree = parse_urdf(model.urdf_xml) if tree is None else tree
         tree = self._tree
         base = tree.check_link(model.base_frame)
         for tip in model.tip_frames:
@@ -196,6 +200,19 @@ class NumpyBackend(KinematicsBackend):
         anchor, frame_in_anchor = self._anchor[self._tree.check_link(frame)]
         poses = self._joint_poses(theta)
         return poses[anchor] @ frame_in_anchor
+
+    def link_poses(self, theta, links):
+        """
+        Return (n, 4, 4) link_in_base of each of the n `links` from one forward pass.
+
+        theta (m,) [rad | m]; UnknownFrameError, listing the links, for an unknown link.
+        """
+        anchors = [self._anchor[self._tree.check_link(link)] for link in links]
+        poses = self._joint_poses(theta)
+        result = np.empty((len(anchors), 4, 4))
+        for i, (anchor, link_in_anchor) in enumerate(anchors):
+            np.matmul(poses[anchor], link_in_anchor, out=result[i])
+        return result
 
 
 # (a x b)_i = sum_jk eps_ijk a_j b_k: the Levi-Civita symbol as a (9, 3) matrix, row 3 j + k.

@@ -1,9 +1,13 @@
 """
-A small URDF reader on the standard library's XML: the kinematic tree only.
+The URDF reader: every URDF the project loads is read and checked here, and only here.
 
-It keeps what forward kinematics needs (links, joints with their type, parent and child, origin,
-axis, limits and mimic) and checks the tree: one root, no cycle, every joint naming known links.
-Everything else of the URDF (inertia, geometry, transmissions, gazebo tags) is ignored.
+`read_urdf_file` reads a file (regular files only, size-limited, UTF-8, never blocking on a
+FIFO or a device); `parse_urdf` reads the text on the standard library's XML. It keeps what
+forward kinematics needs (links, joints with their type, parent and child, origin, axis, limits
+and mimic) and checks the tree before Pinocchio sees it: one parent per link, one root, no
+cycle, every joint naming known links, finite origins, unit-normalisable axes, ordered limits.
+Everything else of the URDF (inertia, geometry, transmissions, gazebo tags) is ignored. Every
+failure is a `URDFError` whose message says what is wrong and where.
 
 Conventions, as the URDF specification states them:
 
@@ -15,8 +19,10 @@ Conventions, as the URDF specification states them:
   joint translates it along the axis by ``theta`` [m].
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
+import os
+import stat
 import xml.etree.ElementTree as ET
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError, URDFError
@@ -30,6 +36,8 @@ SCALAR_JOINT_TYPES = ('revolute', 'continuous', 'prismatic')
 _AXIS_JOINT_TYPES = ('revolute', 'continuous', 'prismatic', 'planar')
 #: The joint types that must carry a ``limit`` element.
 _LIMITED_JOINT_TYPES = ('revolute', 'prismatic')
+#: The default size limit of a URDF file [bytes]: far above any real URDF (PR2's is 0.4 MiB).
+MAX_FILE_BYTES = 8 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -102,7 +110,8 @@ class URDFModel:
 
     ``links`` and ``joints`` keep the document order; ``parent_joint`` maps a link to the joint
     whose child it is (the root has none); ``child_joints`` maps a link to the joints whose parent
-    it is, in document order.
+    it is, in document order. ``document`` is the parsed ``robot`` element, for a caller that
+    must hand the XML on (RobotModel renames clashing names for Pinocchio with it).
     """
 
     name: str
@@ -111,6 +120,7 @@ class URDFModel:
     root: str
     parent_joint: dict
     child_joints: dict
+    document: ET.Element = field(default=None, repr=False)
 
     def joint(self, name):
         """Return the joint called `name`; raise UnknownFrameError listing the joints if none."""
@@ -206,32 +216,79 @@ def transform(rotation, translation):
     return result
 
 
-def parse_urdf_file(path):
-    """Read the URDF file at `path` and return its URDFModel; raise URDFError if unreadable."""
+def read_urdf_file(path, max_bytes=MAX_FILE_BYTES):
+    """
+    Return the text of the URDF file at `path`; raise URDFError if it cannot be used.
+
+    Only a regular file of at most `max_bytes` bytes, UTF-8 encoded, is read. The file is
+    opened non-blocking and checked on its descriptor, so a FIFO or a device (``/dev/zero``)
+    is refused at once instead of blocking the caller or growing it without bound.
+    """
     try:
-        with open(path, encoding='utf-8') as stream:
-            text = stream.read()
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    except (OSError, ValueError, TypeError) as error:
+        reason = getattr(error, 'strerror', None) or str(error)
+        raise URDFError(f"cannot read URDF file '{path}': {reason}") from None
+    try:
+        status = os.fstat(descriptor)
+        if not stat.S_ISREG(status.st_mode):
+            raise URDFError(f"cannot read URDF file '{path}': not a regular file "
+                            f'({_file_kind(status.st_mode)})')
+        if status.st_size > max_bytes:
+            raise URDFError(f"cannot read URDF file '{path}': {status.st_size} bytes, more "
+                            f'than the limit of {max_bytes}')
+        with os.fdopen(descriptor, 'rb', closefd=False) as stream:
+            data = stream.read(max_bytes + 1)
     except OSError as error:
-        raise URDFError(f"cannot read URDF file '{path}': {error.strerror}") from error
-    return parse_urdf(text)
+        raise URDFError(f"cannot read URDF file '{path}': {error.strerror}") from None
+    finally:
+        os.close(descriptor)
+    if len(data) > max_bytes:
+        raise URDFError(f"cannot read URDF file '{path}': more than the limit of "
+                        f'{max_bytes} bytes')
+    try:
+        return data.decode('utf-8-sig')
+    except UnicodeDecodeError as error:
+        raise URDFError(f"cannot read URDF file '{path}': not UTF-8 text (byte "
+                        f'0x{data[error.start]:02x} at offset {error.start}); save it as '
+                        'UTF-8') from None
+
+
+def _file_kind(mode):
+    """Return a word for the file type of `mode` (a FIFO, a device, a directory...)."""
+    for test, word in ((stat.S_ISFIFO, 'a FIFO'), (stat.S_ISCHR, 'a character device'),
+                       (stat.S_ISBLK, 'a block device'), (stat.S_ISDIR, 'a directory'),
+                       (stat.S_ISSOCK, 'a socket')):
+        if test(mode):
+            return word
+    return 'not a plain file'
+
+
+def parse_urdf_file(path, max_bytes=MAX_FILE_BYTES):
+    """Read the URDF file at `path` (see `read_urdf_file`) and return its URDFModel."""
+    return parse_urdf(read_urdf_file(path, max_bytes))
 
 
 def parse_urdf(urdf_xml):
     """
     Parse the URDF XML text `urdf_xml` (str or bytes) and return its URDFModel.
 
-    Raise URDFError on malformed XML, a root element other than ``robot``, missing or invalid
-    attributes, duplicate names, a joint naming an unknown link, a link with two parents, a cycle,
-    or a tree with no root or several roots.
+    Raise URDFError on empty text, malformed XML, a root element other than ``robot``, missing
+    or invalid attributes, duplicate names, a joint naming an unknown link, a link with two
+    parents, a cycle, or a tree with no root or several roots.
     """
+    if not isinstance(urdf_xml, (str, bytes)):
+        raise URDFError(f'the URDF must be str or bytes, not {type(urdf_xml).__name__}')
+    if not urdf_xml.strip():
+        raise URDFError('the URDF is empty')
     try:
         robot = ET.fromstring(urdf_xml)
     except ET.ParseError as error:
-        raise URDFError(f'malformed URDF XML: {error}') from error
-    except (TypeError, ValueError) as error:
-        raise URDFError(f'URDF XML must be a non-empty str or bytes: {error}') from error
+        raise URDFError(f'the URDF is not well-formed XML: {error}') from None
+    except ValueError as error:
+        raise URDFError(f'the URDF cannot be read as XML: {error}') from None
     if robot.tag != 'robot':
-        raise URDFError(f'URDF root element must be <robot>, not <{robot.tag}>')
+        raise URDFError(f"the URDF's root element must be <robot>, not <{robot.tag}>")
     links = _parse_links(robot)
     joints = {}
     for element in robot.findall('joint'):
@@ -257,6 +314,7 @@ def parse_urdf(urdf_xml):
         root=root,
         parent_joint=parent_joint,
         child_joints={link: tuple(children) for link, children in child_joints.items()},
+        document=robot,
     )
 
 
