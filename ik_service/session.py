@@ -3,63 +3,133 @@ A loaded robot, shared by the threads of a node.
 
 A `RobotSession` is immutable once built: swapping robots means building a new session
 and replacing the reference, so work already running on the old one finishes on it.
-Models for other tip frames are built on first use and cached. Backends and solvers hold
-scratch data (Pinocchio Data, cached problems), so each thread gets its own: thread safety
-by ownership, no lock on the hot path. This module composes the core and the solvers and,
-like them, never imports ROS.
+Building it reads and checks the URDF once (`ik_service.reference.urdf`), builds the
+default model and cross-checks Pinocchio against the reference kinematics on it
+(`ik_service.reference.cross_check`): a robot the two read differently is refused.
+
+Models for other tip frames are built on first use, cross-checked at their tips, and kept
+in a least-recently-used cache of `MODEL_CACHE_SIZE` entries, so that a client naming ever
+new tip combinations cannot grow the node without bound. Backends and solvers hold scratch
+data (Pinocchio Data, cached problems), so each thread gets its own, in a cache of the same
+bound: thread safety by ownership, no lock on the hot path. This module composes the core,
+the reference and the solvers and, like them, never imports ROS.
 """
 
+import collections
+import gc
 import threading
 
 from ik_service.core.errors import UnknownFrameError
-from ik_service.core.model import RobotModel
+from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.reference.cross_check import cross_check
+from ik_service.reference.urdf import parse_urdf
 from ik_service.solvers import Solver
+
+#: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
+#: model with its solver takes about 1 MiB.
+MODEL_CACHE_SIZE = 16
+
+
+class _LeastRecentlyUsed:
+    """A dict of at most `size` entries that forgets the least recently used one first."""
+
+    def __init__(self, size):
+        """Start empty; `size` >= 1."""
+        self._entries = collections.OrderedDict()
+        self._size = size
+
+    def get(self, key):
+        """Return the value of `key` (now the most recent) or None."""
+        value = self._entries.get(key)
+        if value is not None:
+            self._entries.move_to_end(key)
+        return value
+
+    def put(self, key, value):
+        """Keep `value` under `key`; forget the least recent entries beyond the size (count)."""
+        self._entries[key] = value
+        self._entries.move_to_end(key)
+        forgotten = 0
+        while len(self._entries) > self._size:
+            self._entries.popitem(last=False)
+            forgotten += 1
+        return forgotten
+
+    def __len__(self):
+        """Return the number of entries."""
+        return len(self._entries)
 
 
 class RobotSession:
     """A URDF with a base frame, a default tip, cached models and per-thread backends."""
 
-    def __init__(self, urdf_xml, base_frame=None, tip_frame=None, source='string'):
+    def __init__(self, urdf_xml, base_frame=None, tip_frame=None, source='string',
+                 cache_size=MODEL_CACHE_SIZE):
         """
-        Build the default model; raises the core's errors for a bad URDF or frame.
+        Read the URDF, build the default model and cross-check it; raise the core's errors.
 
         source: where the URDF came from, for messages ('parameter', a path, 'topic').
+        A KinematicsMismatchError (a URDFError) refuses a robot Pinocchio and the
+        reference read differently; `agreement` says how closely they agreed otherwise.
         """
         self.source = source
-        self.model = RobotModel.from_urdf_string(urdf_xml, base_frame or None,
-                                                 tip_frame or None)
+        self.urdf_tree = parse_urdf(urdf_xml)
+        self._full = build_full_model(urdf_xml, self.urdf_tree)
+        self.model = RobotModel(urdf_xml, base_frame or None, tip_frame or None,
+                                tree=self.urdf_tree, full=self._full)
+        self.agreement = cross_check(self.model, PinocchioBackend(self.model), self.urdf_tree)
         self.urdf_xml = urdf_xml
         self.base_frame = self.model.base_frame
         self.tip_frame = self.model.tip_frames[0]
         self.all_joint_names = frozenset(self.model.joint_names) | frozenset(
             self.model.locked_joints)
-        self._models = {self.model.tip_frames: self.model}
+        self._cache_size = cache_size
+        self._models = _LeastRecentlyUsed(cache_size)
         self._lock = threading.Lock()
         self._local = threading.local()
 
     def model_for(self, tip_frames):
-        """Return the RobotModel whose tips are `tip_frames` (a tuple), building it once."""
-        model = self._models.get(tip_frames)
+        """
+        Return the RobotModel whose tips are `tip_frames` (a tuple), built once if kept.
+
+        The default tips are always at hand; others are cross-checked at their tips when
+        built and kept in the LRU cache.
+        """
+        if tip_frames == self.model.tip_frames:
+            return self.model
+        with self._lock:
+            model = self._models.get(tip_frames)
         if model is not None:
             return model
         for tip in tip_frames:
             if tip not in self.model.frame_names:
                 raise UnknownFrameError(tip, self.model.frame_names)
+        model = RobotModel(self.urdf_xml, self.base_frame, tip_frames, tree=self.urdf_tree,
+                           full=self._full)
+        cross_check(model, PinocchioBackend(model), self.urdf_tree, every_link=False)
         with self._lock:
-            model = self._models.get(tip_frames)
-            if model is None:
-                model = RobotModel.from_urdf_string(self.urdf_xml, self.base_frame,
-                                                    tip_frames)
-                self._models[tip_frames] = model
+            kept = self._models.get(tip_frames)
+            if kept is not None:
+                return kept
+            self._models.put(tip_frames, model)
         return model
 
     def solver_for(self, model):
         """Return this thread's Solver (over a PinocchioBackend) of `model`, one of ours."""
         solvers = getattr(self._local, 'solvers', None)
         if solvers is None:
-            solvers = self._local.solvers = {}
-        solver = solvers.get(id(model))
+            solvers = self._local.solvers = _LeastRecentlyUsed(self._cache_size + 1)
+            self._local.forgotten = 0
+        solver = solvers.get(model)
         if solver is None:
-            solver = solvers[id(model)] = Solver(PinocchioBackend(model))
+            solver = Solver(PinocchioBackend(model))
+            self._local.forgotten += solvers.put(model, solver)
+            if self._local.forgotten >= self._cache_size:
+                # A solver's objects hold reference cycles (a Problem keeps a bound method
+                # of itself), so a forgotten one, its Pinocchio Data included, is freed only
+                # by a full collection, which Python runs rarely: run it once per
+                # `cache_size` forgotten solvers, or memory grows with every new tip set.
+                self._local.forgotten = 0
+                gc.collect()
         return solver

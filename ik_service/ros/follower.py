@@ -28,7 +28,7 @@ class Follower:
     def start_configuration(self, session, robot_theta):
         """Return the warm start: the robot's joints, else the last solution, else mid-range."""
         if robot_theta is not None:
-            return robot_theta
+            return session.model.reduce_turns(robot_theta)
         if self._session is session and self._last is not None:
             return self._last
         return session.model.mid_configuration()

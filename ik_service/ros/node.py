@@ -16,6 +16,13 @@ the target stream never wait on one another):
   rclpy's MultiThreadedExecutor delivered stream messages 2 ms to 1 s late here.
 Shared state is an immutable RobotSession and a settings snapshot, both replaced by
 reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
+
+Robots: from the robot_description parameter, else robot_description_file, else the
+robot_description topic; the last URDF taken from the topic stays the source when base_frame
+or tip_frame change live. Every load goes through `_load`: a URDF that cannot be read, fails
+the tree checks or the cross-check, or breaks anything else is refused with its reason (in the
+parameter reply and the log) and the old robot keeps serving; at start-up it is one
+"cannot start" line and exit code 1.
 """
 
 import collections
@@ -25,7 +32,8 @@ import sys
 import threading
 
 from geometry_msgs.msg import PoseStamped
-from ik_service.core import IKError
+from ik_service.core import IKError, URDFError
+from ik_service.reference.urdf import read_urdf_file
 from ik_service.ros import parameters
 from ik_service.ros.conversions import joint_state_message, RequestError
 from ik_service.ros.follower import Follower
@@ -73,6 +81,7 @@ class IKServiceNode(Node):
         self._solution_lock = threading.Lock()
         self._follower = Follower()
         self._robot_joints = None
+        self._topic_urdf = None
         try:
             self._settings = Settings(values, options_from_parameters(values))
             self._session = self._session_from_parameters(values)
@@ -140,29 +149,39 @@ class IKServiceNode(Node):
                                  callback_group=group)
 
     def _session_from_parameters(self, values):
-        """Return the RobotSession the parameters name, or None if they name no robot."""
+        """
+        Return the RobotSession the parameters name (or the topic's last URDF), or None.
+
+        Raises IKError with the reason for anything that stops the robot from loading.
+        """
         urdf, source = values['robot_description'], 'the robot_description parameter'
         if not urdf and values['robot_description_file']:
-            path = resolve_path(values['robot_description_file'])
-            try:
-                with open(path, encoding='utf-8') as stream:
-                    urdf = stream.read()
-            except OSError as exc:
-                raise IKError(f"cannot read robot_description_file '{path}': "
-                              f'{exc.strerror}') from None
-            source = path
+            source = resolve_path(values['robot_description_file'])
+            urdf = read_urdf_file(source, values['robot_description_file_max_bytes'])
+        elif not urdf and self._topic_urdf is not None:
+            urdf, source = self._topic_urdf, 'the robot_description topic'
         if not urdf:
             return None
-        return RobotSession(urdf, values['base_frame'], values['tip_frame'], source)
+        return _load(urdf, values, source)
 
     def _log_model(self, verb):
-        """Log the loaded robot in one line."""
+        """Log the loaded robot, and how closely Pinocchio and the reference agree on it."""
         model = self._session.model
         self.get_logger().info(
             f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
-            f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
+            f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}; '
+            f'Pinocchio and the reference agree: {self._session.agreement.describe()}')
 
     def _on_set_parameters(self, changes):
+        """Validate a parameter change as a whole; nothing escapes (it would stop the node)."""
+        try:
+            return self._check_parameters(changes)
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self._pending = None
+            self.get_logger().error(f'parameter change refused, unexpected error: {exc!r}')
+            return SetParametersResult(successful=False, reason=f'internal error: {exc!r}')
+
+    def _check_parameters(self, changes):
         """Validate a parameter change as a whole: new options, and the new robot if any."""
         candidate = dict(self._settings.values)
         for change in changes:
@@ -177,6 +196,7 @@ class IKServiceNode(Node):
             if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
                 session = self._session_from_parameters(candidate)
         except IKError as exc:
+            self.get_logger().error(f'parameter change refused: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
         if session is None and self._session is not None:
             return SetParametersResult(
@@ -202,13 +222,12 @@ class IKServiceNode(Node):
                                    'robot', once=True)
             return
         try:
-            session = RobotSession(message.data, values['base_frame'], values['tip_frame'],
-                                   'the robot_description topic')
+            session = _load(message.data, values, 'the robot_description topic')
         except IKError as exc:
             self.get_logger().error(f'robot_description from the topic rejected: {exc}')
             return
         verb = 'loaded' if self._session is None else 'swapped to'
-        self._session = session
+        self._session, self._topic_urdf = session, message.data
         self._log_model(verb)
 
     def _on_robot_joints(self, message):
@@ -285,6 +304,21 @@ class IKServiceNode(Node):
                 joint_state_message(session.model, theta, self.get_clock().now().to_msg()))
 
 
+def _load(urdf_xml, values, source):
+    """
+    Return the RobotSession of `urdf_xml` with the base and tip of `values`; the one load path.
+
+    Every failure is an IKError with its reason: the core's own, and anything unexpected
+    from below it (Pinocchio, numpy) wrapped as a URDFError, so that no URDF can stop the node.
+    """
+    try:
+        return RobotSession(urdf_xml, values['base_frame'], values['tip_frame'], source)
+    except IKError:
+        raise
+    except Exception as exc:  # noqa: B902 - a URDF must never take the node down
+        raise URDFError(f'the robot from {source} cannot be loaded: {exc!r}') from None
+
+
 def spin(executor):
     """
     Spin `executor` until it is shut down (or its context is).
@@ -317,6 +351,9 @@ def main(args=None):
         spinner.start()
         while not stop.wait(0.1) and spinner.is_alive():
             pass
+        if not stop.is_set():
+            node.get_logger().fatal('the executor stopped unexpectedly: shutting down')
+            code = 1
     except StartupError as exc:
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1

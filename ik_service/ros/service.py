@@ -130,10 +130,14 @@ def _model(session, tips):
 
 
 def _seed(session, model, request, last_solution):
-    """Return the seed theta: the request's, else the last solution, else mid-range."""
+    """
+    Return the seed theta: the request's, else the last solution, else mid-range.
+
+    A continuous joint's seed beyond +-1e6 rad is reduced modulo 2 pi (RobotModel.reduce_turns).
+    """
     if request.seed_names or request.seed_positions:
-        return seed_from_names(request.seed_names, request.seed_positions, model,
-                               session.all_joint_names)
+        return model.reduce_turns(seed_from_names(request.seed_names, request.seed_positions,
+                                                  model, session.all_joint_names))
     if last_solution is not None and last_solution[0] is model:
         return last_solution[1]
     return model.mid_configuration()
