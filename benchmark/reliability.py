@@ -17,31 +17,52 @@ False successes are counted across every phase; the target is zero.
 The nodes run with the solver timeout of their parameters (config/ik_service.yaml: 50 ms;
 Panda's node the same), not the tests' generous one.
 
-Usage: .venv/bin/python benchmark/reliability.py [--fuzz-cases 10000] [--stream-seconds 60]
-Writes benchmark/results/reliability.md and reliability.json. Loopback only, a private
-ROS domain.
+Hardening (issue 11, `--suite hardening`, results in reliability_hardening.md/json): the
+load time and its cross-check share per robot; parameter replies while
+robot_description_file names a FIFO, /dev/zero, a 64 MiB file, a Latin-1 file, a directory;
+a PR2 node's RSS over 10,000 distinct tip combinations; a 1 kHz Panda stream under a CPU hog
+the script starts and stops (latency first/last 10 %, split into the node's part and the
+recorder's own queue); 4 client processes x 2,500 calls at the default reply QoS and at 100.
+
+Usage: .venv/bin/python benchmark/reliability.py [--suite all|classic|hardening]
+[--fuzz-cases 10000] [--stream-seconds 60] [--tip-combinations 10000] [--hog-seconds 30]
+Writes benchmark/results/reliability.md and reliability.json (classic) and
+reliability_hardening.md and .json (hardening). Loopback only, a private ROS domain.
 """
 
 import argparse
 import datetime
+import itertools
 import json
+import math
 import os
 import random
 import signal
+import subprocess
 import sys
+import tempfile
+import threading
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, 'test'))
 
 from conftest import NodeProcess, TWO_LINK_URDF  # noqa: E402, I100 - test/ is on the path
+from geometry_msgs.msg import PoseStamped  # noqa: E402
 from hypothesis import given, HealthCheck, Phase, seed, settings  # noqa: E402
-from ik_service.core.robots import example_robot  # noqa: E402
+from ik_service.core import IKError  # noqa: E402
+from ik_service.core.robots import (  # noqa: E402
+    example_robot, example_robot_data_dir, EXAMPLE_ROBOTS,
+)
+from ik_service.reference.urdf import read_urdf_file  # noqa: E402
+from ik_service.session import RobotSession  # noqa: E402
 from ik_service_interfaces.srv import SolveIK  # noqa: E402
 import numpy as np  # noqa: E402
-from rcl_interfaces.msg import Parameter  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 import reliability_support as support  # noqa: E402
 from shared import machine_notes  # noqa: E402
 from test_node_topics import three_link_urdf  # noqa: E402
@@ -266,7 +287,7 @@ def run_phase(tally, results, name, function):
 
 
 def main():
-    """Run every phase, then write the results."""
+    """Run the suites asked for; each writes its results."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--fuzz-cases', type=int, default=10000,
                         help='generated service requests on the 2-link arm')
@@ -281,11 +302,33 @@ def main():
     parser.add_argument('--domain-id', type=int,
                         default=random.Random(os.getpid()).randint(150, 200),
                         help='private ROS domain (the tests use 1-100)')
+    parser.add_argument('--suite', choices=('all', 'classic', 'hardening'), default='all',
+                        help='classic: the issue 6 phases (reliability.md); hardening: the '
+                        'issue 11 profiles (reliability_hardening.md)')
+    parser.add_argument('--tip-combinations', type=int, default=10000,
+                        help='distinct tip combinations sent to the PR2 node')
+    parser.add_argument('--hog-seconds', type=float, default=30.0,
+                        help='1 kHz Panda stream under a CPU hog [s]')
+    parser.add_argument('--qos-processes', type=int, default=4)
+    parser.add_argument('--qos-calls', type=int, default=2500, help='per process')
+    parser.add_argument('--client-worker', nargs=4, metavar=('SERVICE', 'CALLS', 'SEED',
+                                                             'DEPTH'),
+                        help=argparse.SUPPRESS)  # one client process of default_qos_clients
     arguments = parser.parse_args()
+    if arguments.client_worker:
+        print(json.dumps(client_worker(*arguments.client_worker)), flush=True)
+        return
     # read by rclpy.init() here and inherited by every ik_node started below
     os.environ['ROS_DOMAIN_ID'] = str(arguments.domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if arguments.suite in ('all', 'hardening'):
+        run_hardening(arguments)
+    if arguments.suite in ('all', 'classic'):
+        run_classic(arguments)
 
+
+def run_classic(arguments):
+    """Run the issue 6 phases, then write reliability.md and reliability.json."""
     rclpy.init()
     tally = Tally()
     results = {'date': datetime.datetime.now().isoformat(timespec='seconds'),
@@ -525,6 +568,482 @@ def params_row(figures):
     """Return the parameter phase as one line."""
     return (f"{figures['tried']} tried, {figures['rejected_with_reason']} rejected with a "
             f"reason, the reference answer unchanged after {figures['answer_unchanged']}")
+
+
+# ---------------------------------------------------------------- hardening (issue 11)
+
+PR2_PATH = os.path.join(example_robot_data_dir(), 'pr2_description', 'urdf', 'pr2.urdf')
+PR2_BASE, PR2_TIP = 'base_link', 'r_wrist_roll_link'
+
+
+def usable_tips(check):
+    """Return the links of `check`'s robot that make a solvable chain from its base alone."""
+    tips = []
+    for link in check.frame_names:
+        try:
+            check.model_for((link,))
+        except IKError:
+            continue
+        tips.append(link)
+    return tips
+
+
+def judged_calls(client, service, check, count, rng_seed, tally):
+    """Make `count` reachable calls; return how many were answered with a judged success."""
+    rng = np.random.default_rng(rng_seed)
+    good = 0
+    for _ in range(count):
+        request, case = support.reachable_request(check, rng)
+        response = client.call(SolveIK, service, request, timeout=30.0)
+        found = support.judge(check, case, response) if response else ['no reply']
+        tally.problems(found)
+        good += bool(response and response.success and not found)
+    return good
+
+
+def tip_combinations(client, combinations, tally):
+    """
+    RSS of a PR2 node asked for `combinations` distinct (tip_frame, extra_tip_frames).
+
+    Pairs, then triples, of the links that make a chain from base_link; each request has
+    identity targets and a 1 ms timeout (building the model is what is measured). RSS is
+    sampled every 500 combinations from a baseline taken after 100 solves on the default tip.
+    """
+    namespace, name = '/rrel_tips', 'tips'
+    service = f'{namespace}/ik_service/solve'
+    node = NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={PR2_PATH}',
+                        '-p', f'base_frame:={PR2_BASE}', '-p', f'tip_frame:={PR2_TIP}',
+                        '-p', 'solver.orientation_weight:=1.0'], solver_timeout=None)
+    check = support.RobotCheck.from_file(PR2_PATH, PR2_BASE, PR2_TIP, orientation_weight=1.0)
+    tips = usable_tips(check)
+    pool = itertools.chain(itertools.permutations(tips, 2), itertools.permutations(tips, 3))
+    figures = {'usable_tips': len(tips), 'combinations': 0, 'replies': 0, 'lost': 0,
+               'codes': {}}
+    try:
+        figures['judged_before'] = judged_calls(client, service, check, 100, 1, tally)
+        baseline = rss_kib(node.process.pid)
+        samples = [(0, baseline)]
+        started = time.monotonic()
+        for combination in itertools.islice(pool, combinations):
+            request = SolveIK.Request()
+            request.tip_frame = combination[0]
+            request.extra_tip_frames = list(combination[1:])
+            request.extra_targets = [PoseStamped() for _ in combination[1:]]
+            request.timeout = 0.001
+            response = client.call(SolveIK, service, request, timeout=30.0)
+            figures['combinations'] += 1
+            if response is None:
+                figures['lost'] += 1
+            else:
+                figures['replies'] += 1
+                code = support.ERROR_CODES.get(response.error_code, str(response.error_code))
+                figures['codes'][code] = figures['codes'].get(code, 0) + 1
+            if figures['combinations'] % 500 == 0:
+                samples.append((figures['combinations'], rss_kib(node.process.pid)))
+        figures['seconds'] = round(time.monotonic() - started, 1)
+        figures['judged_after'] = judged_calls(client, service, check, 100, 2, tally)
+        samples.append((figures['combinations'], rss_kib(node.process.pid)))
+        tally.node_alive(name, node)
+    finally:
+        tally.node_stopped(name, node, node.stop(signal.SIGINT))
+    figures['rss_kib'] = samples
+    figures['rss_growth_mib'] = round((samples[-1][1] - baseline) / 1024, 1)
+    figures['rss_peak_growth_mib'] = round((max(v for _, v in samples) - baseline) / 1024, 1)
+    return figures
+
+
+def panda_target(model, backend, index, rate_hz):
+    """Return the PoseStamped of a smooth Panda trajectory at sample `index` (6-D, reachable)."""
+    phase = 2 * np.pi * 0.2 * index / rate_hz
+    theta = model.mid_configuration() + 0.4 * np.sin(phase + np.arange(model.m))
+    pose = backend.frame_pose(theta, model.tip_frames[0])
+    message = PoseStamped()
+    position, orientation = message.pose.position, message.pose.orientation
+    position.x, position.y, position.z = (float(v) for v in pose[:3, 3])
+    orientation.x, orientation.y, orientation.z, orientation.w = (
+        float(v) for v in support.matrix_quaternion(pose[:3, :3]))
+    return message
+
+
+def tenths(values_s):
+    """Return p50 [ms] of the first and last 10 % and of each tenth of `values_s` [s]."""
+    values = np.asarray(values_s) * 1e3
+    tenth = max(1, values.size // 10)
+    return {'first_10pct_p50_ms': round(float(np.median(values[:tenth])), 3),
+            'last_10pct_p50_ms': round(float(np.median(values[-tenth:])), 3),
+            'p50_by_tenth_ms': [round(float(np.median(c)), 3)
+                                for c in np.array_split(values, 10)],
+            'max_ms': round(float(values.max()), 2)}
+
+
+def stream_under_hog(client, rate_hz, seconds):
+    """
+    Panda (7 joints, 6-D targets) followed at `rate_hz` while a CPU hog spins one core.
+
+    The hog (a busy Python process) starts after the warm-up and is killed after the stream.
+    Latency = target sent -> its joint state received by DDS here; split into the node's
+    part (its joint state's stamp - sent) and this process's callback lag (callback time -
+    received), the queue that made the node look slow before (issue 11, item 7).
+    """
+    namespace = '/rrel_hog'
+    node = NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={PANDA_PATH}',
+                        '-p', f'base_frame:={PANDA_BASE}', '-p', f'tip_frame:={PANDA_TIPS[0]}',
+                        '-p', 'solver.orientation_weight:=1.0'], solver_timeout=None)
+    check = support.RobotCheck.from_file(PANDA_PATH, PANDA_BASE, PANDA_TIPS[0],
+                                         orientation_weight=1.0)
+    backend = check.backend(check.model)
+    recorder = support.StreamRecorder(client.node, namespace)
+    hog = None
+    try:
+        limit = time.monotonic() + 30.0
+        while not recorder.connected() and time.monotonic() < limit:
+            time.sleep(0.05)
+        for index in range(200):  # warm-up, not measured
+            recorder.publish(panda_target(check.model, backend, index, rate_hz))
+            time.sleep(0.002)
+        time.sleep(1.0)
+        warm_sent, warm_received = recorder.snapshot()
+        warm_timings = len(recorder.timings_snapshot())
+        hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+        count = int(rate_hz * seconds)
+        start = time.perf_counter()
+        for index in range(count):
+            delay = start + index / rate_hz - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            recorder.publish(panda_target(check.model, backend, 200 + index, rate_hz))
+        duration = time.perf_counter() - start
+        time.sleep(1.0)
+        sent, received = recorder.snapshot()
+        timings = recorder.timings_snapshot()[warm_timings:]
+        tally_alive = node.process.poll() is None
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+        recorder.close()
+        code = node.stop(signal.SIGINT)
+    sent, received = sent[len(warm_sent):], received[len(warm_received):]
+    latencies, unmatched, _, problems = support.match_joint_states([check], sent, received)
+    figures = dict(percentiles(latencies), rate_hz=rate_hz, seconds=round(duration, 2),
+                   published=len(sent), answered=len(received),
+                   answered_rate_hz=round(len(received) / duration, 1), unmatched=unmatched,
+                   problems=problems[:10], node_alive=tally_alive, exit_code=code,
+                   clean_exit=code == 0 and 'Traceback' not in node.output)
+    if len(latencies):
+        figures['delivered'] = tenths(latencies)
+        if unmatched == 0:  # every joint state matched: timings align with the latencies
+            lag_node = [stamp - received_at for received_at, stamp, _ in timings]
+            figures['node'] = tenths(latencies + np.array(lag_node))
+            figures['callback_lag'] = tenths([called - received_at
+                                              for received_at, _, called in timings])
+        first = figures['delivered']['first_10pct_p50_ms']
+        last = figures['delivered']['last_10pct_p50_ms']
+        figures['last_over_first'] = round(last / first, 2)
+    return figures
+
+
+def client_worker(service, calls, rng_seed, depth):
+    """
+    One client process: `calls` sequential reachable calls on the 2-link arm, timed out at 10 s.
+
+    depth 0 = the services default QoS (keep last 10). Returns {'calls', 'replies', 'lost',
+    'successes', 'lost_at' [(call index, seconds into the run)]}.
+    """
+    rclpy.init()
+    node = rclpy.create_node(f'reliability_qos_{os.getpid()}')
+    profile = {'qos_profile': QoSProfile(depth=int(depth))} if int(depth) else {}
+    client = node.create_client(SolveIK, service, **profile)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    rng = np.random.default_rng(int(rng_seed))
+    figures = {'calls': 0, 'replies': 0, 'lost': 0, 'successes': 0, 'lost_at': []}
+    try:
+        if not client.wait_for_service(timeout_sec=30.0):
+            return dict(figures, error='no service')
+        started = time.monotonic()
+        for index in range(int(calls)):
+            t1, t2 = rng.uniform(-3.0, 3.0), rng.uniform(-2.5, 2.5)
+            request = SolveIK.Request()
+            request.target.pose.position.x = math.cos(t1) + math.cos(t1 + t2)
+            request.target.pose.position.y = math.sin(t1) + math.sin(t1 + t2)
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _: done.set())
+            figures['calls'] += 1
+            if not done.wait(10.0):
+                client.remove_pending_request(future)
+                figures['lost'] += 1
+                figures['lost_at'].append((index, round(time.monotonic() - started, 2)))
+                continue
+            figures['replies'] += 1
+            figures['successes'] += bool(future.result().success)
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return figures
+
+
+def default_qos_clients(processes, calls, depth):
+    """Run `processes` client processes x `calls` calls on one 2-link node; count replies."""
+    namespace = '/rrel_qos'
+    service = f'{namespace}/ik_service/solve'
+    node = NodeProcess(['-r', f'__ns:={namespace}'], solver_timeout=None)
+    try:
+        time.sleep(2.0)
+        workers = [subprocess.Popen([sys.executable, os.path.abspath(__file__),
+                                     '--client-worker', service, str(calls), str(k),
+                                     str(depth)], stdout=subprocess.PIPE, text=True)
+                   for k in range(processes)]
+        outputs = [worker.communicate(timeout=calls * 0.5 + 120)[0] for worker in workers]
+    finally:
+        code = node.stop(signal.SIGINT)
+    reports = [json.loads(output.strip().splitlines()[-1]) for output in outputs]
+    return {'processes': processes, 'calls_per_process': calls,
+            'reply_depth': depth or 'default (keep last 10)',
+            'calls': sum(r['calls'] for r in reports),
+            'replies': sum(r['replies'] for r in reports),
+            'lost': sum(r['lost'] for r in reports),
+            'successes': sum(r['successes'] for r in reports),
+            'lost_at': [r['lost_at'] for r in reports],
+            'node_exit': code, 'clean_exit': code == 0 and 'Traceback' not in node.output}
+
+
+def file_reads(client, tally):
+    """Time SetParameters / GetParameters while robot_description_file names bad files."""
+    namespace, name = '/rrel_files', 'files'
+    node_name, service = f'{namespace}/ik_service', f'{namespace}/ik_service/solve'
+    node = NodeProcess(['-r', f'__ns:={namespace}'], solver_timeout=None)
+    check = support.RobotCheck.from_file(TWO_LINK_URDF, orientation_weight=0.0)
+    folder = tempfile.mkdtemp(prefix='ik_reliability_')
+    fifo = os.path.join(folder, 'fifo.urdf')
+    os.mkfifo(fifo)
+    huge = os.path.join(folder, 'huge.urdf')
+    with open(huge, 'wb') as stream_file:
+        stream_file.truncate(64 * 1024 * 1024)
+    latin1 = os.path.join(folder, 'latin1.urdf')
+    with open(TWO_LINK_URDF, encoding='utf-8') as stream_file:
+        text = stream_file.read().replace('<robot ', '<!-- Gr\u00fc\u00dfe -->\n<robot ', 1)
+    with open(latin1, 'wb') as stream_file:
+        stream_file.write(text.encode('latin-1'))
+    cases = {'fifo without a writer': fifo, '/dev/zero': '/dev/zero',
+             '64 MiB file': huge, 'Latin-1 file': latin1, 'directory': folder}
+    figures = {'cases': {}}
+    try:
+        judged_calls(client, service, check, 5, 3, tally)
+        for label, path in cases.items():
+            request = SetParameters.Request(parameters=[Parameter(
+                name='robot_description_file', value=ParameterValue(
+                    type=ParameterType.PARAMETER_STRING, string_value=path))])
+            began = time.perf_counter()
+            response = client.call(SetParameters, f'{node_name}/set_parameters', request,
+                                   timeout=30.0)
+            set_ms = (time.perf_counter() - began) * 1e3
+            began = time.perf_counter()
+            values = client.call(GetParameters, f'{node_name}/get_parameters',
+                                 GetParameters.Request(names=['robot_description_file']),
+                                 timeout=30.0)
+            get_ms = (time.perf_counter() - began) * 1e3
+            result = response.results[0] if response else None
+            figures['cases'][label] = {
+                'set_ms': round(set_ms, 2), 'get_ms': round(get_ms, 2),
+                'refused': bool(result and not result.successful),
+                'reason': result.reason if result else 'no reply',
+                'parameter_kept': bool(values and values.values[0].string_value != path)}
+        figures['served_after'] = judged_calls(client, service, check, 20, 4, tally)
+        tally.node_alive(name, node)
+    finally:
+        try:
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        except OSError:
+            pass
+        tally.node_stopped(name, node, node.stop(signal.SIGINT))
+        for path in (fifo, huge, latin1):
+            os.remove(path)
+        os.rmdir(folder)
+    figures['slowest_ms'] = max(max(c['set_ms'], c['get_ms'])
+                                for c in figures['cases'].values())
+    return figures
+
+
+def load_times(repeats=5):
+    """Return each robot's load time [ms] (RobotSession, median of `repeats`) and the check's."""
+    robots = {name: example_robot(name) for name in EXAMPLE_ROBOTS}
+    robots['pr2'] = (PR2_PATH, PR2_BASE, (PR2_TIP,))
+    figures = {}
+    for name, (path, base, tips) in robots.items():
+        text = read_urdf_file(path)
+        totals, checks = [], []
+        for _ in range(repeats):
+            began = time.perf_counter()
+            session = RobotSession(text, base, tips[0], path)
+            totals.append(time.perf_counter() - began)
+            checks.append(session.agreement.seconds)
+        agreement = session.agreement
+        figures[name] = {'load_ms': round(float(np.median(totals)) * 1e3, 2),
+                         'cross_check_ms': round(float(np.median(checks)) * 1e3, 2),
+                         'links': agreement.links, 'joints': session.model.m,
+                         'fk_error': agreement.fk_error,
+                         'jacobian_error': agreement.jacobian_error}
+        figures[name]['cross_check_share'] = round(
+            figures[name]['cross_check_ms'] / figures[name]['load_ms'], 3)
+    return {'robots': figures}
+
+
+def run_hardening(arguments):
+    """Run the issue 11 profiles, then write reliability_hardening.md and .json."""
+    rclpy.init()
+    tally = Tally()
+    results = {'date': datetime.datetime.now().isoformat(timespec='seconds'),
+               'machine': machine_notes(), 'parameters': vars(arguments)}
+    client = support.CallingClient(f'reliability_hardening_{os.getpid()}')
+    try:
+        run_phase(tally, results, 'load_times', load_times)
+        run_phase(tally, results, 'file_reads', lambda: file_reads(client, tally))
+        run_phase(tally, results, 'tip_combinations', lambda: tip_combinations(
+            client, arguments.tip_combinations, tally))
+        run_phase(tally, results, 'stream_under_hog', lambda: stream_under_hog(
+            client, arguments.rate, arguments.hog_seconds))
+        for depth in (0, 100):
+            run_phase(tally, results, f'clients_reply_depth_{depth or "default"}',
+                      lambda depth=depth: default_qos_clients(
+                          arguments.qos_processes, arguments.qos_calls, depth))
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+    results['crashes'] = tally.crashes
+    results['false_successes'] = tally.false_successes
+    results['problem_examples'] = tally.examples
+    write_hardening(results)
+
+
+def write_hardening(results):
+    """Write reliability_hardening.json and .md into benchmark/results."""
+    os.makedirs(RESULTS, exist_ok=True)
+    params = results['parameters']
+    command = (f"ROS_DOMAIN_ID={results['machine']['ros_domain_id']} "
+               'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python '
+               'benchmark/reliability.py --suite hardening '
+               f"--tip-combinations {params['tip_combinations']} "
+               f"--hog-seconds {params['hog_seconds']} --rate {params['rate']} "
+               f"--qos-processes {params['qos_processes']} --qos-calls {params['qos_calls']}")
+    results['command'] = command
+    with open(os.path.join(RESULTS, 'reliability_hardening.json'), 'w') as output:
+        json.dump(results, output, indent=2, default=str)
+    m = results['machine']
+    loads = results['load_times']['robots']
+    load_rows = '\n'.join(
+        f"| {name} | {f['joints']} | {f['links']} | {f['load_ms']:.1f} | "
+        f"{f['cross_check_ms']:.1f} | {100 * f['cross_check_share']:.0f} % | "
+        f"{f['fk_error']:.1e} / {f['jacobian_error']:.1e} |" for name, f in loads.items())
+    files = results['file_reads']
+    file_rows = '\n'.join(
+        f"| {label} | {c['set_ms']:.1f} | {c['get_ms']:.1f} | "
+        f"{'yes' if c['refused'] and c['parameter_kept'] else 'NO'} | {c['reason'][:90]} |"
+        for label, c in files['cases'].items())
+    tips = results['tip_combinations']
+    rss = ', '.join(f'{n}: {v / 1024:.1f}' for n, v in tips['rss_kib'])
+    hog = results['stream_under_hog']
+    qos = [results['clients_reply_depth_default'], results['clients_reply_depth_100']]
+
+    def stream_row(label, key):
+        figures = hog.get(key)
+        if not figures:
+            return f'| {label} | - | - | - |'
+        return (f"| {label} | {figures['first_10pct_p50_ms']:.2f} | "
+                f"{figures['last_10pct_p50_ms']:.2f} | {figures['max_ms']:.1f} |")
+
+    qos_rows = '\n'.join(
+        f"| {q['reply_depth']} | {q['processes']} x {q['calls_per_process']} | {q['calls']} | "
+        f"{q['replies']} | {q['lost']} | {q['lost_at']} |" for q in qos)
+    examples = '\n'.join(f'- {e[:400]}' for e in results['problem_examples']) or '- none'
+    crashes = '\n'.join(f'- {c[:400]}' for c in results['crashes']) or '- none'
+    text = f"""# ik_service hardening (issue 11)
+
+Date: {results['date']}. Machine: {m['cpu']}, {m['cores']} cores (shared with other work:
+load average at start {m['load_average_at_start']}), Python {m['python']}, commit
+{m['commit']}. Loopback discovery, ROS domain {m['ros_domain_id']}.
+
+## Load time and the cross-check (in process)
+
+Every load reads the URDF once, builds the model and compares Pinocchio with the
+reference kinematics on 3 random configurations (tips, Jacobians, every link).
+Median of 5 loads.
+
+| robot | joints | links | load [ms] | of it cross-check [ms] | share | worst FK / Jacobian |
+|---|---|---|---|---|---|---|
+{load_rows}
+
+## Bad files: parameter services stay responsive
+
+robot_description_file set to each, then get_parameters; time of each reply.
+
+| file | set [ms] | get [ms] | refused, old kept | reason |
+|---|---|---|---|---|
+{file_rows}
+
+Slowest reply {files['slowest_ms']:.1f} ms; the old robot then served
+{files['served_after']} / 20 judged calls.
+
+## Memory over distinct tip combinations (PR2)
+
+{tips['combinations']} distinct (tip_frame, extra_tip_frames) combinations of
+{tips['usable_tips']} usable links (pairs, then triples), 1 ms timeout each:
+{tips['replies']} replies, {tips['lost']} lost, codes {tips['codes']}, {tips['seconds']} s.
+Node VmRSS [MiB] by combinations sent (baseline after 100 solves on the default tip):
+{rss}. **Growth {tips['rss_growth_mib']} MiB** (peak {tips['rss_peak_growth_mib']} MiB).
+Judged successes on the default tip before / after: {tips['judged_before']} /
+{tips['judged_after']} of 100.
+
+## Following under a CPU hog (Panda, 7 joints, 6-D targets)
+
+{hog['rate_hz']} Hz for {hog['seconds']} s with one busy process started after the warm-up
+and killed after the stream: {hog['published']} targets, {hog['answered']} joint states
+({hog['answered_rate_hz']} Hz; newest-only by design), {hog['unmatched']} not matching a
+target. **Last 10 % / first 10 % p50 of the delivered latency: {hog.get('last_over_first')}.**
+
+| latency | first 10 % p50 [ms] | last 10 % p50 [ms] | max [ms] |
+|---|---|---|---|
+{stream_row('target sent -> joint state received (DDS, here)', 'delivered')}
+{stream_row("of it: target sent -> the node's stamp", 'node')}
+{stream_row("this process's callback after reception (its own queue)", 'callback_lag')}
+
+Delivered p50 by tenth of the run [ms]: {hog.get('delivered', {}).get('p50_by_tenth_ms')}.
+Callback lag by tenth [ms]: {hog.get('callback_lag', {}).get('p50_by_tenth_ms')}.
+
+## Replies at the default client QoS
+
+Client processes, each one rclpy node calling one at a time (10 s timeout).
+
+| client reply queue | processes x calls | calls | replies | lost | lost at (call, s) per process |
+|---|---|---|---|---|---|
+{qos_rows}
+
+rmw_fastrtps hands every reply of a service to the reply reader of every client; each
+takes them one per executor wake-up and keeps its own. A client whose executor does not run
+while ten other replies arrive (keep last 10) finds its own pushed out of its reader: the
+node wrote it (test_reliability_hardening shows a deeper reader receiving the same reply).
+
+## Crashes and false successes
+
+False successes: {results['false_successes']}. Crashes:
+{crashes}
+
+Problems (first few):
+{examples}
+
+## Command
+
+```
+{command}
+```
+"""
+    with open(os.path.join(RESULTS, 'reliability_hardening.md'), 'w') as output:
+        output.write(text)
+    print(text)
 
 
 if __name__ == '__main__':

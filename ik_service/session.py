@@ -16,6 +16,7 @@ the reference and the solvers and, like them, never imports ROS.
 """
 
 import collections
+import ctypes
 import gc
 import threading
 
@@ -27,8 +28,31 @@ from ik_service.reference.urdf import parse_urdf
 from ik_service.solvers import Solver
 
 #: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
-#: model with its solver takes about 1 MiB.
-MODEL_CACHE_SIZE = 16
+#: two-tip model with its solved solver takes about 0.7 MiB.
+MODEL_CACHE_SIZE = 8
+
+
+def _glibc_malloc_trim():
+    """Return glibc's malloc_trim, or None where the C library has none."""
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (AttributeError, OSError):
+        return None
+
+
+_MALLOC_TRIM = _glibc_malloc_trim()
+
+
+def _release_free_memory():
+    """
+    Hand the C heap's free pages back to the system (glibc's malloc_trim; else nothing).
+
+    Models and solvers are many small C++ and numpy blocks; freed among the cached ones they
+    leave the heap fragmented, and RSS keeps the high-water mark of every tip set ever
+    built (a PR2 node: +28 MiB over 3000 tip pairs without this, +14 MiB with it).
+    """
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 class _LeastRecentlyUsed:
@@ -132,4 +156,5 @@ class RobotSession:
                 # `cache_size` forgotten solvers, or memory grows with every new tip set.
                 self._local.forgotten = 0
                 gc.collect()
+                _release_free_memory()
         return solver

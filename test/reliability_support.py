@@ -573,24 +573,37 @@ def concurrent_calls(check, service, clients, calls_per_client, rng_seed=0, time
 
 
 class StreamRecorder:
-    """Publishes unique targets on a node's target topic and records its joint states."""
+    """
+    Publishes unique targets on a node's target topic and records its joint states.
+
+    Times are the system clock [s] (time.time(), the clock of ROS stamps on this machine).
+    A joint state is timed when DDS received it (the message info's received_timestamp),
+    not when this process's executor got round to it: the recorder keeps every joint state
+    (depth 1000), and its executor, sharing the GIL with the publishing loop, falls behind
+    under load, which once made the node's latency look as if it grew (issue 11, item 7).
+    `timings` keeps, per joint state, (received, the node's header stamp, callback time).
+    """
 
     def __init__(self, client_node, namespace):
         """Create the target publisher and the joint-state subscription."""
         self.node = client_node
         self.sent = []       # (time [s], PoseStamped)
-        self.received = []   # (time [s], names, positions)
+        self.received = []   # (time received [s], names, positions)
+        self.timings = []    # (time received, node's stamp, callback time) [s]
         self._lock = threading.Lock()
         self.publisher = client_node.create_publisher(
             PoseStamped, f'{namespace}/ik_service/target_pose', 10)
         self.subscription = client_node.create_subscription(
             JointState, f'{namespace}/joint_states', self._on_joint_state, 1000)
 
-    def _on_joint_state(self, message):
-        """Record the arrival of a joint state."""
+    def _on_joint_state(self, message, info):
+        """Record a joint state with the time DDS received it."""
+        called = time.time()
+        received = info['received_timestamp'] * 1e-9
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
         with self._lock:
-            self.received.append((time.perf_counter(), tuple(message.name),
-                                  tuple(message.position)))
+            self.received.append((received, tuple(message.name), tuple(message.position)))
+            self.timings.append((received, stamp, called))
 
     def connected(self):
         """Return whether the node subscribes to targets and publishes joint states."""
@@ -599,7 +612,7 @@ class StreamRecorder:
 
     def publish(self, message):
         """Publish one target, keep it with its send time and return that time [s]."""
-        sent_at = time.perf_counter()
+        sent_at = time.time()
         with self._lock:
             self.sent.append((sent_at, message))
         self.publisher.publish(message)
@@ -609,6 +622,11 @@ class StreamRecorder:
         """Return copies of (sent, received)."""
         with self._lock:
             return list(self.sent), list(self.received)
+
+    def timings_snapshot(self):
+        """Return a copy of the timings (received, node's stamp, callback time) [s]."""
+        with self._lock:
+            return list(self.timings)
 
     def close(self):
         """Destroy the publisher and the subscription."""
