@@ -62,7 +62,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa:
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile  # noqa: E402
 import reliability_support as support  # noqa: E402
 from shared import machine_notes  # noqa: E402
 from test_node_topics import three_link_urdf  # noqa: E402
@@ -747,19 +747,26 @@ def client_worker(service, calls, rng_seed, depth):
     """
     One client process: `calls` sequential reachable calls on the 2-link arm, timed out at 10 s.
 
-    depth 0 = the services default QoS (keep last 10). Returns {'calls', 'replies', 'lost',
-    'successes', 'lost_at' [(call index, seconds into the run)]}.
+    depth 0 = the services default QoS (keep last 10), -1 = keep all. Returns {'calls',
+    'replies', 'lost', 'successes', 'lost_at' [(call index, seconds into the run)],
+    'slowest_s'}.
     """
     rclpy.init()
     node = rclpy.create_node(f'reliability_qos_{os.getpid()}')
-    profile = {'qos_profile': QoSProfile(depth=int(depth))} if int(depth) else {}
+    depth = int(depth)
+    profile = {}
+    if depth > 0:
+        profile = {'qos_profile': QoSProfile(depth=depth)}
+    elif depth < 0:
+        profile = {'qos_profile': QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1)}
     client = node.create_client(SolveIK, service, **profile)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     rng = np.random.default_rng(int(rng_seed))
-    figures = {'calls': 0, 'replies': 0, 'lost': 0, 'successes': 0, 'lost_at': []}
+    figures = {'calls': 0, 'replies': 0, 'lost': 0, 'successes': 0, 'lost_at': [],
+               'slowest_s': 0.0}
     try:
         if not client.wait_for_service(timeout_sec=30.0):
             return dict(figures, error='no service')
@@ -770,6 +777,7 @@ def client_worker(service, calls, rng_seed, depth):
             request.target.pose.position.x = math.cos(t1) + math.cos(t1 + t2)
             request.target.pose.position.y = math.sin(t1) + math.sin(t1 + t2)
             done = threading.Event()
+            began = time.monotonic()
             future = client.call_async(request)
             future.add_done_callback(lambda _: done.set())
             figures['calls'] += 1
@@ -780,6 +788,7 @@ def client_worker(service, calls, rng_seed, depth):
                 continue
             figures['replies'] += 1
             figures['successes'] += bool(future.result().success)
+            figures['slowest_s'] = max(figures['slowest_s'], time.monotonic() - began)
     finally:
         executor.shutdown(timeout_sec=5.0)
         node.destroy_node()
@@ -803,12 +812,14 @@ def default_qos_clients(processes, calls, depth):
         code = node.stop(signal.SIGINT)
     reports = [json.loads(output.strip().splitlines()[-1]) for output in outputs]
     return {'processes': processes, 'calls_per_process': calls,
-            'reply_depth': depth or 'default (keep last 10)',
+            'reply_depth': {0: 'default (keep last 10)', -1: 'keep all'}.get(depth, depth),
             'calls': sum(r['calls'] for r in reports),
             'replies': sum(r['replies'] for r in reports),
             'lost': sum(r['lost'] for r in reports),
             'successes': sum(r['successes'] for r in reports),
             'lost_at': [r['lost_at'] for r in reports],
+            'slowest_reply_s': round(max(r['slowest_s'] for r in reports), 3),
+            'send_timeouts': node.output.count('failed to send response'),
             'node_exit': code, 'clean_exit': code == 0 and 'Traceback' not in node.output}
 
 
@@ -907,8 +918,8 @@ def run_hardening(arguments):
             client, arguments.tip_combinations, tally))
         run_phase(tally, results, 'stream_under_hog', lambda: stream_under_hog(
             client, arguments.rate, arguments.hog_seconds))
-        for depth in (0, 100):
-            run_phase(tally, results, f'clients_reply_depth_{depth or "default"}',
+        for depth, label in ((0, 'default'), (100, '100'), (-1, 'keep_all')):
+            run_phase(tally, results, f'clients_reply_depth_{label}',
                       lambda depth=depth: default_qos_clients(
                           arguments.qos_processes, arguments.qos_calls, depth))
     finally:
@@ -947,7 +958,7 @@ def write_hardening(results):
     tips = results['tip_combinations']
     rss = ', '.join(f'{n}: {v / 1024:.1f}' for n, v in tips['rss_kib'])
     hog = results['stream_under_hog']
-    qos = [results['clients_reply_depth_default'], results['clients_reply_depth_100']]
+    qos = [results[f'clients_reply_depth_{label}'] for label in ('default', '100', 'keep_all')]
 
     def stream_row(label, key):
         figures = hog.get(key)
@@ -970,8 +981,8 @@ load average at start {m['load_average_at_start']}), Python {m['python']}, commi
 ## Load time and the cross-check (in process)
 
 Every load reads the URDF once, builds the model and compares Pinocchio with the
-reference kinematics on 3 random configurations (tips, Jacobians, every link).
-Median of 5 loads.
+reference kinematics on 3 random configurations (tip poses and Jacobians on each, every
+link's pose on the first). Median of 5 loads.
 
 | robot | joints | links | load [ms] | of it cross-check [ms] | share | worst FK / Jacobian |
 |---|---|---|---|---|---|---|
@@ -1024,8 +1035,10 @@ Client processes, each one rclpy node calling one at a time (10 s timeout).
 
 rmw_fastrtps hands every reply of a service to the reply reader of every client; each
 takes them one per executor wake-up and keeps its own. A client whose executor does not run
-while ten other replies arrive (keep last 10) finds its own pushed out of its reader: the
-node wrote it (test_reliability_hardening shows a deeper reader receiving the same reply).
+while `depth` other replies arrive finds its own pushed out of its keep-last reader (one
+client left running alone answers about 400 calls/s, so a 0.3 s stall of the others is
+enough at depth 100): the node wrote the reply (test_reliability_hardening shows a deeper
+reader receiving the very reply a default one loses). A keep-all reply queue loses none.
 
 ## Crashes and false successes
 

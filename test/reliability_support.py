@@ -27,7 +27,7 @@ from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import pose_error
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -475,18 +475,19 @@ class CallingClient:
 
     def client(self, service_type, name):
         """
-        Return a cached service client, with a reply queue of 100.
+        Return a cached service client whose reply queue keeps all replies.
 
         rmw_fastrtps hands every reply of a service to the reader of every client, each
-        keeping its own when it takes them; with the services default (keep last 10), a
-        client whose thread waits on the GIL behind other busy clients can find its reply
-        pushed out (measured: about 1 in 2000 calls with 4 clients in one process, none in
-        12000 with depth 100).
+        taking them one per executor wake-up and keeping its own; a client whose executor
+        is starved while other clients keep calling finds its reply pushed out of a keep-last
+        queue (4 processes x 2,500 calls on 2 busy cores: 4-6 lost at the default depth 10,
+        0-2 at depth 100, none with keep all; benchmark/results/reliability_hardening.md).
         """
         key = (service_type, name)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(
-                service_type, name, qos_profile=QoSProfile(depth=100))
+                service_type, name, qos_profile=QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                           depth=1))
         return self._clients[key]
 
     def call(self, service_type, name, request, timeout=10.0):

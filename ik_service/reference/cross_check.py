@@ -3,7 +3,8 @@ The load-time cross-check: a loaded robot's kinematics against the reference.
 
 `cross_check` evaluates a production backend (the `PinocchioBackend`, on urdfdom's reading
 of the URDF) and the reference `NumpyBackend` (on this project's reader) on a few random
-configurations of the model: the tip poses and Jacobians, and the pose of every link. A URDF
+configurations of the model: the tip poses and Jacobians on each, the pose of every link
+on the first. A URDF
 feature that the two readers take differently shows as a disagreement, and the robot is
 refused (`KinematicsMismatchError`) naming the joint the disagreement starts at.
 
@@ -54,9 +55,10 @@ def cross_check(model, backend, tree, every_link=True, samples=SAMPLES, seed=0,
     Return the Agreement of `backend` with the reference on `model`, or raise.
 
     tree: the URDFModel of ``model.urdf_xml`` (the reference reuses it); every_link: compare
-    the pose of every link of the URDF too, not only the tips. Raises KinematicsMismatchError
-    when a difference exceeds `tolerance`, naming the worst joint: the parent joint of the
-    disagreeing link nearest the root, else the Jacobian column that differs most.
+    the pose of every link of the URDF too (on the first configuration), not only the tips.
+    Raises KinematicsMismatchError when a difference exceeds `tolerance`, naming the worst
+    joint: the parent joint of the disagreeing link nearest the root, else the Jacobian
+    column that differs most.
     """
     started = time.perf_counter()
     reference = NumpyBackend(model, tree)
@@ -64,14 +66,14 @@ def cross_check(model, backend, tree, every_link=True, samples=SAMPLES, seed=0,
     rng = np.random.default_rng(seed)
     link_errors = np.zeros(len(links))
     tip_error, column_errors = 0.0, np.zeros(model.m)
-    for _ in range(samples):
+    for sample in range(samples):
         theta = model.random_configuration(rng)
         poses, jacobians = backend.tip_kinematics(theta)
         reference_poses, reference_jacobians = reference.tip_kinematics(theta)
         tip_error = max(tip_error, float(np.max(np.abs(poses - reference_poses))))
         column_errors = np.maximum(
             column_errors, np.max(np.abs(jacobians - reference_jacobians), axis=(0, 1)))
-        if links:
+        if links and sample == 0:  # every link once: a misread joint shows at any theta
             reference_links = reference.link_poses(theta, links)
             for i, link in enumerate(links):
                 difference = np.abs(backend.frame_pose(theta, link) - reference_links[i])
