@@ -17,7 +17,6 @@ the reference and the solvers and, like them, never imports ROS.
 
 import collections
 import ctypes
-import gc
 import threading
 
 from ik_service.core.errors import UnknownFrameError
@@ -47,9 +46,10 @@ def _release_free_memory():
     """
     Hand the C heap's free pages back to the system (glibc's malloc_trim; else nothing).
 
-    Models and solvers are many small C++ and numpy blocks; freed among the cached ones they
-    leave the heap fragmented, and RSS keeps the high-water mark of every tip set ever
-    built (a PR2 node: +28 MiB over 3000 tip pairs without this, +14 MiB with it).
+    Called once per `cache_size` forgotten solvers. Models and solvers are many small C++
+    and numpy blocks; freed among the cached ones they leave the heap fragmented, and RSS
+    keeps the high-water mark of every tip set ever built (a PR2 node over 3000 tip pairs:
+    +12.9 MiB without this, +7.3 MiB with it).
     """
     if _MALLOC_TRIM is not None:
         _MALLOC_TRIM(0)
@@ -150,11 +150,6 @@ class RobotSession:
             solver = Solver(PinocchioBackend(model))
             self._local.forgotten += solvers.put(model, solver)
             if self._local.forgotten >= self._cache_size:
-                # A solver's objects hold reference cycles (a Problem keeps a bound method
-                # of itself), so a forgotten one, its Pinocchio Data included, is freed only
-                # by a full collection, which Python runs rarely: run it once per
-                # `cache_size` forgotten solvers, or memory grows with every new tip set.
                 self._local.forgotten = 0
-                gc.collect()
                 _release_free_memory()
         return solver

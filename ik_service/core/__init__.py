@@ -8,6 +8,7 @@ from ik_service.core.errors import (
     UnknownFrameError,
     UnknownJointError,
     UnknownMethodError,
+    UnknownRobotError,
     URDFError,
 )
 from ik_service.core.model import RobotModel
@@ -21,5 +22,6 @@ __all__ = [
     'UnknownFrameError',
     'UnknownJointError',
     'UnknownMethodError',
+    'UnknownRobotError',
     'URDFError',
 ]
