@@ -5,11 +5,12 @@ Each test sends the bad input to a real ik_node, then checks the node is alive, 
 refused, and still serves the old robot correctly (every success judged by FK and limits).
 """
 
+import contextlib
 import math
 import os
 import signal
 
-from conftest import NodeProcess, TWO_LINK_URDF, wait_for
+from conftest import NodeProcess, wait_for
 from ik_service.core.robots import example_robot_data_dir
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
@@ -20,14 +21,11 @@ from rclpy.qos import QoSProfile
 from reliability_support import LATCHED, reachable_request, RobotCheck
 from std_msgs.msg import String
 from test_node_topics import get_parameter, set_parameter, three_link_urdf
+from test_reliability_faults import topic_node, TWO_LINK, TWO_LINK_XML
 
-Response = SolveIK.Response
 NAMESPACE = '/hard'
 NODE = f'{NAMESPACE}/ik_service'
 SERVICE = f'{NODE}/solve'
-with open(TWO_LINK_URDF, encoding='utf-8') as _stream:
-    TWO_LINK_XML = _stream.read()
-TWO_LINK = RobotCheck(TWO_LINK_XML)
 LIMIT = '<limit lower="-3" upper="3" effort="1" velocity="1"/>'
 
 
@@ -119,42 +117,38 @@ def test_a_broken_robot_description_is_refused_and_the_old_robot_kept(node, ros_
     serves(ros_client, node)
 
 
-def test_a_broken_robot_on_the_topic_is_refused_and_the_old_robot_kept(ros_client):
-    namespace = '/hard_topic'
-    process = NodeProcess(['-r', f'__ns:={namespace}',
-                           '-p', f'robot_description_topic:={namespace}/robot_description',
-                           '-p', 'solver.orientation_weight:=0.0'], params_file=None)
+@contextlib.contextmanager
+def robot_from_the_topic(ros_client, namespace, urdf):
+    """Yield (node process, latched robot_description publisher) once `urdf` is loaded."""
+    process = topic_node(namespace)
     publisher = ros_client.node.create_publisher(String, f'{namespace}/robot_description',
                                                  LATCHED)
-    service = f'{namespace}/ik_service/solve'
     try:
-        publisher.publish(String(data=TWO_LINK_XML))
+        publisher.publish(String(data=urdf))
         assert wait_for(lambda: 'loaded robot from the robot_description topic'
                         in process.output, timeout=30.0), process.output
-        for urdf, reason in BROKEN_ROBOTS.values():
-            publisher.publish(String(data=urdf))
-            assert wait_for(lambda: logged(process, 'from the topic rejected: ', reason),
-                            timeout=30.0), process.output
-            serves(ros_client, process, service=service)
+        yield process, publisher
     finally:
         ros_client.node.destroy_publisher(publisher)
         code = process.stop(signal.SIGINT)
     assert code == 0 and 'Traceback' not in process.output, process.output
 
 
+def test_a_broken_robot_on_the_topic_is_refused_and_the_old_robot_kept(ros_client):
+    namespace = '/hard_topic'
+    with robot_from_the_topic(ros_client, namespace, TWO_LINK_XML) as (process, publisher):
+        for urdf, reason in BROKEN_ROBOTS.values():
+            publisher.publish(String(data=urdf))
+            assert wait_for(lambda: logged(process, 'from the topic rejected: ', reason),
+                            timeout=30.0), process.output
+            serves(ros_client, process, service=f'{namespace}/ik_service/solve')
+
+
 def test_base_and_tip_change_live_on_a_robot_from_the_topic(ros_client):
     namespace = '/hard_tips'
-    process = NodeProcess(['-r', f'__ns:={namespace}',
-                           '-p', f'robot_description_topic:={namespace}/robot_description',
-                           '-p', 'solver.orientation_weight:=0.0'], params_file=None)
-    publisher = ros_client.node.create_publisher(String, f'{namespace}/robot_description',
-                                                 LATCHED)
     node, service = f'{namespace}/ik_service', f'{namespace}/ik_service/solve'
     three_link = three_link_urdf()
-    try:
-        publisher.publish(String(data=three_link))
-        assert wait_for(lambda: 'loaded robot from the robot_description topic'
-                        in process.output, timeout=30.0), process.output
+    with robot_from_the_topic(ros_client, namespace, three_link) as (process, _):
         result = set_parameter(ros_client, node, 'tip_frame', 'l3')
         assert result.successful, result.reason
         serves(ros_client, process, RobotCheck(three_link, tip_frame='l3'), service)
@@ -164,10 +158,6 @@ def test_base_and_tip_change_live_on_a_robot_from_the_topic(ros_client):
         result = set_parameter(ros_client, node, 'tip_frame', 'nowhere')
         assert not result.successful and "unknown frame 'nowhere'" in result.reason
         serves(ros_client, process, RobotCheck(three_link, 'l1', 'l3'), service)
-    finally:
-        ros_client.node.destroy_publisher(publisher)
-        code = process.stop(signal.SIGINT)
-    assert code == 0 and 'Traceback' not in process.output, process.output
 
 
 def test_a_fifo_is_refused_at_once_and_the_parameter_services_keep_answering(
