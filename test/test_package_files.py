@@ -151,8 +151,8 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
     assert node_key in ('ik_service', '/ik_service', '/**/ik_service'), node_key
     parameters = _flatten(document[node_key]['ros__parameters'])
     expected = {
-        'robot_description', 'robot_description_file', 'robot_description_topic',
-        'base_frame', 'tip_frame', 'solver.method', 'solver.damping',
+        'robot_description', 'robot_description_file', 'robot_description_file_max_bytes',
+        'robot_description_topic', 'base_frame', 'tip_frame', 'solver.method', 'solver.damping',
         'solver.max_iterations', 'solver.position_tolerance',
         'solver.orientation_tolerance', 'solver.timeout', 'solver.max_restarts',
         'solver.random_seed', 'solver.orientation_weight', 'solver.solution_choice',
