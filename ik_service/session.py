@@ -24,7 +24,8 @@ from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.reference.cross_check import cross_check
 from ik_service.reference.urdf import parse_urdf
-from ik_service.solvers import Solver
+from ik_service.solvers import IKTarget, Solver
+import numpy as np
 
 #: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
 #: two-tip model with its solved solver takes about 0.7 MiB.
@@ -95,7 +96,8 @@ class RobotSession:
 
         source: where the URDF came from, for messages ('parameter', a path, 'topic').
         A KinematicsMismatchError (a URDFError) refuses a robot Pinocchio and the
-        reference read differently; `agreement` says how closely they agreed otherwise.
+        reference read differently; `agreement` says how closely they agreed otherwise,
+        and `cross_check_error` is its largest difference (for the diagnostics).
         """
         self.source = source
         self.urdf_tree = parse_urdf(urdf_xml)
@@ -103,6 +105,7 @@ class RobotSession:
         self.model = RobotModel(urdf_xml, base_frame or None, tip_frame or None,
                                 tree=self.urdf_tree, full=self._full)
         self.agreement = cross_check(self.model, PinocchioBackend(self.model), self.urdf_tree)
+        self.cross_check_error = max(self.agreement.fk_error, self.agreement.jacobian_error)
         self.urdf_xml = urdf_xml
         self.base_frame = self.model.base_frame
         self.tip_frame = self.model.tip_frames[0]
@@ -153,3 +156,18 @@ class RobotSession:
                 self._local.forgotten = 0
                 _release_free_memory()
         return solver
+
+    def warm_up(self, options):
+        """
+        Solve once on the calling thread, so that its first real solve starts warm.
+
+        Builds this thread's backend and solver of the default model and runs a whole
+        solve with `options` (SolverOptions), so every lazy set-up (method, problem,
+        verification, compiled search) is done: the target is the FK of a random
+        configuration (fixed seed), the seed the mid-range configuration. Returns the result.
+        """
+        model = self.model
+        solver = self.solver_for(model)
+        theta = model.random_configuration(np.random.default_rng(0))
+        target = IKTarget(self.tip_frame, solver.backend.tip_poses(theta)[0])
+        return solver.solve(target, seed=model.mid_configuration(), options=options)

@@ -20,6 +20,12 @@ from rclpy.parameter import Parameter
 
 SOLVER_PREFIX = 'solver.'
 
+# The node's defaults where they differ from the option table's: the node restarts until the
+# timeout (TRAC-IK's default; 100000 restarts outlast the default 0.05 s), so that a request
+# without a seed, which starts from the last solution, is solved too.
+RESTARTS_UNTIL_TIMEOUT = 100000
+NODE_DEFAULTS = {'max_restarts': RESTARTS_UNTIL_TIMEOUT}
+
 
 @dataclasses.dataclass(frozen=True)
 class Spec:
@@ -82,13 +88,17 @@ SPECS = (
     _node('robot_description_file_max_bytes', 8 * 1024 * 1024,
           'largest robot_description_file read; only regular files are read',
           low=1, high=2 ** 31 - 1, unit='bytes'),
-    _node('robot_description_topic', '/robot_description',
-          'std_msgs/String topic (transient local) read when neither parameter names a robot',
+    _node('robot_description_topic', 'robot_description',
+          'std_msgs/String topic (transient local) read when neither parameter names a '
+          "robot; relative: in the node's namespace, as robot_state_publisher publishes it",
           read_only=True),
     _node('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
     _node('tip_frame', '',
-          'link the solver places on the target; empty = the end of the longest chain'),
-) + tuple(Spec(SOLVER_PREFIX + option.name, option) for option in OPTIONS if option.parameter) + (
+          'link the solver places on the target; empty = the end of the longest chain that '
+          'is not a gripper finger'),
+) + tuple(Spec(SOLVER_PREFIX + option.name, dataclasses.replace(
+    option, default=NODE_DEFAULTS.get(option.name, option.default)))
+    for option in OPTIONS if option.parameter) + (
     _node('following.max_joint_step', 0.0,
           'largest change of a joint per published update when following; 0 = no limit',
           low=0.0, high=100.0, unit='rad or m'),
@@ -100,6 +110,23 @@ SPECS = (
     _node('following.joint_states_input_topic', '',
           'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
           'start from the last solution', read_only=True),
+    _node('path.max_step', 0.01, 'largest tip move between the points of a path',
+          low=1e-6, high=10.0, unit='m'),
+    _node('path.max_rotation_step', 0.05, 'largest tip turn between the points of a path',
+          low=1e-6, high=3.14159, unit='rad'),
+    _node('path.jump_threshold', 0.5,
+          'largest joint change between consecutive points of a path: beyond it the path '
+          'fails there (no branch flip)', low=1e-6, high=6.3, unit='rad or m'),
+    _node('path.velocity_scaling', 1.0,
+          "times the URDF's velocity limits, for a path's time_from_start", low=1e-3,
+          high=1.0),
+    _node('path.max_points', 100000, 'most points a path may be cut into', low=1,
+          high=10 ** 7),
+    _node('batch.max_targets', 100000, 'most targets of one solve_batch request', low=1,
+          high=10 ** 7),
+    _node('markers.max_rate', 10.0,
+          'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
+          'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}
