@@ -9,6 +9,7 @@ import contextlib
 import math
 import os
 import signal
+import time
 
 from conftest import NodeProcess, wait_for
 from ik_service.core.robots import example_robot_data_dir
@@ -261,6 +262,9 @@ def test_a_default_client_loses_its_reply_to_other_clients_replies_not_to_the_no
             future = client.call_async(request)
             for index in range(others):  # replies to another client, while this one waits
                 serves(ros_client, node, seed=index)
+            # let this client's DDS threads store the other replies before it takes any
+            # (on a loaded machine they lag, and its own reply would be taken first)
+            time.sleep(2.0)
             executor.add_node(waiting)
             executor.spin_until_future_complete(future, timeout_sec=3.0)
             outcomes[(depth, others)] = future.done()
