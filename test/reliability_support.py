@@ -27,7 +27,7 @@ from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import pose_error
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -475,18 +475,19 @@ class CallingClient:
 
     def client(self, service_type, name):
         """
-        Return a cached service client, with a reply queue of 100.
+        Return a cached service client whose reply queue keeps all replies.
 
         rmw_fastrtps hands every reply of a service to the reader of every client, each
-        keeping its own when it takes them; with the services default (keep last 10), a
-        client whose thread waits on the GIL behind other busy clients can find its reply
-        pushed out (measured: about 1 in 2000 calls with 4 clients in one process, none in
-        12000 with depth 100).
+        taking them one per executor wake-up and keeping its own; a client whose executor
+        is starved while other clients keep calling finds its reply pushed out of a keep-last
+        queue (4 processes x 2,500 calls on 2 busy cores: 4-6 lost at the default depth 10,
+        0-2 at depth 100, none with keep all; benchmark/results/reliability_hardening.md).
         """
         key = (service_type, name)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(
-                service_type, name, qos_profile=QoSProfile(depth=100))
+                service_type, name, qos_profile=QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                           depth=1))
         return self._clients[key]
 
     def call(self, service_type, name, request, timeout=10.0):
@@ -573,24 +574,37 @@ def concurrent_calls(check, service, clients, calls_per_client, rng_seed=0, time
 
 
 class StreamRecorder:
-    """Publishes unique targets on a node's target topic and records its joint states."""
+    """
+    Publishes unique targets on a node's target topic and records its joint states.
+
+    Times are the system clock [s] (time.time(), the clock of ROS stamps on this machine).
+    A joint state is timed when DDS received it (the message info's received_timestamp),
+    not when this process's executor got round to it: the recorder keeps every joint state
+    (depth 1000), and its executor, sharing the GIL with the publishing loop, falls behind
+    under load, which once made the node's latency look as if it grew (issue 11, item 7).
+    `timings` keeps, per joint state, (received, the node's header stamp, callback time).
+    """
 
     def __init__(self, client_node, namespace):
         """Create the target publisher and the joint-state subscription."""
         self.node = client_node
         self.sent = []       # (time [s], PoseStamped)
-        self.received = []   # (time [s], names, positions)
+        self.received = []   # (time received [s], names, positions)
+        self.timings = []    # (time received, node's stamp, callback time) [s]
         self._lock = threading.Lock()
         self.publisher = client_node.create_publisher(
             PoseStamped, f'{namespace}/ik_service/target_pose', 10)
         self.subscription = client_node.create_subscription(
             JointState, f'{namespace}/joint_states', self._on_joint_state, 1000)
 
-    def _on_joint_state(self, message):
-        """Record the arrival of a joint state."""
+    def _on_joint_state(self, message, info):
+        """Record a joint state with the time DDS received it."""
+        called = time.time()
+        received = info['received_timestamp'] * 1e-9
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
         with self._lock:
-            self.received.append((time.perf_counter(), tuple(message.name),
-                                  tuple(message.position)))
+            self.received.append((received, tuple(message.name), tuple(message.position)))
+            self.timings.append((received, stamp, called))
 
     def connected(self):
         """Return whether the node subscribes to targets and publishes joint states."""
@@ -599,7 +613,7 @@ class StreamRecorder:
 
     def publish(self, message):
         """Publish one target, keep it with its send time and return that time [s]."""
-        sent_at = time.perf_counter()
+        sent_at = time.time()
         with self._lock:
             self.sent.append((sent_at, message))
         self.publisher.publish(message)
@@ -609,6 +623,11 @@ class StreamRecorder:
         """Return copies of (sent, received)."""
         with self._lock:
             return list(self.sent), list(self.received)
+
+    def timings_snapshot(self):
+        """Return a copy of the timings (received, node's stamp, callback time) [s]."""
+        with self._lock:
+            return list(self.timings)
 
     def close(self):
         """Destroy the publisher and the subscription."""

@@ -15,8 +15,8 @@ import time
 
 from conftest import backend_of, TWO_LINK_URDF
 from ik_service.core.model import RobotModel
-from ik_service.core.numpy_backend import NumpyBackend
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.reference.numpy_backend import NumpyBackend
 from ik_service.solvers import compiled
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.compiled import CompiledSearch

@@ -3,6 +3,7 @@
 from ik_service.core.errors import (
     IKError,
     InvalidInputError,
+    KinematicsMismatchError,
     NoClosedFormError,
     NoMovableJointError,
     UnknownFrameError,
@@ -16,6 +17,7 @@ from ik_service.core.model import RobotModel
 __all__ = [
     'IKError',
     'InvalidInputError',
+    'KinematicsMismatchError',
     'NoClosedFormError',
     'NoMovableJointError',
     'RobotModel',

@@ -19,6 +19,13 @@ the target stream never wait on one another):
   which a 10 Hz timer there would take from the other threads).
 Shared state is an immutable RobotSession and a settings snapshot, both replaced by
 reference (atomic in Python); each thread has its own Pinocchio data (see RobotSession).
+
+Robots: from the robot_description parameter, else robot_description_file, else the
+robot_description topic; the last URDF taken from the topic stays the source when base_frame
+or tip_frame change live. Every load goes through `_load`: a URDF that cannot be read, fails
+the tree checks or the cross-check, or breaks anything else is refused with its reason (in the
+parameter reply and the log) and the old robot keeps serving; at start-up it is one
+"cannot start" line and exit code 1.
 """
 
 import collections
@@ -29,7 +36,8 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from ik_service.core import IKError
+from ik_service.core import IKError, URDFError
+from ik_service.reference.urdf import read_urdf_file
 from ik_service.ros import diagnostics, parameters
 from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
 from ik_service.ros.follower import Follower
@@ -87,6 +95,7 @@ class IKServiceNode(Node):
         self._solution_lock = threading.Lock()
         self._follower = Follower()
         self._robot_joints = None
+        self._topic_urdf = None
         self._solves = diagnostics.Window()
         self._followed = diagnostics.Window()
         try:
@@ -174,20 +183,20 @@ class IKServiceNode(Node):
                                  callback_group=group)
 
     def _session_from_parameters(self, values):
-        """Return the RobotSession the parameters name, or None if they name no robot."""
+        """
+        Return the RobotSession the parameters name (or the topic's last URDF), or None.
+
+        Raises IKError with the reason for anything that stops the robot from loading.
+        """
         urdf, source = values['robot_description'], 'the robot_description parameter'
         if not urdf and values['robot_description_file']:
-            path = resolve_path(values['robot_description_file'])
-            try:
-                with open(path, encoding='utf-8') as stream:
-                    urdf = stream.read()
-            except OSError as exc:
-                raise IKError(f"cannot read robot_description_file '{path}': "
-                              f'{exc.strerror}') from None
-            source = path
+            source = resolve_path(values['robot_description_file'])
+            urdf = read_urdf_file(source, values['robot_description_file_max_bytes'])
+        elif not urdf and self._topic_urdf is not None:
+            urdf, source = self._topic_urdf, 'the robot_description topic'
         if not urdf:
             return None
-        return RobotSession(urdf, values['base_frame'], values['tip_frame'], source)
+        return _load(urdf, values, source)
 
     def _model_loaded(self, verb):
         """Log the robot just loaded, warn of a doubtful set-up, warm every solving thread."""
@@ -195,7 +204,8 @@ class IKServiceNode(Node):
         logger = self.get_logger()
         logger.info(
             f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
-            f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}')
+            f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}; '
+            f'Pinocchio and the reference agree: {self._session.agreement.describe()}')
         if len(model.tip_candidates) > 1:
             logger.warn(
                 f"tip_frame '' chose '{model.tip_frames[0]}' among chain ends as long: "
@@ -248,6 +258,15 @@ class IKServiceNode(Node):
             self.get_logger().error(f'markers failed: {exc!r}', throttle_duration_sec=10.0)
 
     def _on_set_parameters(self, changes):
+        """Validate a parameter change as a whole; nothing escapes (it would stop the node)."""
+        try:
+            return self._check_parameters(changes)
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self._pending = None
+            self.get_logger().error(f'parameter change refused, unexpected error: {exc!r}')
+            return SetParametersResult(successful=False, reason=f'internal error: {exc!r}')
+
+    def _check_parameters(self, changes):
         """Validate a parameter change as a whole: new options, and the new robot if any."""
         candidate = dict(self._settings.values)
         for change in changes:
@@ -262,6 +281,7 @@ class IKServiceNode(Node):
             if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
                 session = self._session_from_parameters(candidate)
         except IKError as exc:
+            self.get_logger().error(f'parameter change refused: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
         if session is None and self._session is not None:
             return SetParametersResult(
@@ -290,13 +310,12 @@ class IKServiceNode(Node):
                                    'robot', once=True)
             return
         try:
-            session = RobotSession(message.data, values['base_frame'], values['tip_frame'],
-                                   'the robot_description topic')
+            session = _load(message.data, values, 'the robot_description topic')
         except IKError as exc:
             self.get_logger().error(f'robot_description from the topic rejected: {exc}')
             return
         verb = 'loaded' if self._session is None else 'swapped to'
-        self._session = session
+        self._session, self._topic_urdf = session, message.data
         self._model_loaded(verb)
 
     def _on_robot_joints(self, message):
@@ -393,6 +412,21 @@ class IKServiceNode(Node):
                                 result.tip_errors, result.success)
 
 
+def _load(urdf_xml, values, source):
+    """
+    Return the RobotSession of `urdf_xml` with the base and tip of `values`; the one load path.
+
+    Every failure is an IKError with its reason: the core's own, and anything unexpected
+    from below it (Pinocchio, numpy) wrapped as a URDFError, so that no URDF can stop the node.
+    """
+    try:
+        return RobotSession(urdf_xml, values['base_frame'], values['tip_frame'], source)
+    except IKError:
+        raise
+    except Exception as exc:  # noqa: B902 - a URDF must never take the node down
+        raise URDFError(f'the robot from {source} cannot be loaded: {exc!r}') from None
+
+
 def spin(executor):
     """
     Spin `executor` until it is shut down (or its context is).
@@ -425,6 +459,9 @@ def main(args=None):
         spinner.start()
         while not stop.wait(0.1) and spinner.is_alive():
             pass
+        if not stop.is_set():
+            node.get_logger().fatal('the executor stopped unexpectedly: shutting down')
+            code = 1
     except StartupError as exc:
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1

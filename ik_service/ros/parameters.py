@@ -85,6 +85,9 @@ SPECS = (
           'URDF XML of the robot; takes precedence over robot_description_file and the topic'),
     _node('robot_description_file', '',
           'path or package:// URI of a URDF file, used when robot_description is empty'),
+    _node('robot_description_file_max_bytes', 8 * 1024 * 1024,
+          'largest robot_description_file read; only regular files are read',
+          low=1, high=2 ** 31 - 1, unit='bytes'),
     _node('robot_description_topic', 'robot_description',
           'std_msgs/String topic (transient local) read when neither parameter names a '
           "robot; relative: in the node's namespace, as robot_state_publisher publishes it",
