@@ -8,6 +8,7 @@ best-effort targets, markers and diagnostics.
 import os
 import signal
 import threading
+import time
 
 from conftest import NodeProcess, REPOSITORY, TWO_LINK_URDF, wait_for
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -428,7 +429,11 @@ def test_following_figures_count_the_targets(ros_client):
         # best effort: a sample sent before the node has matched the publisher is lost
         assert wait_for(lambda: publisher.publish(target(1.0)) or states.wait_for(
             timeout=1.0), timeout=20.0)
-        before = figures(lambda found: int(found['targets_total']) >= 1)
+        # the retries above may have sent more than one target: let them all arrive, then
+        # count from the figures that include every one of them (one joint state each)
+        time.sleep(0.5)
+        joined = len(states.messages)
+        before = figures(lambda found: int(found['targets_total']) >= joined)
         start = int(before['targets_total'])
         for count in range(1, 6):
             received = len(states.messages)
