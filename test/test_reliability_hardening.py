@@ -252,10 +252,13 @@ def test_a_default_client_loses_its_reply_to_other_clients_replies_not_to_the_no
     """
     outcomes = {}
     for depth, others in ((None, 3), (None, 30), (100, 30)):
-        waiting = rclpy.create_node(f'hard_waiting_{depth or 0}_{others}')  # not spun yet
+        context = rclpy.Context()  # its own, so nothing of it outlives the test
+        rclpy.init(context=context)
+        waiting = rclpy.create_node(f'hard_waiting_{depth or 0}_{others}',
+                                    context=context)  # not spun yet
         profile = {} if depth is None else {'qos_profile': QoSProfile(depth=depth)}
         client = waiting.create_client(SolveIK, SERVICE, **profile)
-        executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor(context=context)
         try:
             assert client.wait_for_service(timeout_sec=20.0)
             request, _ = reachable_request(TWO_LINK, np.random.default_rng(1))
@@ -271,5 +274,6 @@ def test_a_default_client_loses_its_reply_to_other_clients_replies_not_to_the_no
         finally:
             executor.shutdown(timeout_sec=5.0)
             waiting.destroy_node()
+            rclpy.try_shutdown(context=context)
     assert outcomes == {(None, 3): True, (None, 30): False, (100, 30): True}, outcomes
     serves(ros_client, node)
