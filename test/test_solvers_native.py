@@ -10,6 +10,9 @@ must be built (`pip install -e .`): a missing module fails these tests, it does 
 them.
 """
 
+import json
+import subprocess
+import sys
 import threading
 import time
 
@@ -250,36 +253,59 @@ def test_restart_configurations_are_the_seeded_rng_draws():
     np.testing.assert_array_equal(restarts.first(300), expected[:256])  # the kept rows
 
 
+GIL_PROBE = """
+import json, threading, time
+import numpy as np
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import load_example_robot
+from ik_service.solvers import IKTarget, Solver, SolverOptions
+from ik_service.solvers.compiled import CompiledSearch
+
+model = load_example_robot('panda')
+solver = Solver(PinocchioBackend(model), SolverOptions(timeout=1.0, max_restarts=10 ** 6))
+unreachable = np.eye(4)
+unreachable[:3, 3] = [3.0, 0.0, 0.0]
+target = IKTarget(model.tip_frames[0], unreachable)
+solver.solve(target)  # build the search first
+ticks, done = [], threading.Event()
+
+def count():
+    while not done.is_set():
+        ticks.append(time.perf_counter())
+        time.sleep(0.001)
+
+counter = threading.Thread(target=count)
+counter.start()
+start = time.perf_counter()
+result = solver.solve(target)
+end = time.perf_counter()
+done.set()
+counter.join()
+print(json.dumps({'compiled': isinstance(solver.search_for(target), CompiledSearch),
+                  'success': bool(result.success), 'reason': result.reason,
+                  'restarts': int(result.restarts), 'seconds': end - start,
+                  'ticks': len([t for t in ticks if start + 0.1 < t < end - 0.1])}))
+"""
+
+
 def test_timeout_is_honoured_and_the_gil_released():
-    backend = backend_of('panda')
-    model = backend.model
-    unreachable = np.eye(4)
-    unreachable[:3, 3] = [3.0, 0.0, 0.0]
-    solver = Solver(backend, SolverOptions(timeout=1.0, max_restarts=10 ** 6))
-    solver.solve(IKTarget(model.tip_frames[0], unreachable))  # build the method first
-    ticks = []
-    done = threading.Event()
+    """
+    A 1 s compiled search that times out lets another Python thread run meanwhile.
 
-    def count():
-        while not done.is_set():
-            ticks.append(time.perf_counter())
-            time.sleep(0.001)
-
-    counter = threading.Thread(target=count)
-    counter.start()
-    start = time.perf_counter()
-    result = solver.solve(IKTarget(model.tip_frames[0], unreachable))
-    end = time.perf_counter()
-    done.set()
-    counter.join()
-    assert is_compiled(solver, IKTarget(model.tip_frames[0], unreachable))
-    assert not result.success and result.reason == 'timed_out'
-    assert result.restarts > 10
-    assert 1.0 <= end - start < 2.5
-    inside = [t for t in ticks if start + 0.1 < t < end - 0.1]
+    Run in a process of its own: in the test session, other threads (the session's ROS
+    client among them) also take the GIL, which would measure them rather than the search.
+    """
+    probe = subprocess.run([sys.executable, '-c', GIL_PROBE], capture_output=True,
+                           text=True, timeout=120)
+    assert probe.returncode == 0, probe.stderr
+    outcome = json.loads(probe.stdout.strip().splitlines()[-1])
+    assert outcome['compiled']
+    assert not outcome['success'] and outcome['reason'] == 'timed_out'
+    assert outcome['restarts'] > 10
+    assert 1.0 <= outcome['seconds'] < 2.5
     # the other thread ran while the compiled loop did (with the GIL held it could not tick
-    # at all; 1 ms sleeps over 0.8 s leave room for a machine busy with other work)
-    assert len(inside) >= 10
+    # at all): 1 ms sleeps over 0.8 s
+    assert outcome['ticks'] >= 10, outcome
 
 
 def test_bad_buffers_raise_value_error():
