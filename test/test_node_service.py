@@ -12,6 +12,7 @@ from ik_service.solvers.registry import STEP_METHODS
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 import pytest
+from reliability_support import CallingClient
 
 Response = SolveIK.Response
 
@@ -197,6 +198,11 @@ def test_unknown_tip_at_start_up_exits_non_zero():
 def test_sigint_and_sigterm_stop_cleanly_while_serving(ros_client, sig):
     node = NodeProcess(['-r', '__ns:=/stop'])
     try:
+        # the node of the previous case had the same name: until discovery has dropped its
+        # service and matched this one's, a request can go to the old one and be lost
+        assert wait_for(lambda: CallingClient.call(
+            ros_client, SolveIK, '/stop/ik_service/solve', request_at(1.2, 0.5), 2.0),
+            timeout=30.0), node.output
         for _ in range(3):
             assert_two_link_solution(solve(ros_client, request_at(1.2, 0.5),
                                            '/stop/ik_service/solve'), 1.2, 0.5)
