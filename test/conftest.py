@@ -176,3 +176,10 @@ def example_node(robot, namespace, extra=()):
     return NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={path}',
                         '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}',
                         '-p', 'solver.orientation_weight:=1.0', *extra])
+
+
+@pytest.fixture(scope='session')
+def panda():
+    """Return (model, backend) of example-robot-data's Panda, built apart from any node."""
+    backend = backend_of('panda')
+    return backend.model, backend

@@ -6,9 +6,7 @@ import threading
 
 from conftest import example_node
 from geometry_msgs.msg import Pose, PoseStamped
-from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
-from ik_service.core.robots import load_example_robot
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolveBatch, SolvePath
@@ -28,13 +26,6 @@ def panda_node():
     node = example_node('panda', '/planning')
     yield node
     node.assert_stops_cleanly(signal.SIGINT)
-
-
-@pytest.fixture(scope='module')
-def panda():
-    """Return the Panda's model and backend, built independently of the node."""
-    model = load_example_robot('panda')
-    return model, PinocchioBackend(model)
 
 
 def stamped(pose, tip_in_base):

@@ -2,12 +2,11 @@
 
 import signal
 
-from conftest import NodeProcess
+from conftest import example_node
 from ik_service.analytic import closed_form_for
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
-from ik_service.core.robots import example_robot, load_example_robot
 from ik_service_interfaces.srv import SolveAll
 import numpy as np
 import pytest
@@ -20,18 +19,9 @@ THETA = np.array([0.07, 1.59, -2.06, -0.22, -1.09, 1.58, 0.3])   # Panda: 3 in-l
 @pytest.fixture(scope='module')
 def panda_node():
     """Start ik_node on example-robot-data's Panda in the /analytic namespace."""
-    path, base, tips = example_robot('panda')
-    node = NodeProcess(['-r', '__ns:=/analytic', '-p', f'robot_description_file:={path}',
-                        '-p', f'base_frame:={base}', '-p', f'tip_frame:={tips[0]}'])
+    node = example_node('panda', '/analytic')
     yield node
     node.assert_stops_cleanly(signal.SIGINT)
-
-
-@pytest.fixture(scope='module')
-def panda():
-    """Return the Panda model and a backend, built independently of the node."""
-    model = load_example_robot('panda')
-    return model, PinocchioBackend(model)
 
 
 def request_for(model, target, seed=THETA, locked=('panda_joint7',), frame_id='', **fields):
