@@ -679,7 +679,8 @@ private:
         throw std::invalid_argument("resume needs a search that is not complete");
       }
       gil_ = &gil;
-      gil_until_ = now + kGilHold;
+      // a resume goes on with a search already past its first millisecond: no GIL hold
+      gil_until_ = poses != nullptr ? now + kGilHold : now;
       outcome = attempts_from(
         start_buffer.data(), size, poses != nullptr, deadline_after(now, remaining),
         theta_buffer.data(), errors_buffer.data());
