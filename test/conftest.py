@@ -91,13 +91,29 @@ class RosClient(CallingClient):
         if not rclpy.ok():
             rclpy.init()
         super().__init__(name)
+        self._answered = set()
 
     def call(self, service_type, name, request, timeout=20.0):
-        """Call a service and return its response; fail the test if it does not answer."""
+        """
+        Call a service and return its response; fail the test if it does not answer.
+
+        The first call to a service name is sent again, after 1, 2, 4, ... s, until one copy
+        is answered: just after discovery the server may not have matched this client's
+        reply reader yet, and rmw_fastrtps drops a reply it cannot deliver within 100 ms
+        (a fresh PR2 node's first reply was lost so on a busy CI machine). Later calls to
+        the name are sent once, so a node that stops answering still fails the test.
+        """
+        deadline = time.monotonic() + timeout
         assert self.client(service_type, name).wait_for_service(timeout_sec=timeout), \
             f'{name} is not available'
-        response = super().call(service_type, name, request, timeout)
+        wait = timeout if name in self._answered else 1.0
+        response = None
+        while response is None and time.monotonic() < deadline:
+            wait = min(wait, max(deadline - time.monotonic(), 0.0))
+            response = super().call(service_type, name, request, wait)
+            wait *= 2
         assert response is not None, f'{name} did not answer within {timeout} s'
+        self._answered.add(name)
         return response
 
 
