@@ -3,9 +3,12 @@ Benchmark of `solve_batch` and `solve_path` (issue 13), against single solves an
 
 Batch: N targets from FK of uniform random configurations, mid-range seed, 5 ms timeout,
 tolerance 1e-5; throughput [solves/s] of solve_batch on every core, of a loop of our single
-solves (`Solver.solve`), and of a Python loop of roboticstoolbox's C++ ik_LM, in the same
-run, taking turns chunk by chunk (so the load of a shared machine falls on all alike).
-Every answer is checked here with an independent FK.
+solves (`Solver.solve`), and of a Python loop of roboticstoolbox's C++ ik_LM (its default
+settings but the tolerance: E = 1/2 |e|^2 < 1/2 tolerance^2, the loosest E that keeps both
+error norms within the tolerance), in the same run, the same targets and seed, taking turns
+chunk by chunk (so the load of a shared machine falls on all alike). Every answer is
+checked here with an independent FK; only those count as successes. Each runner's CPU time
+over its wall time says how many cores it had (the machine's other users take the rest).
 Path: a path of P interpolated points on Panda (a square in a plane in front of the arm,
 0.25 m sides, points 1 mm apart), time per point, against the single-solve median of the
 same poses from the mid-range seed, in the same run.
@@ -35,6 +38,7 @@ RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TIMEOUT = 0.005
 TOLERANCE = 1e-5
 CHUNK = 1000
+IK_LM_TOL = 0.5 * TOLERANCE ** 2  # ik_LM's E = 1/2 e^T e below it: both norms < TOLERANCE
 
 
 def options():
@@ -85,13 +89,13 @@ def batch_runs(robot, n):
     def ik_lm(chunk):
         rows = []
         for pose in chunk:
-            answer = ets.ik_LM(offset @ pose, q0=seed, ilimit=30, slimit=100, tol=1e-11,
-                               joint_limits=True, method='chan')
+            answer = ets.ik_LM(offset @ pose, q0=seed, tol=IK_LM_TOL)
             rows.append(answer.q if answer.success else np.full(model.m, np.nan))
         return np.array(rows)
 
     runners = {'solve_batch': batch, 'single solves': single, 'ik_LM loop': ik_lm}
     seconds = dict.fromkeys(runners, 0.0)
+    cpu = dict.fromkeys(runners, 0.0)
     solved = dict.fromkeys(runners, 0)
     for name, run in runners.items():
         run(poses[:20])  # warm
@@ -100,12 +104,13 @@ def batch_runs(robot, n):
         names = list(runners)
         for offset_ in range(len(names)):
             name = names[(index + offset_) % len(names)]
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             thetas = runners[name](chunk)
             seconds[name] += time.perf_counter() - start
+            cpu[name] += time.process_time() - start_cpu
             solved[name] += successes(checking, thetas, chunk)
-    return {name: {'solves_per_s': n / seconds[name], 'success': solved[name] / n}
-            for name in runners}
+    return {name: {'solves_per_s': n / seconds[name], 'success': solved[name] / n,
+                   'cores_used': cpu[name] / seconds[name]} for name in runners}
 
 
 def square_path(backend, seed, side=0.25, spacing=0.001):
@@ -165,18 +170,23 @@ def main():
     lines = ['# Batch and path benchmark', '',
              f'Batch: {args.n} targets per robot (FK of random configurations), mid-range '
              f'seed, {TIMEOUT * 1e3:g} ms timeout, tolerance {TOLERANCE:g}, checked by an '
-             f'independent FK; runners take turns in chunks of {CHUNK}. Machine: '
+             f'independent FK (only those count as successes); ik_LM with its default settings '
+             f'but tol = 1/2 tolerance^2 = {IK_LM_TOL:g} (its E = 1/2 |e|^2, so both norms '
+             f'are within the tolerance); runners take turns in chunks of {CHUNK}, '
+             'solve_batch called once per chunk (its set-up counted in each). Cores used: the '
+             "runner's CPU time over its wall time (the machine's other users take the rest). "
+             'Machine: '
              f'{os.cpu_count()} cores, load average {results["machine"]["load_average_start"]:.2f}'
              f' at the start, {results["machine"]["load_average_end"]:.2f} at the end. '
              'Command: `.venv/bin/python benchmark/batch_path_benchmark.py '
              f'--n {args.n} --points {args.points}`.', '',
-             '| robot | runner | solves/s | success | solve_batch / runner |',
-             '|---|---|---|---|---|']
+             '| robot | runner | solves/s | success | cores used | solve_batch / runner |',
+             '|---|---|---|---|---|---|']
     for robot, runners in results['batch'].items():
         batch = runners['solve_batch']['solves_per_s']
         for name, figures in runners.items():
             lines.append(f'| {robot} | {name} | {figures["solves_per_s"]:.0f} | '
-                         f'{100 * figures["success"]:.2f}% | '
+                         f'{100 * figures["success"]:.2f}% | {figures["cores_used"]:.2f} | '
                          f'{batch / figures["solves_per_s"]:.2f}x |')
     path = results['path']
     lines += ['', f'Path (Panda, a square of {path["points"]} points 1 mm apart): '

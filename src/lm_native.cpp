@@ -32,8 +32,9 @@
 //   keep_solution               Search.keep_solution
 //   search, resume, run,        Search.run (the restart rows come from Python's
 //   attempts_from, finish       RestartSequence); the answer is a SearchOutcome
-//   search_many                 solve_batch's worker loop (ik_service/solvers/batch.py):
-//                               Search.run for each target, the GIL released throughout
+//   search_many                 a worker of CompiledSearch.search_many (compiled.py, for
+//                               solve_batch): Search.run for each target it takes from the
+//                               TargetQueue its workers share, the GIL released throughout
 // Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL for its
 // first millisecond (kGilHold) and releases it after that.
 
@@ -50,6 +51,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -161,6 +163,37 @@ struct SearchOutcome
   bool success = false;  // out_theta's verification (meaningful once complete)
   double position_error = std::numeric_limits<double>::quiet_NaN();  // [m]
   double orientation_error = std::numeric_limits<double>::quiet_NaN();  // [rad]
+};
+
+// The SearchOutcome fields in the order of a row of search_many's out_outcomes (the
+// module's OUTCOME_FIELDS, by which the Python side reads the columns).
+constexpr const char * kOutcomeFields[] = {
+  "attempts_started", "iterations", "timed_out", "complete", "found", "success",
+  "position_error", "orientation_error"};
+constexpr Py_ssize_t kOutcomeSize = sizeof(kOutcomeFields) / sizeof(kOutcomeFields[0]);
+
+// Write outcome into row (kOutcomeSize,), in kOutcomeFields' order (flags as 0 or 1).
+void write_outcome(const SearchOutcome & outcome, double * row)
+{
+  row[0] = static_cast<double>(outcome.attempts_started);
+  row[1] = static_cast<double>(outcome.iterations);
+  row[2] = outcome.timed_out;
+  row[3] = outcome.complete;
+  row[4] = outcome.found;
+  row[5] = outcome.success;
+  row[6] = outcome.position_error;
+  row[7] = outcome.orientation_error;
+}
+
+// The targets of one batch, shared by the worker threads that solve it: each takes the
+// next index in turn (so a worker slowed by the machine's load takes fewer).
+class TargetQueue
+{
+public:
+  long take() {return next_.fetch_add(1, std::memory_order_relaxed);}
+
+private:
+  std::atomic<long> next_{0};
 };
 
 // Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
@@ -747,16 +780,19 @@ private:
   }
 
 public:
-  // Many independent searches, one after the other, with the GIL released throughout:
+  // One worker of a batch of independent searches, with the GIL released throughout:
   // poses (count, k, 4, 4), seeds (count, m), the same starts (a, m) and attempts for each,
-  // each search with `timeout` [s] from its own start. Writes out_theta (count, m) and
-  // out_errors (count, k, 6); returns the list of their SearchOutcome. A search that is
-  // not complete after the starts (it needs more restarts than were handed over) is left
-  // so (complete false, its rows unwritten): run it again on its own with `search` and
-  // `resume`. For ik_service.solvers.batch, one LMSearch per worker thread.
-  bp::list search_many(
-    const bp::object & poses, const bp::object & seeds, const bp::object & starts,
-    long attempts, double timeout, const bp::object & out_theta, const bp::object & out_errors)
+  // each search with `timeout` [s] from its own start. Takes the index of its next search
+  // from queue (shared with the batch's other workers, each on an LMSearch of its own) until
+  // none is left, and writes that search's rows of out_theta (count, m), out_errors
+  // (count, k, 6) and out_outcomes (count, len(OUTCOME_FIELDS)), its SearchOutcome. A
+  // search that is not complete after the starts (it needs more restarts than were handed
+  // over) is left so (complete 0, its theta and errors unwritten): run it again on its own
+  // with `search` and `resume`. For CompiledSearch.search_many (solve_batch).
+  void search_many(
+    TargetQueue & queue, const bp::object & poses, const bp::object & seeds,
+    const bp::object & starts, long attempts, double timeout, const bp::object & out_theta,
+    const bp::object & out_errors, const bp::object & out_outcomes)
   {
     Py_ssize_t count = PyObject_Size(seeds.ptr());
     Py_ssize_t size = PyObject_Size(starts.ptr());
@@ -768,28 +804,22 @@ public:
     Buffer start_buffer(starts, size * m_, false, "starts");
     Buffer theta_buffer(out_theta, count * m_, true, "out_theta");
     Buffer errors_buffer(out_errors, count * 6 * k_, true, "out_errors");
+    Buffer outcome_buffer(out_outcomes, count * kOutcomeSize, true, "out_outcomes");
     if (!Eigen::Map<const VectorXd>(seed_buffer.data(), count * m_).allFinite()) {
       throw std::invalid_argument("seeds must be finite");
     }
-    std::vector<SearchOutcome> outcomes(count);
-    {
-      GilRelease gil;
-      gil.release();
-      std::lock_guard<std::mutex> lock(mutex_);
-      for (Py_ssize_t i = 0; i < count; ++i) {
-        Clock::time_point deadline = deadline_after(Clock::now(), timeout);
-        aim(pose_buffer.data() + i * 16 * k_,
-          Eigen::Map<const VectorXd>(seed_buffer.data() + i * m_, m_), attempts);
-        outcomes[i] = attempts_from(
-          start_buffer.data(), size, true, deadline, theta_buffer.data() + i * m_,
-          errors_buffer.data() + i * 6 * k_);
-      }
+    GilRelease gil;
+    gil.release();
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (long i = queue.take(); i < count; i = queue.take()) {
+      Clock::time_point deadline = deadline_after(Clock::now(), timeout);
+      aim(pose_buffer.data() + i * 16 * k_,
+        Eigen::Map<const VectorXd>(seed_buffer.data() + i * m_, m_), attempts);
+      SearchOutcome outcome = attempts_from(
+        start_buffer.data(), size, true, deadline, theta_buffer.data() + i * m_,
+        errors_buffer.data() + i * 6 * k_);
+      write_outcome(outcome, outcome_buffer.data() + i * kOutcomeSize);
     }
-    bp::list result;
-    for (const SearchOutcome & outcome : outcomes) {
-      result.append(outcome);
-    }
-    return result;
   }
 
 private:
@@ -941,6 +971,14 @@ BOOST_PYTHON_MODULE(_lm_native)
   .def_readonly("success", &SearchOutcome::success)
   .def_readonly("position_error", &SearchOutcome::position_error)
   .def_readonly("orientation_error", &SearchOutcome::orientation_error);
+  bp::list fields;
+  for (const char * field : kOutcomeFields) {
+    fields.append(field);
+  }
+  bp::scope().attr("OUTCOME_FIELDS") = bp::tuple(fields);
+  bp::class_<TargetQueue, boost::noncopyable>(
+    "TargetQueue", "The targets of one batch, taken in turn by the LMSearch of each worker.",
+    bp::init<>(bp::args("self")));
   bp::class_<LMSearch, boost::noncopyable>(
     "LMSearch", "The compiled search with the Levenberg-Marquardt step, on one problem.",
     bp::init<bp::object, bp::object>(bp::args("self", "model", "spec")))
@@ -953,8 +991,8 @@ BOOST_PYTHON_MODULE(_lm_native)
     bp::args("self", "starts", "remaining", "out_theta", "out_errors"))
   .def(
     "search_many", &LMSearch::search_many,
-    bp::args("self", "poses", "seeds", "starts", "attempts", "timeout", "out_theta",
-    "out_errors"))
+    bp::args("self", "queue", "poses", "seeds", "starts", "attempts", "timeout", "out_theta",
+    "out_errors", "out_outcomes"))
   .def("check", &LMSearch::check, bp::args("self", "theta", "out_errors"))
   .def(
     "stacked_kinematics", &LMSearch::stacked_kinematics,

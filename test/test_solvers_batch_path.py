@@ -68,6 +68,25 @@ def test_a_batch_with_an_unreachable_target_reports_it_in_its_row():
     assert batch.success[np.arange(70) != 33].all()
 
 
+def test_a_target_past_the_kept_restarts_gets_the_answer_of_its_single_solve():
+    from ik_service.solvers.search import KEPT_RESTARTS
+
+    backend = backend_of('ur5')
+    options = SolverOptions(max_restarts=KEPT_RESTARTS + 20, timeout=30.0)
+    poses = random_poses(backend, 70, seed=4)
+    poses[[5, 40], :3, 3] = [[5.0, 0.0, 0.0], [0.0, 4.0, 1.0]]
+    batch = solve_batch(backend, poses, options=options, workers=2)
+    solver = Solver(backend, options)
+    for i in (5, 40, 41):
+        single = solver.solve(IKTarget(backend.model.tip_frames[0], poses[i]))
+        assert (batch.success[i], batch.reasons[i]) == (single.success, single.reason)
+        assert (batch.iterations[i], batch.restarts[i]) == (single.iterations, single.restarts)
+        np.testing.assert_array_equal(batch.theta[i], single.theta)
+    assert batch.restarts[5] == batch.restarts[40] == KEPT_RESTARTS + 20
+    assert batch.reasons[5] == batch.reasons[40] == 'unreachable'
+    assert batch.success[41]
+
+
 @pytest.mark.parametrize('poses, seeds, words', [
     (np.zeros((0, 4, 4)), None, 'N >= 1'),
     (np.zeros((3, 4)), None, '(N, 4, 4)'),

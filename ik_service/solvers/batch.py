@@ -4,13 +4,13 @@ Many independent targets in one call: `solve_batch`.
 Each target is solved as `Solver.solve` would solve it alone, with its own seed and the
 same options (so the same inputs give the same answers, as long as no timeout cuts a solve
 short). Where the compiled search runs the options (levenberg_marquardt on a
-PinocchioBackend, see `ik_service.solvers.compiled`), the targets are split among worker
-threads, one per core by default, each with its own backend, Pinocchio Data and compiled
-search, whose whole share runs in C++ with the GIL released (`LMSearch.search_many`).
-Otherwise they are solved one after the other on the given backend.
+PinocchioBackend, see `ik_service.solvers.compiled`), worker threads, one per core by
+default, each with a compiled search of its own (its own Pinocchio model and Data), take
+the targets one at a time from a queue they share, in C++ with the GIL released until none
+is left (`CompiledSearch.search_many`); the answers come back as arrays. Otherwise the
+targets are solved one after the other on the given backend.
 """
 
-import concurrent.futures
 import os
 import time
 import typing
@@ -90,25 +90,22 @@ def _rows_of(results):
                  np.array([r.restarts for r in results], dtype=int))
 
 
-def _solve_share(solver, frame, poses, seeds):
-    """Solve poses (n, 4, 4) of tip `frame` from seeds (n, m) on one solver; its _Rows."""
-    search = solver.search_for(IKTarget(frame, poses[0]))
-    if not isinstance(search, CompiledSearch):
-        return _rows_of([solver.solve(IKTarget(frame, pose), seed)
-                         for pose, seed in zip(poses, seeds)])
-    options = search.options
-    theta, errors = np.empty((len(poses), solver.model.m)), np.empty((len(poses), 1, 6))
-    outcomes = search.native.search_many(
-        np.ascontiguousarray(poses), np.ascontiguousarray(seeds), search.kept_starts,
-        options.max_restarts + 1, options.timeout, theta, errors)
-    fields = np.array([(o.complete, o.found, o.success, o.timed_out, o.position_error,
-                        o.orientation_error, o.iterations, o.attempts_started - 1)
-                       for o in outcomes]).reshape(-1, 8)
-    complete, found, success, timed_out = fields[:, :4].T.astype(bool)
-    reasons = [reason_of(*flags) for flags in zip(found, success, timed_out)]
-    rows = _Rows(success, theta, fields[:, 4].copy(), fields[:, 5].copy(), reasons,
-                 fields[:, 6].astype(int), fields[:, 7].astype(int))
-    for i in np.flatnonzero(~complete):  # more restarts than were handed over: on its own
+def _compiled_rows(solver, search, frame, poses, seeds, workers):
+    """
+    Solve poses (N, 4, 4) of tip `frame` from seeds (N, m) in the compiled search; _Rows.
+
+    `CompiledSearch.search_many` on `workers` threads, its answers turned into rows at once
+    (numpy); a target that needs more restarts than the kept ones is solved again on its
+    own by `solver` (whose search is `search`), after the others.
+    """
+    theta, errors, outcomes = search.search_many(poses, seeds, workers)
+    found, success, timed_out = (outcomes[flag] != 0 for flag in ('found', 'success', 'timed_out'))
+    codes = (4 * found + 2 * success + timed_out).tolist()
+    reasons = [reason_of(bool(code & 4), bool(code & 2), bool(code & 1)) for code in range(8)]
+    rows = _Rows(success, theta, outcomes['position_error'].copy(),
+                 outcomes['orientation_error'].copy(), [reasons[code] for code in codes],
+                 outcomes['iterations'].astype(int), outcomes['attempts_started'].astype(int) - 1)
+    for i in np.flatnonzero(outcomes['complete'] == 0):  # past the kept restarts: on its own
         result = solver.solve(IKTarget(frame, poses[i]), seeds[i])
         rows.success[i], rows.theta[i] = result.success, result.theta
         rows.position_error[i] = result.position_error
@@ -122,11 +119,11 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
     """
     Solve many independent targets of one tip frame; return a `BatchResult`.
 
-    backend: the KinematicsBackend of the model (its model is shared by the workers);
-    poses: (N, 4, 4) tip_in_base targets [m]; seeds: None (each from the mid-range
-    configuration), (m,) for all, or (N, m) one each [rad | m]; options: SolverOptions
-    (None: the defaults); tip_frame: one of the model's tip frames (None: the first);
-    workers: threads (None: one per core, fewer for a small batch; compiled search only).
+    backend: the KinematicsBackend of the model; poses: (N, 4, 4) tip_in_base targets [m];
+    seeds: None (each from the mid-range configuration), (m,) for all, or (N, m) one each
+    [rad | m]; options: SolverOptions (None: the defaults); tip_frame: one of the model's
+    tip frames (None: the first); workers: threads (None: one per core, fewer for a small
+    batch; compiled search only).
     Raises InvalidInputError for malformed poses, seeds or options, UnknownFrameError.
     """
     start = time.perf_counter()
@@ -138,24 +135,14 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
     poses = rigid_stack(poses, 'poses')
     seeds = _seeds(model, seeds, len(poses))
     solver = Solver(backend, options)
-    solver.search_for(IKTarget(frame, poses[0]))  # UnknownFrameError before any thread
-    if not CompiledSearch.supports(backend, options):
-        parts, used = [_solve_share(solver, frame, poses, seeds)], 1
-    else:
+    search = solver.search_for(IKTarget(frame, poses[0]))  # UnknownFrameError first
+    if isinstance(search, CompiledSearch):
         used = workers or os.cpu_count() or 1
         used = max(1, min(used, len(poses) // _PER_WORKER or 1))
-        shares = np.array_split(np.arange(len(poses)), used)
-        solvers = [solver] + [Solver(type(backend)(model), options) for _ in shares[1:]]
-        jobs = [(worker, frame, poses[share], seeds[share])
-                for worker, share in zip(solvers, shares)]
-        with concurrent.futures.ThreadPoolExecutor(max_workers=used) as pool:
-            parts = list(pool.map(lambda job: _solve_share(*job), jobs))
-    return BatchResult(
-        success=np.concatenate([p.success for p in parts]),
-        theta=np.concatenate([p.theta for p in parts]).reshape(len(poses), model.m),
-        position_error=np.concatenate([p.position_error for p in parts]),
-        orientation_error=np.concatenate([p.orientation_error for p in parts]),
-        reasons=tuple(reason for p in parts for reason in p.reasons),
-        iterations=np.concatenate([p.iterations for p in parts]),
-        restarts=np.concatenate([p.restarts for p in parts]),
-        elapsed=time.perf_counter() - start, workers=used)
+        rows = _compiled_rows(solver, search, frame, poses, seeds, used)
+    else:
+        used = 1
+        rows = _rows_of([solver.solve(IKTarget(frame, pose), seed)
+                         for pose, seed in zip(poses, seeds)])
+    return BatchResult(*rows[:4], tuple(rows.reasons), rows.iterations, rows.restarts,
+                       elapsed=time.perf_counter() - start, workers=used)

@@ -9,13 +9,16 @@ solution choice all run in one C++ call per solve, on a copy of the backend's re
 Pinocchio model. Python draws the restarts (the same `RestartSequence`: the first
 `KEPT_RESTARTS` are handed over together, later ones one at a time through `resume`) and
 builds the `IKResult`. The search holds the GIL for its first millisecond, then releases it,
-so a long search runs beside other threads. test/test_solvers_native.py holds it to the
-reference search.
+so a long search runs beside other threads. `search_many` runs many targets at once over
+worker threads (for `ik_service.solvers.batch`). test/test_solvers_native.py holds it to
+the reference search.
 
 Its interface is named on both sides: it is built from a `CompiledSearchSpec` (read by
-field name in C++) and answers with a `SearchOutcome` (named, read-only fields).
+field name in C++) and answers with a `SearchOutcome` (named, read-only fields); a batch
+answers with one row of those fields per target, read by their names (`OUTCOME_FIELDS`).
 """
 
+import concurrent.futures
 import dataclasses
 import time
 
@@ -106,9 +109,9 @@ class CompiledSearch:
 
     Attributes: problem, options, spec (the `CompiledSearchSpec`), restarts (the
     `RestartSequence`), kept_starts (its first rows, handed over to every search),
-    native (the C++ `LMSearch`, whose `search_many` the batch calls and whose `check`,
-    `stacked_kinematics` and `frame_kinematics` the tests call). One per thread, like
-    its backend.
+    native (the C++ `LMSearch`, whose `check`, `stacked_kinematics` and
+    `frame_kinematics` the tests call). One per thread, like its backend (`search_many`
+    makes the C++ searches of its other threads).
     """
 
     name = LevenbergMarquardt.name
@@ -149,3 +152,33 @@ class CompiledSearch:
         checked = (outcome.success, outcome.position_error, outcome.orientation_error, errors)
         return search_result(start_time, theta, checked, outcome.found, outcome.timed_out,
                              outcome.iterations, outcome.attempts_started - 1, self.name)
+
+    def search_many(self, poses, seeds, workers):
+        """
+        Search each of poses (N, 4, 4) from its seed (N, m) on `workers` threads.
+
+        This thread and workers - 1 others, each with a C++ search of its own (`native`, and
+        copies of it: their own Pinocchio model and Data), take the targets one at a time from
+        a queue they share, with the GIL released until the queue is empty; each target is
+        searched as `run` would search it, its timeout from its own start. Returns (theta
+        (N, m) [rad | m], errors (N, k, 6), outcomes): outcomes maps each `SearchOutcome`
+        field to its (N,) float column (flags 0 or 1). A target whose search is not complete
+        (it needs more restarts than the kept ones) has complete 0 and its theta and errors
+        unwritten: solve it with `run`.
+        """
+        count, spec = len(poses), self.spec
+        theta, errors = np.empty((count, spec.m)), np.empty((count, spec.k, 6))
+        rows = np.empty((count, len(_lm_native.OUTCOME_FIELDS)))
+        arguments = (_lm_native.TargetQueue(), _floats(poses), _floats(seeds), self.kept_starts,
+                     self.options.max_restarts + 1, self.options.timeout, theta, errors, rows)
+        model = self.problem.backend.pinocchio_model
+        others = [_lm_native.LMSearch(model, spec) for _ in range(workers - 1)]
+        if not others:
+            self.native.search_many(*arguments)
+        else:
+            with concurrent.futures.ThreadPoolExecutor(max_workers=len(others)) as pool:
+                futures = [pool.submit(native.search_many, *arguments) for native in others]
+                self.native.search_many(*arguments)
+                for future in futures:
+                    future.result()
+        return theta, errors, dict(zip(_lm_native.OUTCOME_FIELDS, rows.T))

@@ -59,16 +59,20 @@ def rigid_poses(poses):
     """
     Return (N,) bools: which of poses (N, 4, 4) are rigid, by `_is_rigid`'s rule.
 
-    The same rule on a stack at once (numpy), for batches: finite, last row [0, 0, 0, 1],
-    columns orthonormal to 1e-6, determinant > 0. The tests hold the two to each other.
+    The same rule on a stack at once, for batches: `_is_rigid`'s sums and products, in its
+    order, on (N,) columns of the 12 values (numpy). The tests hold the two to each other.
     """
-    rotations = poses[:, :3, :3]
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = poses[:, :3, :].transpose(1, 2, 0).copy()
     with np.errstate(invalid='ignore', over='ignore'):
-        finite = np.isfinite(poses[:, :3, :].sum(axis=(1, 2)))
+        finite = np.isfinite(a + b + c + d + e + f + g + h + i + x + y + z)
         last = np.all(poses[:, 3, :] == (0.0, 0.0, 0.0, 1.0), axis=1)
-        gram = np.einsum('nki,nkj->nij', rotations, rotations)
-        orthonormal = np.all(np.abs(gram - np.eye(3)) <= 1e-6, axis=(1, 2))
-        proper = np.linalg.det(np.where(finite[:, None, None], rotations, 0.0)) > 0.0
+        orthonormal = ((np.abs(a * a + d * d + g * g - 1.0) <= 1e-6)
+                       & (np.abs(b * b + e * e + h * h - 1.0) <= 1e-6)
+                       & (np.abs(c * c + f * f + i * i - 1.0) <= 1e-6)
+                       & (np.abs(a * b + d * e + g * h) <= 1e-6)
+                       & (np.abs(a * c + d * f + g * i) <= 1e-6)
+                       & (np.abs(b * c + e * f + h * i) <= 1e-6))
+        proper = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0.0
     return finite & last & orthonormal & proper
 
 
