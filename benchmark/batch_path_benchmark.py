@@ -174,19 +174,20 @@ def main():
              f'but tol = 1/2 tolerance^2 = {IK_LM_TOL:g} (its E = 1/2 |e|^2, so both norms '
              f'are within the tolerance); runners take turns in chunks of {CHUNK}, '
              'solve_batch called once per chunk (its set-up counted in each). Cores used: the '
-             "runner's CPU time over its wall time (the machine's other users take the rest). "
-             'Machine: '
+             "runner's CPU time over its wall time (the machine's other users take the rest); "
+             'solves per CPU s: solves/s over cores used. Machine: '
              f'{os.cpu_count()} cores, load average {results["machine"]["load_average_start"]:.2f}'
              f' at the start, {results["machine"]["load_average_end"]:.2f} at the end. '
              'Command: `.venv/bin/python benchmark/batch_path_benchmark.py '
              f'--n {args.n} --points {args.points}`.', '',
-             '| robot | runner | solves/s | success | cores used | solve_batch / runner |',
-             '|---|---|---|---|---|---|']
+             '| robot | runner | solves/s | success | cores used | solves per CPU s '
+             '| solve_batch / runner |', '|---|---|---|---|---|---|---|']
     for robot, runners in results['batch'].items():
         batch = runners['solve_batch']['solves_per_s']
         for name, figures in runners.items():
             lines.append(f'| {robot} | {name} | {figures["solves_per_s"]:.0f} | '
                          f'{100 * figures["success"]:.2f}% | {figures["cores_used"]:.2f} | '
+                         f'{figures["solves_per_s"] / figures["cores_used"]:.0f} | '
                          f'{batch / figures["solves_per_s"]:.2f}x |')
     path = results['path']
     lines += ['', f'Path (Panda, a square of {path["points"]} points 1 mm apart): '
