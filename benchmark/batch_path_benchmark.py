@@ -11,7 +11,7 @@ checked here with an independent FK; only those count as successes. Each runner'
 over its wall time says how many cores it had (the machine's other users take the rest).
 Path: a path of P interpolated points on Panda (a square in a plane in front of the arm,
 0.25 m sides, points 1 mm apart), time per point, against the single-solve median of the
-same poses from the mid-range seed, in the same run.
+same poses from the mid-range seed, in the same run, the two taking turns.
 
 Usage: .venv/bin/python benchmark/batch_path_benchmark.py [--n 10000] [--points 1000]
 Writes benchmark/results/batch_path.md and batch_path.json. Requires
@@ -38,6 +38,7 @@ RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TIMEOUT = 0.005
 TOLERANCE = 1e-5
 CHUNK = 1000
+PATH_ROUNDS = 5
 IK_LM_TOL = 0.5 * TOLERANCE ** 2  # ik_LM's E = 1/2 e^T e below it: both norms < TOLERANCE
 
 
@@ -125,29 +126,51 @@ def square_path(backend, seed, side=0.25, spacing=0.001):
     return np.array(waypoints), int(round(4 * side / spacing))
 
 
-def path_run(points):
-    """Return the path's figures on Panda and the single-solve median of the same poses."""
+def path_run(points, rounds=PATH_ROUNDS):
+    """
+    Return the path's figures on Panda and the single-solve median of the same poses.
+
+    The path and the single solves of its poses take turns for `rounds` rounds (each
+    round's first runner alternating); the path's time per point is its median round's.
+    """
     model = load_example_robot('panda')
     backend = PinocchioBackend(model)
     seed = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     side = 0.25 * points / 1000
     waypoints, _ = square_path(backend, seed, side=side)
     solve_path(backend, waypoints[:1], seed, options())  # warm
-    start = time.perf_counter()
-    path = solve_path(backend, waypoints, seed, options(), max_step=0.001,
-                      max_rotation_step=0.05, jump_threshold=0.2)
-    elapsed = time.perf_counter() - start
     solver = Solver(backend, options())
     frame = model.tip_frames[0]
-    times = []
-    for theta in path.theta[1:]:
-        pose = backend.tip_poses(theta)[0]
-        begin = time.perf_counter()
-        solver.solve(IKTarget(frame, pose), model.mid_configuration())
-        times.append(time.perf_counter() - begin)
+    path_seconds, times, poses = [], [], None
+    cpu = {'path': 0.0, 'single': 0.0}
+
+    def path_round():
+        start, start_cpu = time.perf_counter(), time.process_time()
+        answer = solve_path(backend, waypoints, seed, options(), max_step=0.001,
+                            max_rotation_step=0.05, jump_threshold=0.2)
+        path_seconds.append(time.perf_counter() - start)
+        cpu['path'] += time.process_time() - start_cpu
+        return answer
+
+    def single_round():
+        start_cpu = time.process_time()
+        for pose in poses:
+            begin = time.perf_counter()
+            solver.solve(IKTarget(frame, pose), model.mid_configuration())
+            times.append(time.perf_counter() - begin)
+        cpu['single'] += time.process_time() - start_cpu
+
+    path = path_round()
+    poses = [backend.tip_poses(theta)[0] for theta in path.theta[1:]]
+    single_round()
+    for index in range(1, rounds):
+        for run in ((single_round, path_round) if index % 2 else (path_round, single_round)):
+            run()
     return {'points': path.points, 'fraction': path.fraction, 'reason': path.reason,
-            'us_per_point': elapsed / path.points * 1e6,
+            'rounds': rounds, 'us_per_point': float(np.median(path_seconds)) / path.points * 1e6,
             'single_median_us': float(np.median(times) * 1e6),
+            'path_cpu_us_per_point': cpu['path'] / (rounds * path.points) * 1e6,
+            'single_cpu_us_per_solve': cpu['single'] / len(times) * 1e6,
             'max_jump_rad': path.max_jump, 'duration_s': float(path.times[-1])}
 
 
@@ -191,10 +214,15 @@ def main():
                          f'{batch / figures["solves_per_s"]:.2f}x |')
     path = results['path']
     lines += ['', f'Path (Panda, a square of {path["points"]} points 1 mm apart): '
-              f'{path["us_per_point"]:.0f} us per point against a single-solve median of '
-              f'{path["single_median_us"]:.0f} us for the same poses from the mid-range seed '
-              f'({path["us_per_point"] / path["single_median_us"]:.2f}x); fraction '
-              f'{path["fraction"]:.3f}, largest joint step {path["max_jump_rad"]:.3g} rad, '
+              f'{path["us_per_point"]:.0f} us per point (the median of {path["rounds"]} runs) '
+              f'against a single-solve median of {path["single_median_us"]:.0f} us for the '
+              'same poses from the mid-range seed, taking turns with the path '
+              f'({path["us_per_point"] / path["single_median_us"]:.2f}x); in CPU time '
+              f'{path["path_cpu_us_per_point"]:.0f} us per point against '
+              f'{path["single_cpu_us_per_solve"]:.0f} us per single solve (a mean) '
+              f'({path["path_cpu_us_per_point"] / path["single_cpu_us_per_solve"]:.2f}x); '
+              f'fraction {path["fraction"]:.3f}, largest joint step '
+              f'{path["max_jump_rad"]:.3g} rad, '
               f'trajectory {path["duration_s"]:.2f} s.', '']
     report = '\n'.join(lines)
     print(report)
