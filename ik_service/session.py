@@ -19,7 +19,14 @@ import collections
 import ctypes
 import threading
 
-from ik_service.core.errors import UnknownFrameError
+from ik_service.collision.checker import CollisionChecker
+from ik_service.collision.geometry import RobotGeometry
+from ik_service.core.errors import (
+    CollisionGeometryError,
+    CollisionUnavailableError,
+    SemanticDescriptionError,
+    UnknownFrameError,
+)
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.reference.cross_check import cross_check
@@ -90,11 +97,16 @@ class RobotSession:
     """A URDF with a base frame, a default tip, cached models and per-thread backends."""
 
     def __init__(self, urdf_xml, base_frame=None, tip_frame=None, source='string',
-                 cache_size=MODEL_CACHE_SIZE):
+                 cache_size=MODEL_CACHE_SIZE, srdf_xml=None, package_dirs=(), urdf_path=None):
         """
         Read the URDF, build the default model and cross-check it; raise the core's errors.
 
         source: where the URDF came from, for messages ('parameter', a path, 'topic').
+        srdf_xml, package_dirs, urdf_path: for the collision geometry (`RobotGeometry`):
+        the SRDF text or None, folders of packages for package:// meshes, the URDF's file
+        (None if it came as text). A robot whose geometry cannot be loaded still loads, for
+        solves that ignore collisions: `geometry` is then None and `geometry_problem` says
+        why (a mesh not found names its link and path).
         A KinematicsMismatchError (a URDFError) refuses a robot Pinocchio and the
         reference read differently; `agreement` says how closely they agreed otherwise,
         and `cross_check_error` is its largest difference (for the diagnostics).
@@ -111,8 +123,16 @@ class RobotSession:
         self.tip_frame = self.model.tip_frames[0]
         self.all_joint_names = frozenset(self.model.joint_names) | frozenset(
             self.model.locked_joints)
+        self.geometry, self.geometry_problem = None, ''
+        try:
+            self.geometry = RobotGeometry(urdf_xml, self._full, urdf_path, package_dirs, srdf_xml)
+            if not self.geometry.has_geometry:
+                self.geometry, self.geometry_problem = None, 'the URDF has no <collision> geometry'
+        except (CollisionGeometryError, SemanticDescriptionError) as exc:
+            self.geometry_problem = str(exc)
         self._cache_size = cache_size
         self._models = _LeastRecentlyUsed(cache_size)
+        self._robot_geometries = _LeastRecentlyUsed(cache_size + 1)
         self._lock = threading.Lock()
         self._local = threading.local()
 
@@ -156,6 +176,32 @@ class RobotSession:
                 self._local.forgotten = 0
                 _release_free_memory()
         return solver
+
+    def checker_for(self, model, scene, padding):
+        """
+        Return this thread's CollisionChecker of `model` (one of ours) in `scene` at `padding` [m].
+
+        Raises CollisionUnavailableError (with `geometry_problem`) if the robot has no
+        collision geometry. Checkers hold Pinocchio data: one per thread, a few kept.
+        """
+        if self.geometry is None:
+            raise CollisionUnavailableError(
+                f'collision checking is unavailable for this robot: {self.geometry_problem}')
+        checkers = getattr(self._local, 'checkers', None)
+        if checkers is None:
+            checkers = self._local.checkers = _LeastRecentlyUsed(self._cache_size + 1)
+        key = (model, scene, float(padding))
+        checker = checkers.get(key)
+        if checker is None:
+            with self._lock:
+                robot_geometry = self._robot_geometries.get(model)
+            if robot_geometry is None:
+                robot_geometry = self.geometry.for_model(model)
+                with self._lock:
+                    self._robot_geometries.put(model, robot_geometry)
+            checker = CollisionChecker(model, robot_geometry, scene, padding)
+            checkers.put(key, checker)
+        return checker
 
     def warm_up(self, options):
         """

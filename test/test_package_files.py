@@ -227,9 +227,13 @@ def test_generated_solve_ik_type_matches_the_contract():
         'damping': 'double',
         'timeout': 'double',
         'orientation_weight': 'double',
+        'collisions': 'uint8',
     }
     request = SolveIK.Request()
     assert (request.damping, request.timeout, request.orientation_weight) == (-1.0, -1.0, -1.0)
+    assert request.collisions == SolveIK.Request.COLLISIONS_PARAMETER == 0
+    assert (SolveIK.Response.GOAL_IN_COLLISION, SolveIK.Response.INVALID_LINK_NAME,
+            SolveIK.Response.COLLISION_CHECKING_UNAVAILABLE) == (-12, -18, -22)
     assert request.method == '' and request.tip_frame == ''
     assert SolveIK.Response.get_fields_and_field_types() == {
         'success': 'boolean',

@@ -76,3 +76,21 @@ class UnknownRobotError(UnknownNameError):
 
 class NoClosedFormError(IKError):
     """The chain has no closed-form IK among the analytic families; the message says why."""
+
+
+class CollisionGeometryError(URDFError):
+    """A link's collision geometry cannot be loaded (a mesh not found or not readable)."""
+
+
+class SemanticDescriptionError(IKError):
+    """The SRDF (robot_description_semantic) cannot be read or names no link of the robot."""
+
+
+class CollisionUnavailableError(IKError):
+    """Collision avoidance was requested, but the robot has no collision geometry."""
+
+
+class UnknownObstacleError(UnknownNameError):
+    """An obstacle id is not in the scene (on remove or move)."""
+
+    kind = 'obstacle'

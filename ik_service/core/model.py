@@ -152,6 +152,7 @@ class RobotModel:
             full, set(active), reference or {}, mimic)
         locked_ids = [j for j in range(1, full.njoints) if j not in set(active)]
         self.pinocchio_model = pin.buildReducedModel(full, locked_ids, q_reference)
+        self._reduction = (full, locked_ids, q_reference)
         self.joint_names = tuple(full.names[j] for j in active)
         self.joint_types = tuple(types)
         self.m = len(active)
@@ -294,6 +295,18 @@ class RobotModel:
         self._cont_theta = np.array(cont_theta, dtype=int)
         self._cont_q = np.array(cont_q, dtype=int)
         self._bounded = np.isfinite(lower) & np.isfinite(upper)
+
+    def reduce_geometry(self, geometry_model):
+        """
+        Return a pinocchio.GeometryModel of the whole URDF, reduced as this model is.
+
+        geometry_model: on Pinocchio's model of the whole URDF; the result's geometries
+        hang on the joints of `pinocchio_model` (locked joints at their locked values),
+        its collision pairs those of geometry_model.
+        """
+        full, locked_ids, q_reference = self._reduction
+        _, (reduced,) = pin.buildReducedModel(full, [geometry_model], locked_ids, q_reference)
+        return reduced
 
     def check_joint_vector(self, theta):
         """Return theta as a fresh (m,) float64 array; raise InvalidInputError if malformed."""

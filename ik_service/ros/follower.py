@@ -6,8 +6,12 @@ solver drops old targets instead of queueing them: the newest target is always t
 solved, and the service never waits on the stream.
 """
 
+from ik_service.ros.collisions import checker_of
 from ik_service.ros.service import target_of
+from ik_service_interfaces.srv import SolveIK
 import numpy as np
+
+COLLISIONS_PARAMETER = SolveIK.Request.COLLISIONS_PARAMETER
 
 
 def limit_step(previous, theta, max_step):
@@ -33,19 +37,25 @@ class Follower:
             return self._last
         return session.model.mid_configuration()
 
-    def update(self, session, options, values, pose_stamped, robot_theta=None):
+    def update(self, session, options, values, pose_stamped, robot_theta=None,
+               collisions=None):
         """
         Solve one target; return (theta to publish or None, result).
 
         options: SolverOptions; values: the node's parameter values (following.*);
-        robot_theta: the real robot's joints (m,) in model order, or None.
-        Raises RequestError for a target the node cannot use (bad frame, NaN).
+        robot_theta: the real robot's joints (m,) in model order, or None; collisions: the
+        node's CollisionSettings (collision.avoid decides), or None to ignore collisions.
+        Raises RequestError for a target the node cannot use (bad frame, NaN, avoidance
+        without collision geometry).
         """
         model = session.model
         start = self.start_configuration(session, robot_theta)
         target = target_of(session, model, start, session.tip_frame, pose_stamped,
                            'target_pose')
-        result = session.solver_for(model).solve(target, seed=start, options=options)
+        checker = (None if collisions is None else
+                   checker_of(session, model, collisions, COLLISIONS_PARAMETER))
+        result = session.solver_for(model).solve(target, seed=start, options=options,
+                                                 collisions=checker)
         if not result.success and not values['following.publish_best_effort']:
             return None, result
         previous = self._last if self._session is session else None

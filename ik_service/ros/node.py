@@ -36,18 +36,21 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from ik_service.collision.scene import Scene
 from ik_service.core import IKError, URDFError
 from ik_service.reference.urdf import read_urdf_file
 from ik_service.ros import diagnostics, parameters
+from ik_service.ros.collisions import apply_obstacles, CollisionSettings
 from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
 from ik_service.ros.follower import Follower
 from ik_service.ros.markers import MarkerPublisher
 from ik_service.ros.planner import Planner
-from ik_service.ros.resources import resolve_path
+from ik_service.ros.resources import package_dirs, resolve_path
 from ik_service.ros.service import handle, options_from_parameters
 from ik_service.ros.solve_all import SolveAllService
 from ik_service.session import RobotSession
-from ik_service_interfaces.srv import SolveIK
+from ik_service_interfaces.msg import Obstacles
+from ik_service_interfaces.srv import ApplyObstacles, SolveIK
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -73,6 +76,9 @@ SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Targets: newest only, and best effort so that best-effort publishers (teleop devices) match
 # as well as reliable ones.
 TARGET_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Obstacles: every operation, in order, kept for a late node (a publisher's history).
+OBSTACLES_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Markers: the newest array, kept for a late RViz.
 MARKER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -96,6 +102,9 @@ class IKServiceNode(Node):
         self._follower = Follower()
         self._robot_joints = None
         self._topic_urdf = None
+        self._topic_srdf = None
+        self._scene = None
+        self._scene_lock = threading.Lock()
         self._solves = diagnostics.Window()
         self._followed = diagnostics.Window()
         try:
@@ -136,6 +145,13 @@ class IKServiceNode(Node):
         self.create_subscription(String, values['robot_description_topic'],
                                  self._on_robot_description, latched,
                                  callback_group=input_group)
+        self.create_subscription(String, values['robot_description_semantic_topic'],
+                                 self._on_robot_description_semantic, latched,
+                                 callback_group=input_group)
+        self.create_service(ApplyObstacles, self.resolve_service_name('~/apply_obstacles'),
+                            self._on_apply_obstacles, callback_group=input_group)
+        self.create_subscription(Obstacles, self.resolve_topic_name('~/obstacles'),
+                                 self._on_obstacles, OBSTACLES_QOS, callback_group=input_group)
         self._subscribe_robot_joints(input_group, values)
         if self._session is not None:
             # before the threads start: their first callback is the warm-up, not a call
@@ -196,16 +212,40 @@ class IKServiceNode(Node):
             urdf, source = self._topic_urdf, 'the robot_description topic'
         if not urdf:
             return None
-        return _load(urdf, values, source)
+        srdf = values['robot_description_semantic']
+        if not srdf and values['robot_description_semantic_file']:
+            srdf = read_urdf_file(resolve_path(values['robot_description_semantic_file']),
+                                  values['robot_description_file_max_bytes'])
+        elif not srdf:
+            srdf = self._topic_srdf
+        return _load(urdf, values, source, srdf)
 
     def _model_loaded(self, verb):
         """Log the robot just loaded, warn of a doubtful set-up, warm every solving thread."""
-        model = self._session.model
+        session = self._session
+        model = session.model
         logger = self.get_logger()
         logger.info(
-            f'{verb} robot from {self._session.source}: base {model.base_frame}, tip '
+            f'{verb} robot from {session.source}: base {model.base_frame}, tip '
             f'{model.tip_frames[0]}, {model.m} joints {list(model.joint_names)}; '
-            f'Pinocchio and the reference agree: {self._session.agreement.describe()}')
+            f'Pinocchio and the reference agree: {session.agreement.describe()}')
+        if session.geometry is not None:
+            logger.info(f'collision geometry: {session.geometry.summary}')
+            if session.geometry.unknown_srdf_links:
+                logger.warn('the SRDF names links the URDF does not have: '
+                            f'{list(session.geometry.unknown_srdf_links)}')
+        else:
+            report = (logger.error if self._settings.values['collision.avoid']
+                      or 'not found' in session.geometry_problem else logger.info)
+            report(f'no collision checking: {session.geometry_problem}')
+        with self._scene_lock:
+            if self._scene is None:
+                self._scene = Scene(model.frame_names)
+            else:
+                self._scene, dropped = self._scene.for_frames(model.frame_names)
+                if dropped:
+                    logger.warn(f'obstacles on links this robot does not have were removed: '
+                                f'{list(dropped)}')
         if len(model.tip_candidates) > 1:
             logger.warn(
                 f"tip_frame '' chose '{model.tip_frames[0]}' among chain ends as long: "
@@ -318,6 +358,64 @@ class IKServiceNode(Node):
         self._session, self._topic_urdf = session, message.data
         self._model_loaded(verb)
 
+    def _on_robot_description_semantic(self, message):
+        """Take the SRDF from the topic when no parameter names one; reload the robot with it."""
+        values = self._settings.values
+        if values['robot_description_semantic'] or values['robot_description_semantic_file']:
+            self.get_logger().info('robot_description_semantic topic ignored: a parameter '
+                                   'names the SRDF', once=True)
+            return
+        self._topic_srdf = message.data
+        session = self._session
+        if session is None:
+            return
+        try:
+            session = self._session_from_parameters(values)
+        except IKError as exc:
+            self.get_logger().error(f'robot_description_semantic from the topic rejected: {exc}')
+            return
+        self._session = session
+        self._model_loaded('reloaded with the SRDF of the topic:')
+
+    def collision_settings(self, values):
+        """Return the CollisionSettings of parameter values {name: value} and the scene now."""
+        return CollisionSettings(values['collision.avoid'], values['collision.padding'],
+                                 self._scene)
+
+    def _update_scene(self, messages):
+        """Apply Obstacle operations to the scene as a whole; return its ids (RequestError)."""
+        session = self._session
+        if session is None:
+            raise RequestError(ApplyObstacles.Response.NO_ROBOT_MODEL,
+                               'no robot model is loaded yet: obstacles are placed in its frames')
+        with self._scene_lock:
+            self._scene = apply_obstacles(self._scene, messages, session.base_frame)
+            return list(self._scene.ids)
+
+    def _on_apply_obstacles(self, request, response):
+        """Serve ~/apply_obstacles; every failure is an error code, the scene unchanged."""
+        try:
+            response.ids = self._update_scene(request.obstacles)
+            response.success, response.error_code = True, response.SUCCESS
+            response.message = f'{len(response.ids)} obstacles'
+        except RequestError as exc:
+            response.success, response.error_code, response.message = False, exc.code, str(exc)
+            response.ids = list(self._scene.ids) if self._scene is not None else []
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'apply_obstacles failed unexpectedly: {exc!r}')
+            response.success, response.error_code = False, response.FAILURE
+            response.message = f'internal error: {exc!r}'
+        return response
+
+    def _on_obstacles(self, message):
+        """Apply the obstacles of the topic; a bad message is logged and changes nothing."""
+        try:
+            self._update_scene(message.obstacles)
+        except RequestError as exc:
+            self.get_logger().error(f'obstacles from the topic rejected: {exc}')
+        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
+            self.get_logger().error(f'obstacles failed unexpectedly: {exc!r}')
+
     def _on_robot_joints(self, message):
         """Keep the newest joint states of the real robot, by joint name."""
         self._robot_joints = dict(zip(message.name, message.position))
@@ -348,7 +446,8 @@ class IKServiceNode(Node):
         """Serve /ik_service/solve; every failure becomes an error code, never an exception."""
         session, settings, last = self.current()
         try:
-            answer, solution = handle(session, settings.options, request, response, last)
+            answer, solution = handle(session, settings.options, request, response, last,
+                                      self.collision_settings(settings.values))
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'solve failed unexpectedly: {exc!r}')
             answer, solution = SolveIK.Response(), None  # nothing half-filled goes out
@@ -392,7 +491,8 @@ class IKServiceNode(Node):
             return
         try:
             theta, result = self._follower.update(session, settings.options, settings.values,
-                                                  message, self._robot_theta(session))
+                                                  message, self._robot_theta(session),
+                                                  self.collision_settings(settings.values))
         except (RequestError, IKError) as exc:
             self._followed.record(False)
             self.get_logger().warn(f'target_pose rejected: {exc}', throttle_duration_sec=1.0)
@@ -412,15 +512,22 @@ class IKServiceNode(Node):
                                 result.tip_errors, result.success)
 
 
-def _load(urdf_xml, values, source):
+def _load(urdf_xml, values, source, srdf_xml=None):
     """
     Return the RobotSession of `urdf_xml` with the base and tip of `values`; the one load path.
+
+    source: where the URDF came from (a file's path is where relative meshes are looked
+    for); srdf_xml: the SRDF text or None; collision.package_dirs comes from `values`.
 
     Every failure is an IKError with its reason: the core's own, and anything unexpected
     from below it (Pinocchio, numpy) wrapped as a URDFError, so that no URDF can stop the node.
     """
     try:
-        return RobotSession(urdf_xml, values['base_frame'], values['tip_frame'], source)
+        urdf_path = source if os.path.isfile(source) else None
+        return RobotSession(urdf_xml, values['base_frame'], values['tip_frame'], source,
+                            srdf_xml=srdf_xml,
+                            package_dirs=package_dirs(values['collision.package_dirs']),
+                            urdf_path=urdf_path)
     except IKError:
         raise
     except Exception as exc:  # noqa: B902 - a URDF must never take the node down

@@ -92,6 +92,16 @@ SPECS = (
           'std_msgs/String topic (transient local) read when neither parameter names a '
           "robot; relative: in the node's namespace, as robot_state_publisher publishes it",
           read_only=True),
+    _node('robot_description_semantic', '',
+          'SRDF XML of the robot: its disable_collisions pairs are not checked; takes '
+          'precedence over robot_description_semantic_file and the topic'),
+    _node('robot_description_semantic_file', '',
+          'path or package:// URI of an SRDF file, used when robot_description_semantic is '
+          'empty'),
+    _node('robot_description_semantic_topic', 'robot_description_semantic',
+          'std_msgs/String topic (transient local) of the SRDF, read when neither parameter '
+          "names one; relative: in the node's namespace, like robot_description",
+          read_only=True),
     _node('base_frame', '', 'link the targets are expressed in; empty = the URDF root link'),
     _node('tip_frame', '',
           'link the solver places on the target; empty = the end of the longest chain that '
@@ -124,6 +134,16 @@ SPECS = (
           high=10 ** 7),
     _node('batch.max_targets', 100000, 'most targets of one solve_batch request', low=1,
           high=10 ** 7),
+    _node('collision.avoid', False,
+          "answer only configurations free of collisions (the robot's own links and the "
+          'obstacles); a request may override it'),
+    _node('collision.padding', 0.0,
+          'clearance every pair must keep when avoiding collisions', low=0.0, high=1.0,
+          unit='m'),
+    _node('collision.package_dirs', '',
+          "folders holding the packages of package:// collision meshes, separated by ':' "
+          '(like ROS_PACKAGE_PATH); the ament index and the folders above the URDF file are '
+          'searched too'),
     _node('markers.max_rate', 10.0,
           'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
           'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),
@@ -132,7 +152,9 @@ SPECS = (
 BY_NAME = {spec.name: spec for spec in SPECS}
 
 # Parameters whose change rebuilds the robot model.
-MODEL_PARAMETERS = ('robot_description', 'robot_description_file', 'base_frame', 'tip_frame')
+MODEL_PARAMETERS = ('robot_description', 'robot_description_file', 'base_frame', 'tip_frame',
+                    'robot_description_semantic', 'robot_description_semantic_file',
+                    'collision.package_dirs')
 
 
 def to_stored(parameters):

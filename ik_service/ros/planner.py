@@ -46,7 +46,9 @@ class Planner:
         session, settings, last = self._node.current()
         try:
             answer, solution = handle_path(session, settings.options, settings.values,
-                                           request, response, last, progress)
+                                           request, response, last,
+                                           self._node.collision_settings(settings.values),
+                                           progress)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             return self._failed(type(response)(), 'solve_path', exc)
         if solution is not None:

@@ -12,6 +12,7 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
 from ik_service.core import IKError, InvalidInputError, UnknownMethodError
 from ik_service.core.pose import pose_matrix
+from ik_service.ros.collisions import checker_of
 from ik_service.ros.conversions import pose_values, RequestError, seed_from_names
 from ik_service.ros.service import (
     error_response,
@@ -64,14 +65,16 @@ def _duration(seconds):
     return Duration(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
 
 
-def handle_path(session, options, values, request, response, last_solution, progress=None):
+def handle_path(session, options, values, request, response, last_solution, collisions,
+                progress=None):
     """
     Answer one SolvePath request (service or action goal) by filling `response`.
 
     session: the RobotSession or None; options: the node's SolverOptions; values: the
     node's parameter values (path.* defaults and bounds); last_solution: (model, theta)
-    or None; progress: None or the core's progress callback (the action's feedback and
-    cancellation). Returns (response, (model, last theta) or None).
+    or None; collisions: the node's CollisionSettings; progress: None or the core's
+    progress callback (the action's feedback and cancellation). Returns (response,
+    (model, last theta) or None).
     """
     started = time.perf_counter()
     if session is None:
@@ -92,9 +95,11 @@ def handle_path(session, options, values, request, response, last_solution, prog
         for field, parameter in PATH_DEFAULTS.items():
             value = getattr(request, field)
             steps[field] = values[parameter] if value == 0.0 else value
+        options_of_request = request_options(options, request)
+        checker = checker_of(session, model, collisions, request.collisions)
         path = solve_path(session.solver_for(model).backend, poses, seed,
-                          request_options(options, request), tip, progress=progress,
-                          max_points=values['path.max_points'], **steps)
+                          options_of_request, tip, progress=progress,
+                          max_points=values['path.max_points'], collisions=checker, **steps)
         outcome.append((model, path))
         return _path_response(response, model, path, started)
 

@@ -42,3 +42,20 @@ def resolve_path(uri):
         except (PackageNotFoundError, LookupError, OSError, ValueError):
             return uri
     return os.path.expanduser(uri)
+
+
+def package_dirs(parameter):
+    """
+    Return the folders holding packages, for package:// meshes: collision.package_dirs first.
+
+    parameter: the collision.package_dirs value (folders separated by ':'). The folders
+    of pip-installed cmeel packages (`cmeel.prefix/share` on the Python path, where
+    example-robot-data keeps its meshes) follow; the core adds the ament index and the
+    folders above the URDF file.
+    """
+    folders = [os.path.expanduser(folder) for folder in parameter.split(':') if folder]
+    for entry in sys.path:
+        share = os.path.join(entry, 'cmeel.prefix', 'share')
+        if entry and os.path.isdir(share) and share not in folders:
+            folders.append(share)
+    return folders

@@ -17,6 +17,7 @@ from ik_service.core import (
     UnknownMethodError,
 )
 from ik_service.ros import parameters
+from ik_service.ros.collisions import checker_of
 from ik_service.ros.conversions import (
     pose_to_matrix,
     pose_values,
@@ -25,7 +26,7 @@ from ik_service.ros.conversions import (
 )
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.options import BY_NAME as OPTIONS
-from ik_service.solvers.result import INVALID_INPUT, TIMED_OUT, UNREACHABLE
+from ik_service.solvers.result import IN_COLLISION, INVALID_INPUT, TIMED_OUT, UNREACHABLE
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
 
@@ -45,6 +46,7 @@ FAILURE_CODES = {
     TIMED_OUT: Response.TIMED_OUT,
     UNREACHABLE: Response.NO_IK_SOLUTION,
     INVALID_INPUT: Response.INVALID_REQUEST,
+    IN_COLLISION: Response.GOAL_IN_COLLISION,
 }
 
 
@@ -157,12 +159,13 @@ def _targets(session, model, seed, request, tips):
             for tip, pose, name in zip(tips, poses, names)]
 
 
-def handle(session, options, request, response, last_solution):
+def handle(session, options, request, response, last_solution, collisions):
     """
     Answer one SolveIK request by filling `response` (a fresh SolveIK.Response).
 
     session: the RobotSession or None; options: the SolverOptions of the node's
-    parameters; last_solution: (model, theta) of the previous success or None.
+    parameters; last_solution: (model, theta) of the previous success or None;
+    collisions: the node's CollisionSettings (collision.* and the scene).
     Returns (response, (model, theta) or None).
     """
     started = time.perf_counter()
@@ -177,7 +180,9 @@ def handle(session, options, request, response, last_solution):
         seed = seed_of(session, model, request, last_solution)
         targets = _targets(session, model, seed, request, tips)
         options = request_options(options, request)
-        result = session.solver_for(model).solve(targets, seed=seed, options=options)
+        checker = checker_of(session, model, collisions, request.collisions)
+        result = session.solver_for(model).solve(targets, seed=seed, options=options,
+                                                 collisions=checker)
     except RequestError as exc:
         return error_response(response, exc.code, str(exc), started), None
     except UnknownMethodError as exc:
@@ -239,4 +244,5 @@ def _message(result, response):
     if result.success:
         return (f'solved by {result.method} in {result.iterations} iterations '
                 f'({residual}{note})')
-    return f'{result.reason}: best effort has {residual}{note}'
+    detail = f' ({result.detail})' if result.detail else ''
+    return f'{result.reason}{detail}: best effort has {residual}{note}'

@@ -18,6 +18,7 @@ import time
 import typing
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
+from ik_service.solvers.avoiding import AvoidingSearch
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.solver import Solver
 from ik_service.solvers.targets import IKTarget, rigid_stack
@@ -104,7 +105,7 @@ def _velocities(model, velocity_scaling):
 
 def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=0.01,
                max_rotation_step=0.05, jump_threshold=0.5, velocity_scaling=1.0,
-               progress=None, max_points=None):
+               progress=None, max_points=None, collisions=None):
     """
     Solve a Cartesian path of one tip frame; return a `PathResult`.
 
@@ -118,7 +119,9 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     point; when it returns False the path stops there, with reason 'canceled'; max_points:
     None, or
     the most points the path may be cut into (InvalidInputError beyond it, before any
-    solve).
+    solve); collisions: a `CollisionChecker` of the backend's model, or None: with one,
+    every point is collision-free (`ik_service.solvers.avoiding`), and a point with no
+    collision-free solution within the jump threshold ends the path there.
     Raises InvalidInputError for malformed arguments, UnknownFrameError for the tip.
     """
     model = backend.model
@@ -137,6 +140,8 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     theta = model.clamp(model.check_joint_vector(seed))
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
     search = solver.search_for(IKTarget(frame, start))  # built now, not in a first timeout
+    if collisions is not None:
+        search = AvoidingSearch(search, collisions, options)
     points = interpolate(start, waypoints, max_step, max_rotation_step)
     if max_points is not None and len(points) > max_points:
         raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '

@@ -11,7 +11,8 @@ CONVERGED = 'converged'
 UNREACHABLE = 'unreachable'
 TIMED_OUT = 'timed_out'
 INVALID_INPUT = 'invalid_input'
-REASONS = (CONVERGED, UNREACHABLE, TIMED_OUT, INVALID_INPUT)
+IN_COLLISION = 'in_collision'
+REASONS = (CONVERGED, UNREACHABLE, TIMED_OUT, INVALID_INPUT, IN_COLLISION)
 
 
 class IKResult(typing.NamedTuple):
@@ -34,13 +35,17 @@ class IKResult(typing.NamedTuple):
     elapsed: [s] wall-clock time of the solve, verification included.
     reason: 'converged' | 'unreachable' (every attempt allowed ran and none met the
         tolerances) | 'timed_out' (the timeout stopped the search first) |
-        'invalid_input' (only from `Solver.try_solve`; the message says what was wrong).
+        'invalid_input' (only from `Solver.try_solve`; the message says what was wrong) |
+        'in_collision' (collision avoidance on: every pose-reaching answer found collides;
+        the detail names a colliding pair).
     method: the method's name.
     tip_errors: (k, 6) raw error twists [m, m, m, rad, rad, rad] of the verification FK,
         one row per target, in the order given.
-    detail: what was wrong with the input ('invalid_input'), else ''.
+    detail: what was wrong with the input ('invalid_input'), or the colliding pair
+        ('in_collision'), else ''.
     note: how the answer came about when it is not by `method` alone (method 'analytic'
-        answered by the numerical fallback, and why), else ''.
+        answered by the numerical fallback, and why; collision-free at which padding),
+        else ''.
     `message` is the human-readable summary, built when it is read.
     """
 

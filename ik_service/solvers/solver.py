@@ -3,6 +3,7 @@
 import time
 
 from ik_service.core.errors import InvalidInputError
+from ik_service.solvers.avoiding import AvoidingSearch
 from ik_service.solvers.closed_form import ClosedFormSearch
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.options import SolverOptions
@@ -38,10 +39,11 @@ class Solver:
         self.model = backend.model
         self.options = options or SolverOptions()
         self._searches = {}
+        self._avoiding_search = None
         self._mid = self.model.mid_configuration()
         self._mid.flags.writeable = False
 
-    def solve(self, targets, seed=None, options=None):
+    def solve(self, targets, seed=None, options=None, collisions=None):
         """
         Solve for `targets`; return an `IKResult` (success verified by a fresh FK).
 
@@ -51,6 +53,9 @@ class Solver:
             It must be finite; it is clamped to the limits (by the method, which never
             writes to it); continuous joints of the result unwrap toward it.
         options: SolverOptions for this call; None = the solver's.
+        collisions: a `CollisionChecker` of this solver's model (the scene and the padding),
+            or None to ignore collisions; with one, a success is also collision-free by its
+            exact check (`ik_service.solvers.avoiding`).
         Raises InvalidInputError (malformed targets, seed or options), UnknownFrameError.
         """
         start = time.perf_counter()
@@ -68,7 +73,19 @@ class Solver:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
                 f'{model.m} joints: {list(model.joint_names)}')
-        return self._search(targets, options).run(seed, start)
+        search = self._search(targets, options)
+        if collisions is not None:
+            search = self._avoiding(search, collisions, options)
+        return search.run(seed, start)
+
+    def _avoiding(self, search, checker, options):
+        """Return the AvoidingSearch of `search` with `checker` (the last one kept)."""
+        if checker.model is not self.model:
+            raise InvalidInputError('the collision checker is of another robot model')
+        kept = self._avoiding_search
+        if kept is None or kept.search is not search or kept.checker is not checker:
+            kept = self._avoiding_search = AvoidingSearch(search, checker, options)
+        return kept
 
     def search_for(self, targets, options=None):
         """

@@ -7,14 +7,19 @@ find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
+find_package(shape_msgs REQUIRED)
+find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Obstacle.msg"
+  "msg/Obstacles.msg"
+  "srv/ApplyObstacles.srv"
   "srv/SolveIK.srv"
   "srv/SolveAll.srv"
   "srv/SolvePath.srv"
   "srv/SolveBatch.srv"
   "action/SolvePath.action"
-  DEPENDENCIES geometry_msgs sensor_msgs trajectory_msgs action_msgs
+  DEPENDENCIES geometry_msgs sensor_msgs shape_msgs std_msgs trajectory_msgs action_msgs
 )
 
 # ROS 2 from PyPI wheels: their exported targets name the include directories

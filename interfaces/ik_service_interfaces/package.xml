@@ -12,6 +12,8 @@
 
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
+  <depend>shape_msgs</depend>
+  <depend>std_msgs</depend>
   <depend>trajectory_msgs</depend>
   <depend>action_msgs</depend>
 
