@@ -165,10 +165,11 @@ class RobotGeometry:
         """Remove the pairs of geometries on a joint's parent and child bodies."""
         geometry, parents = self.geometry_model, self._full.parents
         objects = geometry.geometryObjects
-        for pair in list(geometry.collisionPairs):
-            a, b = objects[pair.first].parentJoint, objects[pair.second].parentJoint
+        # plain indices first: the vector's elements move as pairs are removed
+        for first, second in [(p.first, p.second) for p in geometry.collisionPairs]:
+            a, b = objects[first].parentJoint, objects[second].parentJoint
             if parents[a] == b or parents[b] == a:
-                geometry.removeCollisionPair(pair)
+                geometry.removeCollisionPair(pin.CollisionPair(first, second))
 
     def for_model(self, model):
         """
@@ -180,7 +181,7 @@ class RobotGeometry:
         """
         reduced = model.reduce_geometry(self.geometry_model)
         objects = reduced.geometryObjects
-        for pair in list(reduced.collisionPairs):
-            if objects[pair.first].parentJoint == objects[pair.second].parentJoint:
-                reduced.removeCollisionPair(pair)
+        for first, second in [(p.first, p.second) for p in reduced.collisionPairs]:
+            if objects[first].parentJoint == objects[second].parentJoint:
+                reduced.removeCollisionPair(pin.CollisionPair(first, second))
         return reduced

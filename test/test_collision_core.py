@@ -1,0 +1,277 @@
+"""
+Collision-aware IK without ROS: real Panda meshes and SRDF, real scenes, independent checks.
+
+The judge of every "collision-free" is `independent_collision`: Pinocchio's model of the
+whole URDF (no reduction), its own GeometryModel from the URDF and the SRDF, obstacles hung
+on the world, and coal's check: nothing of ik_service.collision is used there.
+"""
+
+import os
+
+from ik_service.collision import CollisionChecker, Obstacle, RobotGeometry, Scene, Shape
+from ik_service.core.errors import (
+    CollisionGeometryError,
+    InvalidInputError,
+    UnknownFrameError,
+    UnknownObstacleError,
+)
+from ik_service.core.model import build_full_model, RobotModel
+from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.robots import example_robot_data_dir
+from ik_service.reference.urdf import parse_urdf
+from ik_service.solvers import IKTarget, Solver, SolverOptions
+from ik_service.solvers.result import IN_COLLISION
+import numpy as np
+import pinocchio as pin
+import pytest
+
+ROBOTS = example_robot_data_dir()
+PANDA_URDF = os.path.join(ROBOTS, 'panda_description', 'urdf', 'panda.urdf')
+PANDA_SRDF = os.path.join(ROBOTS, 'panda_description', 'srdf', 'panda.srdf')
+SHARE = os.path.dirname(os.path.dirname(ROBOTS))  # holds example-robot-data/
+OPTIONS = SolverOptions(orientation_weight=1.0, timeout=0.5, max_restarts=100000)
+
+
+def _translation(x, y, z):
+    pose = np.eye(4)
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+@pytest.fixture(scope='module')
+def panda_geometry():
+    """Return (model, RobotGeometry with the SRDF, backend) of Panda."""
+    xml = open(PANDA_URDF).read()
+    tree = parse_urdf(xml)
+    full = build_full_model(xml, tree)
+    geometry = RobotGeometry(xml, full, PANDA_URDF, (), open(PANDA_SRDF).read())
+    model = RobotModel(xml, tree=tree, full=full)
+    return model, geometry, PinocchioBackend(model)
+
+
+def independent_collision(model, theta, obstacles, padding=0.0):
+    """
+    Return whether Panda collides at theta (m,) by a check built apart from ik_service.
+
+    obstacles: [(name, (4, 4) obstacle_in_base, coal shape)] on the world (panda_link0 is
+    the URDF's root, at the world's origin). Locked joints (the fingers) at 0.
+    """
+    import coal
+
+    full = pin.buildModelFromUrdf(PANDA_URDF)
+    geometry = pin.buildGeomFromUrdf(full, PANDA_URDF, pin.COLLISION, package_dirs=[SHARE])
+    geometry.addAllCollisionPairs()
+    pin.removeCollisionPairs(full, geometry, PANDA_SRDF)
+    robot = geometry.ngeoms
+    for name, pose, shape in obstacles:
+        index = geometry.addGeometryObject(pin.GeometryObject(name, 0, 0, pin.SE3(pose), shape))
+        for r in range(robot):
+            geometry.addCollisionPair(pin.CollisionPair(r, index))
+    q = pin.neutral(full)
+    for name, value in zip(model.joint_names, theta):
+        q[full.joints[full.getJointId(name)].idx_q] = value
+    data, geometry_data = full.createData(), geometry.createData()
+    for request in geometry_data.collisionRequests:
+        request.security_margin = padding
+    assert isinstance(obstacles, list) and all(isinstance(o[2], coal.ShapeBase)
+                                               for o in obstacles)
+    return pin.computeCollisions(full, data, geometry, geometry_data, q, False)
+
+
+def test_panda_with_its_srdf_is_free_at_its_mid_configuration(panda_geometry):
+    model, geometry, _ = panda_geometry
+    assert geometry.pair_rule == 'srdf' and geometry.has_geometry
+    checker = CollisionChecker(model, geometry.for_model(model), Scene(model.frame_names), 0.0)
+    assert checker.pairs == 44
+    assert checker.first_collision(model.mid_configuration()) is None
+    assert not independent_collision(model, model.mid_configuration(), [])
+
+
+def test_a_folded_panda_collides_with_itself_and_the_pair_is_named(panda_geometry):
+    model, geometry, _ = panda_geometry
+    checker = CollisionChecker(model, geometry.for_model(model), Scene(model.frame_names), 0.0)
+    rng = np.random.default_rng(0)
+    colliding = next(theta for theta in (model.random_configuration(rng) for _ in range(500))
+                     if independent_collision(model, theta, []))
+    pair = checker.first_collision(colliding)
+    assert pair is not None and ' vs ' in pair
+    assert all(side in model.frame_names for side in pair.split(' vs '))
+
+
+def test_without_an_srdf_only_adjacent_links_are_left_out(panda_geometry):
+    model, with_srdf, _ = panda_geometry
+    xml = open(PANDA_URDF).read()
+    full = build_full_model(xml, parse_urdf(xml))
+    geometry = RobotGeometry(xml, full, PANDA_URDF)
+    assert geometry.pair_rule == 'adjacent' and 'no SRDF' in geometry.summary
+    objects = geometry.geometry_model.geometryObjects
+    for pair in geometry.geometry_model.collisionPairs:
+        a, b = objects[pair.first].parentJoint, objects[pair.second].parentJoint
+        assert a != b and full.parents[a] != b and full.parents[b] != a
+    assert len(geometry.geometry_model.collisionPairs) > len(
+        with_srdf.geometry_model.collisionPairs)
+
+
+def test_a_missing_mesh_is_an_error_naming_the_link_and_the_path(tmp_path):
+    xml = open(PANDA_URDF).read().replace('meshes/collision/link4.stl', 'meshes/nowhere.stl')
+    path = tmp_path / 'panda.urdf'
+    path.write_text(xml)
+    full = build_full_model(xml, parse_urdf(xml))
+    with pytest.raises(CollisionGeometryError) as error:
+        RobotGeometry(xml, full, str(path), package_dirs=[SHARE])
+    assert "link 'panda_link4'" in str(error.value)
+    assert 'meshes/nowhere.stl' in str(error.value)
+
+
+def test_the_clearance_gradient_matches_central_differences(panda_geometry):
+    model, geometry, _ = panda_geometry
+    scene = Scene(model.frame_names).add(Obstacle.of(
+        'box', 'panda_link0', _translation(0.45, 0.0, 0.35),
+        [Shape.of('box', (0.15, 0.15, 0.15))]))
+    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+    rng = np.random.default_rng(2)
+    checked = penetrating = 0
+    for _ in range(300):
+        theta = model.random_configuration(rng)
+        distances, gradients, pairs = checker.clearances(theta, 0.05)
+        if distances.size == 0:
+            continue
+        errors = {}
+        for h in (1e-4, 1e-5):
+            numeric = np.empty_like(gradients)
+            for j in range(model.m):
+                step = np.zeros(model.m)
+                step[j] = h
+                plus = checker.clearances(theta + step, np.inf, pairs)[0]
+                minus = checker.clearances(theta - step, np.inf, pairs)[0]
+                numeric[:, j] = (plus - minus) / (2 * h)
+            errors[h] = np.abs(numeric - gradients).max()
+        assert errors[1e-5] < 1e-6, errors
+        checked += 1
+        penetrating += int((distances < 0).any())
+        if checked >= 6 and penetrating >= 1:
+            break
+    assert checked >= 6 and penetrating >= 1
+
+
+def test_bad_obstacles_are_refused_with_the_reason(panda_geometry):
+    model = panda_geometry[0]
+    scene = Scene(model.frame_names)
+    box = [Shape.of('box', (0.1, 0.1, 0.1))]
+    nan_pose = _translation(np.nan, 0, 0)
+    with pytest.raises(InvalidInputError, match='not finite'):
+        Obstacle.of('a', 'panda_link0', nan_pose, box)
+    for size in (0.0, -0.1, np.inf):
+        with pytest.raises(InvalidInputError, match='must be a finite size'):
+            Shape.of('box', (0.1, size, 0.1))
+    with pytest.raises(InvalidInputError, match='a sphere has 1 dimensions'):
+        Shape.of('sphere', (0.1, 0.1))
+    with pytest.raises(InvalidInputError, match="unknown kind 'cone'"):
+        Shape.of('cone', (0.1,))
+    with pytest.raises(UnknownFrameError, match="unknown frame 'table_link'"):
+        scene.add(Obstacle.of('a', 'table_link', np.eye(4), box))
+    scene = scene.add(Obstacle.of('a', 'panda_link0', np.eye(4), box))
+    with pytest.raises(UnknownObstacleError, match="unknown obstacle 'b'; obstacles are: a"):
+        scene.remove('b')
+    with pytest.raises(UnknownObstacleError):
+        scene.move('b', 'panda_link0', np.eye(4))
+    assert scene.ids == ('a',) and scene.remove('a').ids == () and scene.clear().ids == ()
+
+
+def _scene_and_judge(model):
+    """Return (Scene, the independent judge's obstacle list) of a table and a box."""
+    import coal
+
+    # the table top 25 mm under the base: more than the padding tested, as every pair the
+    # joints cannot move (link0 on the table) is left out of the checks
+    table_pose, box_pose = _translation(0.0, 0.0, -0.05), _translation(0.45, 0.0, 0.35)
+    scene = Scene(model.frame_names).add(Obstacle.of(
+        'table', 'panda_link0', table_pose, [Shape.of('box', (2.0, 2.0, 0.05))])).add(
+        Obstacle.of('box', 'panda_link0', box_pose, [Shape.of('box', (0.15, 0.15, 0.15))]))
+    judge = [('table', table_pose, coal.Box(2.0, 2.0, 0.05)),
+             ('box', box_pose, coal.Box(0.15, 0.15, 0.15))]
+    return scene, judge
+
+
+def test_every_avoiding_success_in_a_fuzz_is_collision_free(panda_geometry):
+    model, geometry, backend = panda_geometry
+    scene, judge = _scene_and_judge(model)
+    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+    solver = Solver(backend)
+    rng = np.random.default_rng(11)
+    successes = plain_colliding = changed = 0
+    for _ in range(120):
+        theta = model.random_configuration(rng)
+        target = backend.tip_poses(theta)[0]
+        seed = model.random_configuration(rng)
+        plain = solver.solve(target, seed, OPTIONS)
+        avoiding = solver.solve(target, seed, OPTIONS, collisions=checker)
+        colliding = plain.success and independent_collision(model, plain.theta, judge)
+        plain_colliding += colliding
+        if avoiding.success:
+            successes += 1
+            assert not independent_collision(model, avoiding.theta, judge), avoiding.message
+            assert avoiding.position_error <= OPTIONS.position_tolerance
+            assert 'collision-free' in avoiding.note
+            changed += colliding
+        else:
+            assert avoiding.reason == IN_COLLISION or not plain.success, avoiding.message
+    assert plain_colliding >= 5  # the scene matters: plain answers do collide
+    assert changed >= 1 and successes >= 90
+
+
+def test_a_pose_only_colliding_configurations_reach_is_refused_naming_the_pair(panda_geometry):
+    model, geometry, backend = panda_geometry
+    theta = model.mid_configuration()
+    tip = backend.tip_poses(theta)[0]
+    hand = backend.frame_pose(theta, 'panda_hand')
+    ball = Obstacle.of('ball', 'panda_link0', _translation(*hand[:3, 3]),
+                       [Shape.of('sphere', (0.03,))])
+    checker = CollisionChecker(model, geometry.for_model(model),
+                               Scene(model.frame_names).add(ball), 0.0)
+    result = Solver(backend).solve(tip, theta, OPTIONS.replace(timeout=0.05),
+                                   collisions=checker)
+    assert not result.success and result.reason == IN_COLLISION
+    assert "vs obstacle 'ball'" in result.message
+    assert result.position_error <= OPTIONS.position_tolerance  # the pose was reached
+
+
+def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(panda_geometry):
+    model, geometry, backend = panda_geometry
+    scene, judge = _scene_and_judge(model)
+    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+    solver = Solver(backend)
+    rng = np.random.default_rng(5)
+    found = 0
+    for _ in range(400):
+        theta = model.random_configuration(rng)
+        if independent_collision(model, theta, judge):
+            continue
+        target = IKTarget(model.tip_frames[0], backend.tip_poses(theta)[0])
+        mid = model.mid_configuration()
+        plain = solver.solve(target, mid, OPTIONS)
+        if not (plain.success and independent_collision(model, plain.theta, judge)):
+            continue
+        avoiding = solver.solve(target, mid, OPTIONS, collisions=checker)
+        assert avoiding.success, avoiding.message  # theta itself is a free branch
+        assert not independent_collision(model, avoiding.theta, judge)
+        found += 1
+        if found == 3:
+            break
+    assert found == 3
+
+
+def test_padding_keeps_the_clearance(panda_geometry):
+    model, geometry, backend = panda_geometry
+    scene, judge = _scene_and_judge(model)
+    padded = CollisionChecker(model, geometry.for_model(model), scene, 0.02)
+    solver = Solver(backend)
+    rng = np.random.default_rng(8)
+    checked = 0
+    for _ in range(40):
+        target = backend.tip_poses(model.random_configuration(rng))[0]
+        result = solver.solve(target, model.mid_configuration(), OPTIONS, collisions=padded)
+        if result.success:
+            assert not independent_collision(model, result.theta, judge, padding=0.02)
+            checked += 1
+    assert checked >= 20

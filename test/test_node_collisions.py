@@ -1,0 +1,163 @@
+"""
+Collision avoidance through a real node: Panda's meshes and SRDF, obstacles over ROS.
+
+The node is ik_node on example-robot-data's Panda with its SRDF (a file parameter); the
+obstacles go through ~/apply_obstacles and the ~/obstacles topic, the solves through
+/…/ik_service/solve with the request's collisions override.
+"""
+
+import math
+import os
+
+from conftest import example_node, NodeProcess, wait_for
+from geometry_msgs.msg import Pose
+from ik_service.core.robots import example_robot_data_dir
+from ik_service.ros.conversions import matrix_to_pose
+from ik_service_interfaces.msg import Obstacle, Obstacles
+from ik_service_interfaces.srv import ApplyObstacles, SolveIK
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from shape_msgs.msg import SolidPrimitive
+
+NAMESPACE = '/collide'
+SOLVE = f'{NAMESPACE}/ik_service/solve'
+APPLY = f'{NAMESPACE}/ik_service/apply_obstacles'
+SRDF = os.path.join(example_robot_data_dir(), 'panda_description', 'srdf', 'panda.srdf')
+# Panda at its mid configuration: where the hand is, and a reachable tcp pose there
+MID = (0.0, 0.0, 0.0, -1.5708, 0.0, 1.8675, 0.0)
+
+
+@pytest.fixture(scope='module')
+def panda_node():
+    """Yield a Panda node with its SRDF, collision.avoid off."""
+    node = example_node('panda', NAMESPACE, ['-p', f'robot_description_semantic_file:={SRDF}'])
+    yield node
+    node.assert_stops_cleanly()
+
+
+@pytest.fixture(scope='module')
+def mid_poses(panda):
+    """Return (mid theta, tcp pose at it, hand position at it) of Panda in its base."""
+    model, backend = panda
+    theta = model.mid_configuration()
+    return theta, backend.tip_poses(theta)[0], backend.frame_pose(theta, 'panda_hand')[:3, 3]
+
+
+def _obstacle(name, operation=Obstacle.ADD, kind=SolidPrimitive.SPHERE, dimensions=(0.03,),
+              position=(0.0, 0.0, 0.0), frame=''):
+    message = Obstacle(id=name, operation=operation)
+    message.header.frame_id = frame
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = position
+    if operation == Obstacle.ADD:
+        message.primitives = [SolidPrimitive(type=kind, dimensions=list(dimensions))]
+        message.primitive_poses = [Pose()]
+    return message
+
+
+def _apply(ros_client, *obstacles):
+    return ros_client.call(ApplyObstacles, APPLY, ApplyObstacles.Request(obstacles=list(obstacles)))
+
+
+def _solve(ros_client, model, theta, tip_pose, collisions):
+    request = SolveIK.Request(collisions=collisions)
+    request.target.pose = matrix_to_pose(tip_pose)
+    request.seed_names = list(model.joint_names)
+    request.seed_positions = theta.tolist()
+    return ros_client.call(SolveIK, SOLVE, request)
+
+
+def test_an_obstacle_changes_the_answer_and_removing_it_restores_it(
+        panda_node, ros_client, panda, mid_poses):
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    before = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID)
+    assert before.success, before.message
+    assert 'collision-free' in before.message
+    added = _apply(ros_client, _obstacle('ball', position=tuple(hand)))
+    assert added.success and added.ids == ['ball'], added.message
+    blocked = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID)
+    assert not blocked.success
+    assert blocked.error_code == SolveIK.Response.GOAL_IN_COLLISION, blocked.message
+    assert "vs obstacle 'ball'" in blocked.message
+    ignored = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_IGNORE)
+    assert ignored.success and ignored.positions == before.positions
+    assert _apply(ros_client, _obstacle('ball', Obstacle.REMOVE)).ids == []
+    after = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID)
+    assert after.success and after.positions == before.positions
+
+
+def test_a_moved_obstacle_follows_its_new_pose(panda_node, ros_client, panda, mid_poses):
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    assert _apply(ros_client, _obstacle('ball', position=(0.0, 0.8, 0.2))).success
+    assert _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID).success
+    moved = _apply(ros_client, _obstacle('ball', Obstacle.MOVE, position=tuple(hand)))
+    assert moved.success, moved.message
+    blocked = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID)
+    assert blocked.error_code == SolveIK.Response.GOAL_IN_COLLISION, blocked.message
+    assert _apply(ros_client, _obstacle('', Obstacle.REMOVE)).ids == []  # '' clears all
+
+
+@pytest.mark.parametrize('obstacle, code, words', [
+    (_obstacle('nan', position=(math.nan, 0.0, 0.0)), ApplyObstacles.Response.INVALID_REQUEST,
+     'is not 3 finite numbers'),
+    (_obstacle('flat', kind=SolidPrimitive.BOX, dimensions=(0.1, 0.0, 0.1)),
+     ApplyObstacles.Response.INVALID_REQUEST, 'box y is 0.0'),
+    (_obstacle('hole', dimensions=(-0.2,)), ApplyObstacles.Response.INVALID_REQUEST,
+     'sphere radius is -0.2'),
+    (_obstacle('away', frame='no_such_link'), ApplyObstacles.Response.FRAME_TRANSFORM_FAILURE,
+     "unknown frame 'no_such_link'"),
+    (_obstacle('ghost', Obstacle.REMOVE), ApplyObstacles.Response.INVALID_OBJECT_NAME,
+     "unknown obstacle 'ghost'"),
+    (_obstacle('ghost', Obstacle.MOVE), ApplyObstacles.Response.INVALID_OBJECT_NAME,
+     "unknown obstacle 'ghost'"),
+    (_obstacle('odd', operation=7), ApplyObstacles.Response.INVALID_REQUEST,
+     'unknown operation 7'),
+])
+def test_a_bad_obstacle_is_refused_and_the_scene_is_left_as_it_was(
+        panda_node, ros_client, obstacle, code, words):
+    kept = _obstacle('kept', position=(0.0, 0.9, 0.0))
+    assert _apply(ros_client, kept).ids == ['kept']
+    response = _apply(ros_client, _obstacle('first', position=(0.0, -0.9, 0.0)), obstacle)
+    assert not response.success and response.error_code == code, response.message
+    assert words in response.message
+    assert response.ids == ['kept']  # 'first' did not apply either: all or nothing
+    assert _apply(ros_client, _obstacle('', Obstacle.REMOVE)).ids == []
+
+
+def test_obstacles_from_the_latched_topic_reach_the_scene(panda_node, ros_client):
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    publisher = ros_client.node.create_publisher(Obstacles, f'{NAMESPACE}/ik_service/obstacles',
+                                                 latched)
+    try:
+        publisher.publish(Obstacles(obstacles=[
+            _obstacle('', Obstacle.REMOVE),
+            _obstacle('wall', kind=SolidPrimitive.BOX, dimensions=(0.05, 1.0, 1.0),
+                      position=(-0.6, 0.0, 0.5))]))
+        assert wait_for(lambda: _apply(ros_client).ids == ['wall'], timeout=10.0)
+    finally:
+        ros_client.node.destroy_publisher(publisher)
+        _apply(ros_client, _obstacle('', Obstacle.REMOVE))
+
+
+def test_avoidance_without_collision_geometry_is_unavailable(ros_client):
+    node = NodeProcess(['-r', '__ns:=/collide_two'])  # the bundled two-link arm
+    try:
+        _unavailable(ros_client)
+    finally:
+        node.assert_stops_cleanly()
+
+
+def _unavailable(ros_client):
+    request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+    request.target.pose.position.x, request.target.pose.position.y = 1.2, 0.5
+    request.target.pose.orientation.w = 1.0
+    response = ros_client.call(SolveIK, '/collide_two/ik_service/solve', request)
+    assert not response.success
+    assert response.error_code == SolveIK.Response.COLLISION_CHECKING_UNAVAILABLE
+    assert 'no <collision> geometry' in response.message
+    request.collisions = 9
+    response = ros_client.call(SolveIK, '/collide_two/ik_service/solve', request)
+    assert response.error_code == SolveIK.Response.INVALID_REQUEST
+    assert 'collisions is 9' in response.message
