@@ -55,7 +55,8 @@ def _obstacle(name, operation=Obstacle.ADD, kind=SolidPrimitive.SPHERE, dimensio
 
 
 def _apply(ros_client, *obstacles):
-    return ros_client.call(ApplyObstacles, APPLY, ApplyObstacles.Request(obstacles=list(obstacles)))
+    request = ApplyObstacles.Request(obstacles=list(obstacles))
+    return ros_client.call(ApplyObstacles, APPLY, request)
 
 
 def _solve(ros_client, model, theta, tip_pose, collisions):
