@@ -275,3 +275,25 @@ def test_padding_keeps_the_clearance(panda_geometry):
             assert not independent_collision(model, result.theta, judge, padding=0.02)
             checked += 1
     assert checked >= 20
+
+
+def test_position_only_answers_are_steered_clear_along_the_free_joints(panda_geometry):
+    model, geometry, backend = panda_geometry
+    scene, judge = _scene_and_judge(model)
+    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+    solver = Solver(backend)
+    options = OPTIONS.replace(orientation_weight=0.0)
+    rng = np.random.default_rng(21)
+    steered = 0
+    for _ in range(300):
+        theta = model.random_configuration(rng)
+        if independent_collision(model, theta, judge):
+            continue
+        target = backend.tip_poses(theta)[0]  # orientation_weight 0: its position only
+        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
+        assert result.success, result.message
+        assert not independent_collision(model, result.theta, judge)
+        steered += 'steered clear' in result.note
+        if steered == 2:
+            break
+    assert steered == 2

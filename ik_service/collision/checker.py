@@ -4,7 +4,7 @@ The collision check of one robot model in one scene: exact on the real geometry,
 A `CollisionChecker` holds two pinocchio.GeometryModel of the same objects (the robot's
 collision geometry, reduced as its `RobotModel` is, and the scene's obstacles), each with a
 Pinocchio Data and a GeometryData of its own:
-- the exact one (meshes as loaded, through coal's BVH) decides: `first_collision` is a
+- the exact one (meshes as loaded, through coal's BVH) decides: `colliding_pairs` is a
   boolean check of every pair at a security margin of `padding` [m] (a pair closer than
   the padding collides), about 0.1 ms for Panda's 44 pairs;
 - the cheap one replaces every mesh by its convex hull (coal's mesh-mesh distance costs
@@ -105,24 +105,27 @@ class CollisionChecker:
         first, second = self._pair_labels[pair]
         return f'{first} vs {second}'
 
-    def first_collision(self, theta):
+    def colliding_pairs(self, theta):
         """
-        Return the text of a pair that collides at theta (m,) (closer than the padding), or None.
+        Return the numbers of the pairs that collide at theta (m,) (closer than the padding).
 
-        The exact check: every pair on the real geometry (stops at the first collision),
-        at a fresh forward kinematics on this checker's own data.
+        The exact check: every pair on the real geometry, at a fresh forward kinematics on
+        this checker's own data. An empty tuple: theta is collision-free.
         """
         if self.pairs == 0:
-            return None
+            return ()
         q = self.model.to_pinocchio_q(np.asarray(theta, dtype=np.float64))
         geometry_data = self._exact_geometry_data
         if not pin.computeCollisions(self._pin_model, self._exact_data, self._exact,
-                                     geometry_data, q, True):
-            return None
-        for pair, result in enumerate(geometry_data.collisionResults):
-            if result.isCollision():
-                return self.describe(pair)
-        return self.describe(0)  # not reached: computeCollisions found one
+                                     geometry_data, q, False):
+            return ()
+        return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
+                     if result.isCollision())
+
+    def first_collision(self, theta):
+        """Return the text of a pair colliding at theta (m,) (`colliding_pairs`), or None."""
+        pairs = self.colliding_pairs(theta)
+        return self.describe(pairs[0]) if pairs else None
 
     def clearances(self, theta, within, pairs=None):
         """

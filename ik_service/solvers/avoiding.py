@@ -1,44 +1,50 @@
 """
 The collision-avoiding search: any search's answers, kept out of collision by a `CollisionChecker`.
 
-`AvoidingSearch.run` runs the problem's search (reference, compiled or closed form) and
-checks its verified answer with the checker's exact test (`first_collision`, at the
-padding). A colliding answer is then steered out of collision, and only if that fails is
-another branch sought from a new seed:
-- **Steering.** From the colliding theta, iterations of a task-priority step: a damped
-  Gauss-Newton step on the pose residual e (J: its Jacobian), plus, in the null space of
-  J, the least-squares step that raises every near pair's hull distance d_p toward
-  `padding + STEER_MARGIN` (rows G: the gradients of d_p, from `clearances`):
-      dtheta = -J^T (J J^T + l I)^-1 e + N z,   N = I - J^T (J J^T + l I)^-1 J,
-      z = (G N)^T ((G N)(G N)^T + l I)^-1 (padding + STEER_MARGIN - d)
-  so the pose converges while the free joints move the arm away (a 7-joint arm has one
-  such joint for a full pose; a 6-joint arm has none, and goes on to a new branch). Every
-  step is clipped to `MAX_STEP` and to the limits. Once the search's `Criterion` holds, the
-  exact check decides; at most `STEER_ITERATIONS` iterations.
-- **New branches.** Restarts from the configurations of a `RestartSequence` of its own
-  (seeded from random_seed + 1, so they differ from the search's own restarts), up to
-  `max_restarts` and within the timeout, each searched and steered the same way.
+`AvoidingSearch.run` runs the problem's search (reference, compiled or closed form) from the
+seed and checks its verified answer with the checker's exact test (`colliding_pairs`, on the
+real geometry at the padding). A colliding answer is followed by new attempts, each one the
+same search from a new seed, until one is collision-free or the timeout or `max_restarts`
+ends the solve:
+- **Steering** (where the pose leaves at least `MIN_FREE_JOINTS` joints free, e.g. Panda
+  solving a position only): the next seed is the colliding answer moved by the distance
+  term, the hull distances d_p of its colliding pairs (rows G: their gradients with respect
+  to theta, from `clearances`) raised toward `padding + STEER_MARGIN` in the null space of
+  the pose's Jacobian J:
+      N = I - J^T (J J^T + l I)^-1 J,   dtheta = N (G N)^T ((G N)(G N)^T + l I)^-1 (aim - d)
+  times `STEER_GAIN`, at most `MAX_STEP` long, clipped to the limits; the search from there
+  puts the pose back, and the arm has moved along its self-motion, away from the pairs. Up
+  to `STEER_STEPS` steps in a row.
+- **New branches.** Otherwise, or when steering runs out, a configuration of a
+  `RestartSequence` of its own (seeded from random_seed + 1, so they differ from the
+  search's own restarts), every other one drawn near the first colliding answer
+  (`NEAR_SHARE` of the way toward the sequence's configuration).
+Measured on Panda among a table and boxes (benchmark/collision_benchmark.py and the closing
+note of issue 12): a full pose leaves one free joint, whose self-motion runs into a joint
+limit or trades one pair for another, and steering there cost more attempts than new
+branches; with three or more free joints it took fewer.
 A success is verified twice, both on data of their own: `verify` (the pose, by the search)
 and the exact collision check. Without a collision-free answer: the search's failure if no
 attempt reached the pose (the target is unreachable), else reason 'in_collision', whose
-detail names the colliding pair of the first pose-reaching answer.
+detail names a colliding pair of the first pose-reaching answer.
 """
 
 import time
 
-from ik_service.solvers.result import IN_COLLISION, verify
-from ik_service.solvers.search import Criterion, RestartSequence
+from ik_service.solvers.result import IN_COLLISION
+from ik_service.solvers.search import RestartSequence
 import numpy as np
 
 #: The steering aims at pairs this much [m] farther apart than the padding.
 STEER_MARGIN = 0.02
-#: Pairs this much [m] farther than the aim when steering starts are watched while it runs
-#: (a step moves the arm by centimetres); the others are left to the exact check.
-WATCH_BAND = 0.1
-#: The most steering iterations from one colliding answer.
-STEER_ITERATIONS = 10
-#: The largest steering step [rad | m] (its norm).
-MAX_STEP = 0.2
+#: Steering needs at least this many free joints (joints minus weighted pose rows).
+MIN_FREE_JOINTS = 2
+#: The most steering steps in a row (each one a search from the steered seed).
+STEER_STEPS = 3
+#: A steering step is this many times the linearised step to the aim ...
+STEER_GAIN = 1.5
+#: ... and at most this long [rad | m] (its norm).
+MAX_STEP = 0.4
 _DAMPING = 1e-6
 #: How far toward a new configuration a seed near a colliding answer lies.
 NEAR_SHARE = 0.6
@@ -60,11 +66,11 @@ class AvoidingSearch:
         self.checker = checker
         self.options = options
         self.name = search.name
-        self._criterion = Criterion(self.problem, options)
         self._seeds = RestartSequence(self.problem.model, options.random_seed + 1)
         self._lower, self._upper = self.problem.model.lower, self.problem.model.upper
         self._eye = np.eye(self.problem.n)
         self._mid = self.problem.model.mid_configuration()
+        self._steers = self.problem.m - self.problem.n >= MIN_FREE_JOINTS
 
     def run(self, seed, start_time):
         """Search from seed (m,); return an IKResult that is collision-free if successful."""
@@ -72,30 +78,29 @@ class AvoidingSearch:
         deadline = start_time + options.timeout
         clock = time.perf_counter
         first_collision = None
-        iterations = restarts = 0
+        iterations = restarts = steps = 0
         attempt_seed = seed
         for attempt in range(options.max_restarts + 1):
             result = self.search.run(attempt_seed, start_time)
             iterations += result.iterations
             restarts += result.restarts + (attempt > 0)
+            attempt_seed = None
             if result.success:
-                pair = checker.first_collision(result.theta)
-                if pair is None:
-                    return self._free(result, iterations, restarts, start_time, 'found')
-                steered, steps = self.steer(result.theta, deadline)
-                iterations += steps
-                if steered is not None:
-                    checked = self._verify(steered)
-                    if checked[0]:
-                        return self._free(result._replace(theta=steered), iterations, restarts,
-                                          start_time, 'steered', checked)
+                pairs = checker.colliding_pairs(result.theta)
+                if not pairs:
+                    return self._free(result, iterations, restarts, start_time, steps)
                 if first_collision is None:
-                    first_collision = (result, pair)
+                    first_collision = (result, checker.describe(pairs[0]))
+                if self._steers and steps < STEER_STEPS:
+                    attempt_seed = self.steered(result.theta, pairs)
+                    steps += attempt_seed is not None
             elif first_collision is None:
                 return result._replace(iterations=iterations, restarts=restarts)
             if clock() >= deadline:
                 break
-            attempt_seed = self._next_seed(attempt, first_collision)
+            if attempt_seed is None:
+                steps = 0
+                attempt_seed = self._next_seed(attempt, first_collision)
         result, pair = first_collision
         return result._replace(
             success=False, reason=IN_COLLISION, iterations=iterations, restarts=restarts,
@@ -117,57 +122,38 @@ class AvoidingSearch:
         near = first_collision[0].theta
         return near + NEAR_SHARE * (row - self._mid)
 
-    def _verify(self, theta):
-        """Return `verify`'s tuple of theta (m,) for the problem's targets."""
-        problem, options = self.problem, self.options
-        return verify(problem.backend, problem.targets, problem.weights, theta,
-                      options.position_tolerance, options.orientation_tolerance)
-
-    def _free(self, result, iterations, restarts, start_time, how, checked=None):
+    def _free(self, result, iterations, restarts, start_time, steps):
         """Return the successful result, with its counts and how it came clear of collisions."""
         note = (f'collision-free at padding {self.checker.padding:g} m'
-                + (', steered clear of a collision' if how == 'steered' else ''))
-        fields = {'iterations': iterations, 'restarts': restarts,
-                  'elapsed': time.perf_counter() - start_time,
-                  'note': f'{result.note}; {note}' if result.note else note}
-        if checked is not None:
-            fields.update(position_error=checked[1], orientation_error=checked[2],
-                          tip_errors=checked[3])
-        return result._replace(**fields)
+                + (f', steered clear in {steps} steps' if steps else ''))
+        return result._replace(iterations=iterations, restarts=restarts,
+                               elapsed=time.perf_counter() - start_time,
+                               note=f'{result.note}; {note}' if result.note else note)
 
-    def steer(self, theta, deadline):
+    def steered(self, theta, pairs):
         """
-        Steer a colliding theta (m,) out of collision, keeping its pose; see the module.
+        Return the seed (m,) one steering step from a colliding answer theta (m,), or None.
 
-        Returns (theta (m,) that meets the criterion and passes the exact check, or None;
-        the iterations run).
+        pairs: the numbers of its colliding pairs (the exact check's); their hull distances
+        are the near pairs' (one coal distance each, not a whole pass).
+
+        The step of the module's formula (the pose held to first order, the near pairs'
+        hull distances raised toward padding + STEER_MARGIN), clipped to MAX_STEP and the
+        limits; None when no step is left (no free joint: a 6-joint arm on a full pose).
         """
-        problem, checker, met = self.problem, self.checker, self._criterion.met
+        problem, checker = self.problem, self.checker
         aim = checker.padding + STEER_MARGIN
-        theta = theta.copy()
-        clock = time.perf_counter
-        candidates = checker.clearances(theta, aim + WATCH_BAND)[2]
-        for iteration in range(1, STEER_ITERATIONS + 1):
-            if clock() >= deadline:
-                return None, iteration - 1
-            raw, e, jacobian = problem.evaluate(theta)
-            distances, gradients, _ = checker.clearances(theta, aim, candidates)
-            if met(raw) and not (distances < checker.padding).any():
-                if checker.first_collision(theta) is None:
-                    return theta, iteration - 1
-            inverse = np.linalg.solve(jacobian @ jacobian.T + _DAMPING * self._eye, jacobian).T
-            step = -inverse @ e
-            if distances.size:
-                null = np.eye(problem.m) - inverse @ jacobian
-                projected = gradients @ null
-                away = projected.T @ np.linalg.solve(
-                    projected @ projected.T + _DAMPING * np.eye(distances.size), aim - distances)
-                step += null @ away
-            norm = float(np.linalg.norm(step))
-            if norm > MAX_STEP:
-                step *= MAX_STEP / norm
-            theta = np.minimum(np.maximum(theta + step, self._lower), self._upper)
-        raw, _, _ = problem.evaluate(theta)
-        if met(raw) and checker.first_collision(theta) is None:
-            return theta, STEER_ITERATIONS
-        return None, STEER_ITERATIONS
+        distances, gradients, _ = checker.clearances(theta, aim, pairs)
+        if distances.size == 0:
+            return None
+        jacobian = problem.evaluate(theta)[2]
+        inverse = np.linalg.solve(jacobian @ jacobian.T + _DAMPING * self._eye, jacobian).T
+        null = np.eye(problem.m) - inverse @ jacobian
+        projected = gradients @ null
+        step = null @ (projected.T @ np.linalg.solve(
+            projected @ projected.T + _DAMPING * np.eye(distances.size), aim - distances))
+        norm = float(np.linalg.norm(step))
+        if not norm > 1e-9:
+            return None
+        step *= STEER_GAIN if norm * STEER_GAIN <= MAX_STEP else MAX_STEP / norm
+        return np.minimum(np.maximum(theta + step, self._lower), self._upper)
