@@ -162,3 +162,52 @@ def _unavailable(ros_client):
     response = ros_client.call(SolveIK, '/collide_two/ik_service/solve', request)
     assert response.error_code == SolveIK.Response.INVALID_REQUEST
     assert 'collisions is 9' in response.message
+
+
+def _set(ros_client, node_name, **values):
+    """Set string parameters of `node_name` at once (one atomic call); return its result."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParametersAtomically
+
+    request = SetParametersAtomically.Request(parameters=[Parameter(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))
+        for name, value in values.items()])
+    return ros_client.call(SetParametersAtomically, f'{node_name}/set_parameters_atomically',
+                           request).result
+
+
+def test_a_robot_swap_carries_the_scene_or_drops_what_the_new_robot_lacks(
+        ros_client, panda, mid_poses):
+    from conftest import TWO_LINK_URDF
+
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    node = example_node('panda', '/collide_swap',
+                        ['-p', f'robot_description_semantic_file:={SRDF}'])
+    apply = '/collide_swap/ik_service/apply_obstacles'
+    solve = '/collide_swap/ik_service/solve'
+    try:
+        ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
+        assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
+        request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+        request.target.pose = matrix_to_pose(tip)
+        request.seed_names, request.seed_positions = list(model.joint_names), theta.tolist()
+        assert ros_client.call(SolveIK, solve, request).error_code == \
+            SolveIK.Response.GOAL_IN_COLLISION
+        # a new model of the same robot: the scene and the geometry come along
+        assert _set(ros_client, '/collide_swap/ik_service', tip_frame='panda_hand').successful
+        assert ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request()).ids == ['ball']
+        request.target.pose = matrix_to_pose(panda[1].frame_pose(theta, 'panda_hand'))
+        answer = ros_client.call(SolveIK, solve, request)
+        assert answer.error_code == SolveIK.Response.GOAL_IN_COLLISION, answer.message
+        # another robot: the ball hung on panda_link0 goes, and there is no geometry
+        assert _set(ros_client, '/collide_swap/ik_service', robot_description_file=TWO_LINK_URDF,
+                    base_frame='', tip_frame='').successful
+        assert ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request()).ids == []
+        request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+        request.target.pose.position.x, request.target.pose.position.y = 1.2, 0.5
+        answer = ros_client.call(SolveIK, solve, request)
+        assert answer.error_code == SolveIK.Response.COLLISION_CHECKING_UNAVAILABLE
+        assert 'removed' in node.output and "'ball'" in node.output
+    finally:
+        node.assert_stops_cleanly()
