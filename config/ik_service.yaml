@@ -17,6 +17,13 @@
     # std_msgs/String topic (reliable, transient local) carrying the URDF, as
     # robot_state_publisher publishes it: relative, so in the node's namespace. Read-only.
     robot_description_topic: robot_description
+    # SRDF XML of the robot: its disable_collisions pairs are not checked for collisions.
+    # Takes precedence over robot_description_semantic_file and the topic.
+    robot_description_semantic: ""
+    # SRDF file, as a path or a package:// URI; used when robot_description_semantic is "".
+    robot_description_semantic_file: ""
+    # std_msgs/String topic (transient local) of the SRDF, like robot_description. Read-only.
+    robot_description_semantic_topic: robot_description_semantic
     # Link the targets (with an empty frame_id) are expressed in. "" = the URDF root link.
     base_frame: ""
     # Link placed on the target. "" = the end of the longest chain that is not a gripper
@@ -63,6 +70,17 @@
       # start from the last published solution. Read-only. Must differ from the output
       # topic, or the node refuses to start (a feedback loop).
       joint_states_input_topic: ""
+    collision:
+      # Answer only collision-free configurations (the robot's own links and the
+      # obstacles of ~/obstacles and ~/apply_obstacles); a request may override it. The
+      # 2-link arm has no collision geometry, so avoidance would be unavailable here.
+      avoid: false
+      # Clearance every pair keeps when avoiding [m], in [0, 1].
+      padding: 0.0
+      # Folders holding the packages of package:// collision meshes, separated by ':'
+      # (the ament index, pip's cmeel.prefix/share and the folders above the URDF file are
+      # searched too).
+      package_dirs: ""
     markers:
       # Most MarkerArray updates a second on ~/markers (target, reached pose, error) [Hz];
       # 0 = no markers. Solves and followed targets beyond the rate draw nothing.

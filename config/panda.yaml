@@ -8,6 +8,8 @@
 /**/ik_service:
   ros__parameters:
     robot_description_file: package://example-robot-data/robots/panda_description/urdf/panda.urdf
+    # Its SRDF: the pairs of links that never or always touch are not checked.
+    robot_description_semantic_file: package://example-robot-data/robots/panda_description/srdf/panda.srdf
     base_frame: panda_link0
     # The TCP between the fingers, 0.1034 m beyond the flange (the default tip too: the
     # fingers are skipped). The fingers stay locked at 0.
@@ -32,5 +34,12 @@
       publish_best_effort: false
       joint_states_output_topic: joint_states
       joint_states_input_topic: ""
+    collision:
+      # true: collision-free answers only (self-collisions, and the obstacles of
+      # ~/obstacles), about 3x the solve time (benchmark/results/collision.md); a request
+      # can ask for it either way (SolveIK's collisions).
+      avoid: false
+      padding: 0.0
+      package_dirs: ""
     markers:
       max_rate: 10.0
