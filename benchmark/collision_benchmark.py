@@ -74,7 +74,7 @@ class Judge:
         self.index = [self.full.joints[self.full.getJointId(n)].idx_q for n in joint_names]
 
     def collides(self, theta):
-        """Return whether Panda at joint values theta (m,) collides (fingers at 0)."""
+        """Return whether Panda is in collision at theta (m,), its fingers at 0."""
         q = pin.neutral(self.full)
         q[self.index] = theta
         return pin.computeCollisions(self.full, self.data, self.geometry, self.geometry_data,
