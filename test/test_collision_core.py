@@ -297,3 +297,34 @@ def test_position_only_answers_are_steered_clear_along_the_free_joints(panda_geo
         if steered == 2:
             break
     assert steered == 2
+
+
+def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
+    from ik_service.solvers import solve_path
+
+    model, geometry, backend = panda_geometry
+    start_theta = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    start = backend.tip_poses(start_theta)[0]
+    waypoints = []
+    for offset in (0.1, 0.2, 0.3):
+        waypoint = start.copy()
+        waypoint[:3, 3] += [0.0, offset, 0.0]
+        waypoints.append(waypoint)
+    options = OPTIONS.replace(timeout=0.2)
+    free = solve_path(backend, waypoints, start_theta, options, max_step=0.01,
+                      jump_threshold=0.2)
+    assert free.fraction == 1.0, free.message
+    # a post on the line at 0.25 m: the hand, 0.2 m wide, meets it on the second segment
+    post_position = start[:3, 3] + [0.0, 0.25, 0.0]
+    post = Obstacle.of('post', 'panda_link0', _translation(*post_position),
+                       [Shape.of('cylinder', (0.3, 0.02))])
+    checker = CollisionChecker(model, geometry.for_model(model),
+                               Scene(model.frame_names).add(post), 0.0)
+    blocked = solve_path(backend, waypoints, start_theta, options, max_step=0.01,
+                         jump_threshold=0.2, collisions=checker)
+    assert blocked.reason in (IN_COLLISION, 'jump'), blocked.message
+    assert blocked.failed_waypoint == 1 and 0.3 < blocked.fraction < 0.5, blocked.message
+    for theta in blocked.theta[1:]:
+        assert checker.first_collision(theta) is None
+    if blocked.reason == IN_COLLISION:
+        assert "vs obstacle 'post'" in blocked.message
