@@ -18,6 +18,7 @@ from ik_service_interfaces.srv import ApplyObstacles, SolveIK
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shape_msgs.msg import SolidPrimitive
+from visualization_msgs.msg import MarkerArray
 
 NAMESPACE = '/collide'
 SOLVE = f'{NAMESPACE}/ik_service/solve'
@@ -137,6 +138,18 @@ def test_obstacles_from_the_latched_topic_reach_the_scene(panda_node, ros_client
             _obstacle('wall', kind=SolidPrimitive.BOX, dimensions=(0.05, 1.0, 1.0),
                       position=(-0.6, 0.0, 0.5))]))
         assert wait_for(lambda: _apply(ros_client).ids == ['wall'], timeout=10.0)
+        arrays = []
+        subscription = ros_client.node.create_subscription(
+            MarkerArray, f'{NAMESPACE}/ik_service/obstacle_markers', arrays.append, latched)
+        try:
+            assert wait_for(lambda: arrays, timeout=10.0)  # latched: the scene as it is
+            markers = [m for m in arrays[-1].markers if m.ns == 'obstacle:wall']
+            assert len(markers) == 1 and markers[0].type == markers[0].CUBE
+            assert (markers[0].scale.x, markers[0].scale.y, markers[0].scale.z) == (0.05, 1, 1)
+            assert markers[0].header.frame_id == 'panda_link0'
+            assert markers[0].pose.position.x == -0.6
+        finally:
+            ros_client.node.destroy_subscription(subscription)
     finally:
         ros_client.node.destroy_publisher(publisher)
         _apply(ros_client, _obstacle('', Obstacle.REMOVE))

@@ -144,3 +144,36 @@ class MarkerPublisher:
         header.stamp = self._clock.now().to_msg()
         targets = target_poses(reached, tip_errors)
         self._publisher.publish(marker_array(header, reached, targets, success, labels))
+
+
+_SHAPE_MARKERS = {'box': Marker.CUBE, 'sphere': Marker.SPHERE, 'cylinder': Marker.CYLINDER}
+OBSTACLE_COLOUR = (0.6, 0.45, 0.2)
+
+
+def obstacle_markers(scene, base_frame, stamp):
+    """
+    Return the MarkerArray of a Scene's obstacles (`~/obstacle_markers`), DELETEALL first.
+
+    One marker per shape, ns 'obstacle:<id>', id its index in the obstacle, in the
+    obstacle's frame (`base_frame` for the base), translucent brown; stamp: the header's.
+    """
+    array = MarkerArray()
+    array.markers.append(Marker(action=Marker.DELETEALL))
+    for obstacle in scene.obstacles:
+        for index, shape in enumerate(obstacle.shapes):
+            marker = Marker(ns=f'obstacle:{obstacle.name}', id=index,
+                            type=_SHAPE_MARKERS[shape.kind], action=Marker.ADD)
+            marker.header.frame_id = obstacle.frame or base_frame
+            marker.header.stamp = stamp
+            marker.pose = matrix_to_pose(obstacle.obstacle_in_frame @ shape.shape_in_obstacle)
+            if shape.kind == 'box':
+                size = shape.dimensions
+            elif shape.kind == 'sphere':
+                size = (2 * shape.dimensions[0],) * 3
+            else:
+                height, radius = shape.dimensions
+                size = (2 * radius, 2 * radius, height)
+            marker.scale.x, marker.scale.y, marker.scale.z = (float(v) for v in size)
+            marker.color = _colour(OBSTACLE_COLOUR, 0.5)
+            array.markers.append(marker)
+    return array

@@ -43,7 +43,7 @@ from ik_service.ros import diagnostics, parameters
 from ik_service.ros.collisions import apply_obstacles, CollisionSettings
 from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
 from ik_service.ros.follower import Follower
-from ik_service.ros.markers import MarkerPublisher
+from ik_service.ros.markers import MarkerPublisher, obstacle_markers
 from ik_service.ros.planner import Planner
 from ik_service.ros.resources import package_dirs, resolve_path
 from ik_service.ros.service import handle, options_from_parameters
@@ -131,6 +131,8 @@ class IKServiceNode(Node):
         self._markers = MarkerPublisher(monitor.create_publisher(
             MarkerArray, self.resolve_topic_name('~/markers'), MARKER_QOS), self.get_clock())
         self._marker_timer = monitor.create_timer(1.0, self._draw_markers)
+        self._obstacle_markers = self.create_publisher(
+            MarkerArray, self.resolve_topic_name('~/obstacle_markers'), MARKER_QOS)
         self._schedule_markers(values['markers.max_rate'])
         self._diagnostics = monitor.create_publisher(DiagnosticArray, '/diagnostics', 10)
         monitor.create_timer(1.0, self._publish_diagnostics)
@@ -246,6 +248,7 @@ class IKServiceNode(Node):
                 if dropped:
                     logger.warn(f'obstacles on links this robot does not have were removed: '
                                 f'{list(dropped)}')
+            self._publish_obstacles()
         if len(model.tip_candidates) > 1:
             logger.warn(
                 f"tip_frame '' chose '{model.tip_frames[0]}' among chain ends as long: "
@@ -390,7 +393,13 @@ class IKServiceNode(Node):
                                'no robot model is loaded yet: obstacles are placed in its frames')
         with self._scene_lock:
             self._scene = apply_obstacles(self._scene, messages, session.base_frame)
+            self._publish_obstacles()
             return list(self._scene.ids)
+
+    def _publish_obstacles(self):
+        """Publish the scene on ~/obstacle_markers (latched), under the scene lock."""
+        self._obstacle_markers.publish(obstacle_markers(
+            self._scene, self._session.base_frame, self.get_clock().now().to_msg()))
 
     def _on_apply_obstacles(self, request, response):
         """Serve ~/apply_obstacles; every failure is an error code, the scene unchanged."""
