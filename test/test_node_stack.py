@@ -390,6 +390,11 @@ def test_diagnostics_report_the_model_the_solves_and_the_following(panda_node, r
         assert "unknown tip frame 'hand'" in solver['last_error_message']
         following = found['/stack/ik_service: following'][2]
         assert {'followed_per_s', 'targets_total', 'targets_dropped'} <= set(following)
+        collisions = found['/stack/ik_service: collisions'][2]
+        assert level(array, '/stack/ik_service: collisions') == ord(DiagnosticStatus.OK)
+        assert collisions['avoid'] == 'false' and collisions['obstacles'] == '0'
+        assert collisions['geometry'] == ('17 collision geometries on 11 links, 44 pairs to '
+                                          'check (the SRDF disables the others)')
     finally:
         inbox.close()
 

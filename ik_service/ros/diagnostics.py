@@ -137,6 +137,30 @@ def model_status(name, session, options):
     return status
 
 
+def collision_status(name, session, avoid, padding, scene):
+    """
+    Return the DiagnosticStatus `<name>: collisions`: the geometry, the scene, the settings.
+
+    ERROR when collision.avoid is on and the robot has no collision geometry (every solve
+    then answers COLLISION_CHECKING_UNAVAILABLE); OK otherwise (session None: no robot).
+    """
+    status = DiagnosticStatus(name=f'{name}: collisions')
+    geometry = None if session is None else session.geometry
+    problem = 'no robot model loaded' if session is None else session.geometry_problem
+    status.values = _values([
+        ('avoid', str(bool(avoid)).lower()), ('padding_m', float(padding)),
+        ('geometry', geometry.summary if geometry is not None else problem),
+        ('obstacles', 0 if scene is None else len(scene)),
+        ('obstacle_ids', '' if scene is None else ' '.join(scene.ids))])
+    if avoid and geometry is None:
+        status.level, status.message = ERROR, f'avoidance on, but no collision checking: {problem}'
+    else:
+        status.level = OK
+        status.message = ('avoiding collisions' if avoid else 'collisions ignored') + (
+            f', {len(scene)} obstacles' if scene is not None else '')
+    return status
+
+
 def _window_status(name, part, figures, counts, extra, noun):
     """
     Return the status `<name>: <part>` of a `Window.snapshot`, OK or WARN by its success.

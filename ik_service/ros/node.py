@@ -281,7 +281,10 @@ class IKServiceNode(Node):
                     diagnostics.model_status(name, self._session, self._settings.options),
                     diagnostics.solver_status(name, self._solves.snapshot(), CODE_NAMES,
                                               SolveIK.Response.FAILURE),
-                    diagnostics.following_status(name, self._followed.snapshot())]))
+                    diagnostics.following_status(name, self._followed.snapshot()),
+                    diagnostics.collision_status(
+                        name, self._session, self._settings.values['collision.avoid'],
+                        self._settings.values['collision.padding'], self._scene)]))
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=10.0)
 
