@@ -100,7 +100,7 @@ def _compiled_rows(solver, search, frame, poses, seeds, workers):
     """
     theta, errors, outcomes = search.search_many(poses, seeds, workers)
     found, success, timed_out = (outcomes[flag] != 0 for flag in ('found', 'success', 'timed_out'))
-    codes = (4 * found + 2 * success + timed_out).tolist()
+    codes = (4 * found + 2 * success + timed_out).tolist()  # reason_of's, looked up by code:
     reasons = [reason_of(bool(code & 4), bool(code & 2), bool(code & 1)) for code in range(8)]
     rows = _Rows(success, theta, outcomes['position_error'].copy(),
                  outcomes['orientation_error'].copy(), [reasons[code] for code in codes],
