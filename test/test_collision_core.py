@@ -328,3 +328,18 @@ def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
         assert checker.first_collision(theta) is None
     if blocked.reason == IN_COLLISION:
         assert "vs obstacle 'post'" in blocked.message
+
+
+@pytest.mark.parametrize('relative, geometries', [
+    ('ur_description/urdf/ur5_robot.urdf', 8),
+    ('baxter_description/urdf/baxter.urdf', 41),
+    ('talos_data/robots/talos_full_v2.urdf', 52),  # writes package:///example-robot-data/...
+])
+def test_example_robot_data_meshes_resolve_from_the_folders_above_the_urdf(relative,
+                                                                           geometries):
+    path = os.path.join(ROBOTS, relative)
+    xml = open(path).read()
+    full = build_full_model(xml, parse_urdf(xml))
+    geometry = RobotGeometry(xml, full, path)  # no package_dirs: found above the file
+    assert geometry.geometry_model.ngeoms == geometries
+    assert geometry.pair_rule == 'adjacent' and len(geometry.geometry_model.collisionPairs) > 0

@@ -224,3 +224,60 @@ def test_a_robot_swap_carries_the_scene_or_drops_what_the_new_robot_lacks(
         assert 'removed' in node.output and "'ball'" in node.output
     finally:
         node.assert_stops_cleanly()
+
+
+def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
+        ros_client, panda, mid_poses):
+    import threading
+
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    namespace = '/collide_follow'
+    node = example_node('panda', namespace, ['-p', 'collision.avoid:=true'])
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    states, lock = [], threading.Lock()
+
+    def received(message):
+        with lock:
+            states.append(message)
+    semantic = ros_client.node.create_publisher(String, f'{namespace}/robot_description_semantic',
+                                                latched)
+    targets = ros_client.node.create_publisher(PoseStamped, f'{namespace}/ik_service/target_pose',
+                                               1)
+    subscription = ros_client.node.create_subscription(JointState, f'{namespace}/joint_states',
+                                                       received, 10)
+    apply = f'{namespace}/ik_service/apply_obstacles'
+    try:
+        assert wait_for(lambda: 'no SRDF: every pair but adjacent links' in node.output)
+        semantic.publish(String(data=open(SRDF).read()))
+        assert wait_for(lambda: 'reloaded with the SRDF of the topic' in node.output,
+                        timeout=20.0), node.output
+        assert 'the SRDF disables the others' in node.output
+        ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
+        assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
+        target = PoseStamped(pose=matrix_to_pose(tip))
+        for _ in range(5):  # every pose-reaching answer collides: nothing is published
+            targets.publish(target)
+            wait_for(lambda: False, timeout=0.2)
+        assert wait_for(lambda: 'in_collision' in node.output, timeout=10.0), node.output
+        with lock:
+            assert not states
+        ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request(
+            obstacles=[_obstacle('', Obstacle.REMOVE)]))
+
+        def published():
+            targets.publish(target)
+            with lock:
+                return list(states)
+        got = wait_for(published, timeout=20.0)
+        assert got and got[-1].name == list(model.joint_names)
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(targets)
+        ros_client.node.destroy_publisher(semantic)
+        node.assert_stops_cleanly()
