@@ -24,7 +24,6 @@ from ik_service.collision.geometry import RobotGeometry
 from ik_service.core.errors import (
     CollisionGeometryError,
     CollisionUnavailableError,
-    SemanticDescriptionError,
     UnknownFrameError,
 )
 from ik_service.core.model import build_full_model, RobotModel
@@ -37,6 +36,8 @@ import numpy as np
 #: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
 #: two-tip model with its solved solver takes about 0.7 MiB.
 MODEL_CACHE_SIZE = 8
+#: `RobotSession.geometry_problem` of a URDF without collision elements.
+NO_COLLISION_GEOMETRY = 'the URDF has no <collision> geometry'
 
 
 def _glibc_malloc_trim():
@@ -106,7 +107,8 @@ class RobotSession:
         the SRDF text or None, folders of packages for package:// meshes, the URDF's file
         (None if it came as text). A robot whose geometry cannot be loaded still loads, for
         solves that ignore collisions: `geometry` is then None and `geometry_problem` says
-        why (a mesh not found names its link and path).
+        why (a mesh not found names its link and path). An SRDF that is not one raises
+        SemanticDescriptionError: the robot is refused with the reason.
         A KinematicsMismatchError (a URDFError) refuses a robot Pinocchio and the
         reference read differently; `agreement` says how closely they agreed otherwise,
         and `cross_check_error` is its largest difference (for the diagnostics).
@@ -127,8 +129,8 @@ class RobotSession:
         try:
             self.geometry = RobotGeometry(urdf_xml, self._full, urdf_path, package_dirs, srdf_xml)
             if not self.geometry.has_geometry:
-                self.geometry, self.geometry_problem = None, 'the URDF has no <collision> geometry'
-        except (CollisionGeometryError, SemanticDescriptionError) as exc:
+                self.geometry, self.geometry_problem = None, NO_COLLISION_GEOMETRY
+        except CollisionGeometryError as exc:
             self.geometry_problem = str(exc)
         self._cache_size = cache_size
         self._models = _LeastRecentlyUsed(cache_size)

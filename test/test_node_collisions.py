@@ -281,3 +281,32 @@ def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
         ros_client.node.destroy_publisher(targets)
         ros_client.node.destroy_publisher(semantic)
         node.assert_stops_cleanly()
+
+
+def test_an_srdf_that_is_not_one_is_refused_and_the_robot_kept(panda_node, ros_client):
+    for text, words in (('<robot', 'the SRDF is not XML'),
+                        ('<semantic/>', "root element is <semantic>, not <robot>")):
+        result = _set(ros_client, f'{NAMESPACE}/ik_service', robot_description_semantic=text)
+        assert not result.successful and words in result.reason, result.reason
+    request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+    request.target.pose.position.x, request.target.pose.position.z = 0.4, 0.4
+    request.target.pose.orientation.x = 1.0
+    assert ros_client.call(SolveIK, SOLVE, request).success  # still Panda, with its geometry
+
+
+def test_a_huge_request_of_obstacles_is_refused_whole(panda_node, ros_client):
+    many = [_obstacle(f'o{i}', position=(0.0, 2.0 + i, 0.0)) for i in range(10001)]
+    response = _apply(ros_client, *many)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 10000' in response.message and response.ids == []
+    shapes = _obstacle('crowd', position=(0.0, 3.0, 0.0))
+    shapes.primitives = [SolidPrimitive(type=SolidPrimitive.SPHERE, dimensions=[0.01])] * 100
+    shapes.primitive_poses = [Pose()] * 100
+    crowds = []
+    for i in range(11):
+        crowd = Obstacle(id=f'crowd{i}', operation=Obstacle.ADD, pose=shapes.pose,
+                         primitives=shapes.primitives, primitive_poses=shapes.primitive_poses)
+        crowds.append(crowd)
+    response = _apply(ros_client, *crowds)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 1000' in response.message and response.ids == []

@@ -22,9 +22,11 @@ CYLINDER = 'cylinder'
 #: The dimensions of each shape kind [m], in shape_msgs/SolidPrimitive's order.
 DIMENSIONS = {BOX: ('x', 'y', 'z'), SPHERE: ('radius',), CYLINDER: ('height', 'radius')}
 #: Bounds that keep a scene finite: obstacles in a scene, shapes in an obstacle, a size [m],
-#: the length of an id.
+#: the length of an id (and the shapes of a whole scene).
 MAX_OBSTACLES = 1000
 MAX_SHAPES = 100
+#: The most shapes of all obstacles together: each is checked against every robot geometry.
+MAX_SCENE_SHAPES = 1000
 MAX_SIZE = 1000.0
 MAX_ID_LENGTH = 256
 
@@ -148,6 +150,10 @@ class Scene:
         if len(kept) >= MAX_OBSTACLES:
             raise InvalidInputError(f'the scene holds {MAX_OBSTACLES} obstacles, the most '
                                     'it can: remove some first')
+        shapes = sum(len(o.shapes) for o in kept) + len(obstacle.shapes)
+        if shapes > MAX_SCENE_SHAPES:
+            raise InvalidInputError(f"obstacle '{obstacle.name}' would make {shapes} shapes "
+                                    f'in the scene; it holds at most {MAX_SCENE_SHAPES}')
         return Scene(self.frames, kept + [obstacle])
 
     def move(self, obstacle_id, frame, obstacle_in_frame):

@@ -31,6 +31,8 @@ SHAPE_KINDS = {SolidPrimitive.BOX: BOX, SolidPrimitive.SPHERE: SPHERE,
 OPERATIONS = {ObstacleMessage.ADD: 'ADD', ObstacleMessage.REMOVE: 'REMOVE',
               ObstacleMessage.MOVE: 'MOVE'}
 
+#: The most operations one message or call may carry.
+MAX_OPERATIONS = 10000
 #: What a request's checker depends on: collision.avoid, collision.padding [m], the Scene.
 CollisionSettings = collections.namedtuple('CollisionSettings', 'avoid padding scene')
 
@@ -60,6 +62,9 @@ def apply_obstacles(scene, messages, base_frame):
     An empty header.frame_id is `base_frame`. Raises RequestError (the ApplyObstacles code
     and what was wrong, naming the entry); the scene given is never changed.
     """
+    if len(messages) > MAX_OPERATIONS:
+        raise RequestError(Codes.INVALID_REQUEST, f'{len(messages)} obstacle operations in one '
+                           f'call; at most {MAX_OPERATIONS}')
     for i, message in enumerate(messages):
         what = f"obstacles[{i}] '{message.id}'"
         frame = message.header.frame_id or base_frame

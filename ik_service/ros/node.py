@@ -48,7 +48,7 @@ from ik_service.ros.planner import Planner
 from ik_service.ros.resources import package_dirs, resolve_path
 from ik_service.ros.service import handle, options_from_parameters
 from ik_service.ros.solve_all import SolveAllService
-from ik_service.session import RobotSession
+from ik_service.session import NO_COLLISION_GEOMETRY, RobotSession
 from ik_service_interfaces.msg import Obstacles
 from ik_service_interfaces.srv import ApplyObstacles, SolveIK
 import numpy as np
@@ -237,8 +237,9 @@ class IKServiceNode(Node):
                 logger.warn('the SRDF names links the URDF does not have: '
                             f'{list(session.geometry.unknown_srdf_links)}')
         else:
-            report = (logger.error if self._settings.values['collision.avoid']
-                      or 'not found' in session.geometry_problem else logger.info)
+            has_none = session.geometry_problem == NO_COLLISION_GEOMETRY
+            report = (logger.info if has_none and not self._settings.values['collision.avoid']
+                      else logger.error)
             report(f'no collision checking: {session.geometry_problem}')
         with self._scene_lock:
             if self._scene is None:
