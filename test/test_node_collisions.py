@@ -285,7 +285,7 @@ def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
 
 def test_an_srdf_that_is_not_one_is_refused_and_the_robot_kept(panda_node, ros_client):
     for text, words in (('<robot', 'the SRDF is not XML'),
-                        ('<semantic/>', "root element is <semantic>, not <robot>")):
+                        ('<semantic/>', 'root element is <semantic>, not <robot>')):
         result = _set(ros_client, f'{NAMESPACE}/ik_service', robot_description_semantic=text)
         assert not result.successful and words in result.reason, result.reason
     request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
