@@ -343,3 +343,42 @@ def test_example_robot_data_meshes_resolve_from_the_folders_above_the_urdf(relat
     geometry = RobotGeometry(xml, full, path)  # no package_dirs: found above the file
     assert geometry.geometry_model.ngeoms == geometries
     assert geometry.pair_rule == 'adjacent' and len(geometry.geometry_model.collisionPairs) > 0
+
+
+def test_every_success_in_a_fuzz_of_targets_and_obstacles_is_collision_free(panda_geometry):
+    import coal
+
+    model, geometry, backend = panda_geometry
+    robot_geometry = geometry.for_model(model)
+    solver = Solver(backend)
+    rng = np.random.default_rng(23)
+    options = OPTIONS.replace(timeout=0.05)
+    outcomes = {'free': 0, IN_COLLISION: 0, 'other': 0}
+    for case in range(60):
+        scene, judge = Scene(model.frame_names), []
+        for index in range(int(rng.integers(1, 4))):
+            pose = np.eye(4)
+            pose[:3, :3] = pin.exp3(rng.uniform(-np.pi, np.pi, 3))
+            pose[:3, 3] = rng.uniform((-0.7, -0.7, 0.0), (0.7, 0.7, 1.0))
+            kind = ('box', 'sphere', 'cylinder')[index % 3]
+            if kind == 'box':
+                size = tuple(rng.uniform(0.05, 0.3, 3))
+                shape = coal.Box(*size)
+            elif kind == 'sphere':
+                size = (rng.uniform(0.03, 0.15),)
+                shape = coal.Sphere(size[0])
+            else:
+                size = (rng.uniform(0.1, 0.5), rng.uniform(0.02, 0.1))
+                shape = coal.Cylinder(size[1], size[0])
+            scene = scene.add(Obstacle.of(f'o{index}', 'panda_link0', pose,
+                                          [Shape.of(kind, size)]))
+            judge.append((f'o{index}', pose, shape))
+        checker = CollisionChecker(model, robot_geometry, scene, 0.0)
+        target = backend.tip_poses(model.random_configuration(rng))[0]
+        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
+        if result.success:
+            assert not independent_collision(model, result.theta, judge), (case, result.message)
+            outcomes['free'] += 1
+        else:
+            outcomes[IN_COLLISION if result.reason == IN_COLLISION else 'other'] += 1
+    assert outcomes['free'] >= 30 and outcomes[IN_COLLISION] >= 1, outcomes
