@@ -8,6 +8,7 @@ Use::
     result = solver.solve(IKTarget('tool0', target_in_base), seed=theta0)
     batch = solve_batch(backend, poses, seeds, options)          # poses (N, 4, 4)
     path = solve_path(backend, waypoints, seed, options, max_step=0.01)
+    free = solver.solve(target, seed, collisions=checker)  # ik_service.collision
 
 Where each part of a solve lives, in one place each:
 
@@ -25,6 +26,8 @@ compiled.py                 `CompiledSearch`: the same search with the LM step i
 options.py                  `OPTIONS`, the one table of options, and `SolverOptions`
 batch.py, path.py           `solve_batch` (many targets, over worker threads) and
                             `solve_path` (a Cartesian path into a joint trajectory)
+avoiding.py                 `AvoidingSearch`: any search's answers kept collision-free
+                            by a `CollisionChecker` (new branches, steering)
 kinematics                  the backend (`ik_service.core.pinocchio_backend`), nothing here
 ==========================  ==============================================================
 
@@ -54,6 +57,8 @@ rest-posture pull run the reference search); the other methods run the reference
 Either way, success is decided by `verify`'s rule on a fresh forward-kinematics pass on
 scratch data no iteration uses: in Python (`ik_service.solvers.result.verify`) or, for the
 compiled search, in C++ on a Pinocchio Data of its own, which the tests hold to `verify`.
+With a collision checker, a success is also collision-free by the checker's exact test on
+the real geometry, on data of its own (`ik_service.solvers.avoiding`).
 """
 
 from ik_service.solvers.batch import BatchResult, solve_batch
