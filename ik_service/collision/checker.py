@@ -21,7 +21,6 @@ from ik_service.collision.scene import BOX, CYLINDER, SPHERE
 import numpy as np
 import pinocchio as pin
 
-_LOCAL_WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
 
 
 def _coal_shape(shape):

@@ -60,7 +60,7 @@ class AvoidingSearch:
     """
 
     def __init__(self, search, checker, options):
-        """Keep the search and the checker; prepare the criterion and the new seeds."""
+        """Keep the search and the checker; prepare the new seeds."""
         self.search = search
         self.problem = search.problem
         self.checker = checker
