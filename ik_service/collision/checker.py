@@ -22,7 +22,6 @@ import numpy as np
 import pinocchio as pin
 
 
-
 def _coal_shape(shape):
     """Return the coal geometry of a scene Shape."""
     if shape.kind == BOX:
