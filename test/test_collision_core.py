@@ -193,11 +193,8 @@ def _scene_and_judge(model):
     return scene, judge
 
 
-def test_every_avoiding_success_in_a_fuzz_is_collision_free(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
+def test_every_avoiding_success_in_a_fuzz_is_collision_free(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
     rng = np.random.default_rng(11)
     successes = plain_colliding = changed = 0
     for _ in range(120):
@@ -236,18 +233,29 @@ def test_a_pose_only_colliding_configurations_reach_is_refused_naming_the_pair(p
     assert result.position_error <= OPTIONS.position_tolerance  # the pose was reached
 
 
-def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(panda_geometry):
+@pytest.fixture(scope='module')
+def table_and_box(panda_geometry):
+    """Return (model, backend, Solver, the judge's obstacles, a checker at padding 0)."""
     model, geometry, backend = panda_geometry
     scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
-    rng = np.random.default_rng(5)
-    found = 0
-    for _ in range(400):
+    return (model, backend, Solver(backend), judge,
+            CollisionChecker(model, geometry.for_model(model), scene, 0.0))
+
+
+def free_targets(model, backend, judge, seed, count):
+    """Yield the tcp poses (4, 4) of the collision-free ones of `count` random configurations."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
         theta = model.random_configuration(rng)
-        if independent_collision(model, theta, judge):
-            continue
-        target = IKTarget(model.tip_frames[0], backend.tip_poses(theta)[0])
+        if not independent_collision(model, theta, judge):
+            yield backend.tip_poses(theta)[0]
+
+
+def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
+    found = 0
+    for pose in free_targets(model, backend, judge, 5, 400):
+        target = IKTarget(model.tip_frames[0], pose)
         mid = model.mid_configuration()
         plain = solver.solve(target, mid, OPTIONS)
         if not (plain.success and independent_collision(model, plain.theta, judge)):
@@ -261,11 +269,10 @@ def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(panda_g
     assert found == 3
 
 
-def test_padding_keeps_the_clearance(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    padded = CollisionChecker(model, geometry.for_model(model), scene, 0.02)
-    solver = Solver(backend)
+def test_padding_keeps_the_clearance(panda_geometry, table_and_box):
+    model, backend, solver, judge, _ = table_and_box
+    scene = _scene_and_judge(model)[0]
+    padded = CollisionChecker(model, panda_geometry[1].for_model(model), scene, 0.02)
     rng = np.random.default_rng(8)
     checked = 0
     for _ in range(40):
@@ -277,19 +284,11 @@ def test_padding_keeps_the_clearance(panda_geometry):
     assert checked >= 20
 
 
-def test_position_only_answers_are_steered_clear_along_the_free_joints(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
-    options = OPTIONS.replace(orientation_weight=0.0)
-    rng = np.random.default_rng(21)
+def test_position_only_answers_are_steered_clear_along_the_free_joints(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
+    options = OPTIONS.replace(orientation_weight=0.0)  # the targets' positions only
     steered = 0
-    for _ in range(300):
-        theta = model.random_configuration(rng)
-        if independent_collision(model, theta, judge):
-            continue
-        target = backend.tip_poses(theta)[0]  # orientation_weight 0: its position only
+    for target in free_targets(model, backend, judge, 21, 300):
         result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
         assert result.success, result.message
         assert not independent_collision(model, result.theta, judge)

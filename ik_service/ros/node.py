@@ -349,12 +349,17 @@ class IKServiceNode(Node):
             self._session = session
             self._model_loaded('swapped to')
 
+    def _named_by_parameters(self, values, name):
+        """Return whether parameter `name` or `name`_file is set (its topic is then ignored)."""
+        if values[name] or values[name + '_file']:
+            self.get_logger().info(f'{name} topic ignored: a parameter names it', once=True)
+            return True
+        return False
+
     def _on_robot_description(self, message):
         """Load a robot from the topic when no parameter names one; keep the old on error."""
         values = self._settings.values
-        if values['robot_description'] or values['robot_description_file']:
-            self.get_logger().info('robot_description topic ignored: a parameter names the '
-                                   'robot', once=True)
+        if self._named_by_parameters(values, 'robot_description'):
             return
         try:
             session = _load(message.data, values, 'the robot_description topic')
@@ -368,9 +373,7 @@ class IKServiceNode(Node):
     def _on_robot_description_semantic(self, message):
         """Take the SRDF from the topic when no parameter names one; reload the robot with it."""
         values = self._settings.values
-        if values['robot_description_semantic'] or values['robot_description_semantic_file']:
-            self.get_logger().info('robot_description_semantic topic ignored: a parameter '
-                                   'names the SRDF', once=True)
+        if self._named_by_parameters(values, 'robot_description_semantic'):
             return
         self._topic_srdf = message.data
         session = self._session
