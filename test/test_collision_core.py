@@ -193,11 +193,8 @@ def _scene_and_judge(model):
     return scene, judge
 
 
-def test_every_avoiding_success_in_a_fuzz_is_collision_free(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
+def test_every_avoiding_success_in_a_fuzz_is_collision_free(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
     rng = np.random.default_rng(11)
     successes = plain_colliding = changed = 0
     for _ in range(120):
@@ -236,18 +233,29 @@ def test_a_pose_only_colliding_configurations_reach_is_refused_naming_the_pair(p
     assert result.position_error <= OPTIONS.position_tolerance  # the pose was reached
 
 
-def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(panda_geometry):
+@pytest.fixture(scope='module')
+def table_and_box(panda_geometry):
+    """Return (model, backend, Solver, the judge's obstacles, a checker at padding 0)."""
     model, geometry, backend = panda_geometry
     scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
-    rng = np.random.default_rng(5)
-    found = 0
-    for _ in range(400):
+    return (model, backend, Solver(backend), judge,
+            CollisionChecker(model, geometry.for_model(model), scene, 0.0))
+
+
+def free_targets(model, backend, judge, seed, count):
+    """Yield the tcp poses (4, 4) of the collision-free ones of `count` random configurations."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
         theta = model.random_configuration(rng)
-        if independent_collision(model, theta, judge):
-            continue
-        target = IKTarget(model.tip_frames[0], backend.tip_poses(theta)[0])
+        if not independent_collision(model, theta, judge):
+            yield backend.tip_poses(theta)[0]
+
+
+def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
+    found = 0
+    for pose in free_targets(model, backend, judge, 5, 400):
+        target = IKTarget(model.tip_frames[0], pose)
         mid = model.mid_configuration()
         plain = solver.solve(target, mid, OPTIONS)
         if not (plain.success and independent_collision(model, plain.theta, judge)):
@@ -261,11 +269,10 @@ def test_a_colliding_answer_gets_a_collision_free_branch_when_one_exists(panda_g
     assert found == 3
 
 
-def test_padding_keeps_the_clearance(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    padded = CollisionChecker(model, geometry.for_model(model), scene, 0.02)
-    solver = Solver(backend)
+def test_padding_keeps_the_clearance(panda_geometry, table_and_box):
+    model, backend, solver, judge, _ = table_and_box
+    scene = _scene_and_judge(model)[0]
+    padded = CollisionChecker(model, panda_geometry[1].for_model(model), scene, 0.02)
     rng = np.random.default_rng(8)
     checked = 0
     for _ in range(40):
@@ -277,19 +284,11 @@ def test_padding_keeps_the_clearance(panda_geometry):
     assert checked >= 20
 
 
-def test_position_only_answers_are_steered_clear_along_the_free_joints(panda_geometry):
-    model, geometry, backend = panda_geometry
-    scene, judge = _scene_and_judge(model)
-    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
-    solver = Solver(backend)
-    options = OPTIONS.replace(orientation_weight=0.0)
-    rng = np.random.default_rng(21)
+def test_position_only_answers_are_steered_clear_along_the_free_joints(table_and_box):
+    model, backend, solver, judge, checker = table_and_box
+    options = OPTIONS.replace(orientation_weight=0.0)  # the targets' positions only
     steered = 0
-    for _ in range(300):
-        theta = model.random_configuration(rng)
-        if independent_collision(model, theta, judge):
-            continue
-        target = backend.tip_poses(theta)[0]  # orientation_weight 0: its position only
+    for target in free_targets(model, backend, judge, 21, 300):
         result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
         assert result.success, result.message
         assert not independent_collision(model, result.theta, judge)
@@ -328,3 +327,57 @@ def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
         assert checker.first_collision(theta) is None
     if blocked.reason == IN_COLLISION:
         assert "vs obstacle 'post'" in blocked.message
+
+
+@pytest.mark.parametrize('relative, geometries', [
+    ('ur_description/urdf/ur5_robot.urdf', 8),
+    ('baxter_description/urdf/baxter.urdf', 41),
+    ('talos_data/robots/talos_full_v2.urdf', 52),  # writes package:///example-robot-data/...
+])
+def test_example_robot_data_meshes_resolve_from_the_folders_above_the_urdf(relative,
+                                                                           geometries):
+    path = os.path.join(ROBOTS, relative)
+    xml = open(path).read()
+    full = build_full_model(xml, parse_urdf(xml))
+    geometry = RobotGeometry(xml, full, path)  # no package_dirs: found above the file
+    assert geometry.geometry_model.ngeoms == geometries
+    assert geometry.pair_rule == 'adjacent' and len(geometry.geometry_model.collisionPairs) > 0
+
+
+def test_every_success_in_a_fuzz_of_targets_and_obstacles_is_collision_free(panda_geometry):
+    import coal
+
+    model, geometry, backend = panda_geometry
+    robot_geometry = geometry.for_model(model)
+    solver = Solver(backend)
+    rng = np.random.default_rng(23)
+    options = OPTIONS.replace(timeout=0.05)
+    outcomes = {'free': 0, IN_COLLISION: 0, 'other': 0}
+    for case in range(60):
+        scene, judge = Scene(model.frame_names), []
+        for index in range(int(rng.integers(1, 4))):
+            pose = np.eye(4)
+            pose[:3, :3] = pin.exp3(rng.uniform(-np.pi, np.pi, 3))
+            pose[:3, 3] = rng.uniform((-0.7, -0.7, 0.0), (0.7, 0.7, 1.0))
+            kind = ('box', 'sphere', 'cylinder')[index % 3]
+            if kind == 'box':
+                size = tuple(rng.uniform(0.05, 0.3, 3))
+                shape = coal.Box(*size)
+            elif kind == 'sphere':
+                size = (rng.uniform(0.03, 0.15),)
+                shape = coal.Sphere(size[0])
+            else:
+                size = (rng.uniform(0.1, 0.5), rng.uniform(0.02, 0.1))
+                shape = coal.Cylinder(size[1], size[0])
+            scene = scene.add(Obstacle.of(f'o{index}', 'panda_link0', pose,
+                                          [Shape.of(kind, size)]))
+            judge.append((f'o{index}', pose, shape))
+        checker = CollisionChecker(model, robot_geometry, scene, 0.0)
+        target = backend.tip_poses(model.random_configuration(rng))[0]
+        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
+        if result.success:
+            assert not independent_collision(model, result.theta, judge), (case, result.message)
+            outcomes['free'] += 1
+        else:
+            outcomes[IN_COLLISION if result.reason == IN_COLLISION else 'other'] += 1
+    assert outcomes['free'] >= 30 and outcomes[IN_COLLISION] >= 1, outcomes

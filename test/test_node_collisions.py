@@ -224,3 +224,89 @@ def test_a_robot_swap_carries_the_scene_or_drops_what_the_new_robot_lacks(
         assert 'removed' in node.output and "'ball'" in node.output
     finally:
         node.assert_stops_cleanly()
+
+
+def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
+        ros_client, panda, mid_poses):
+    import threading
+
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    namespace = '/collide_follow'
+    node = example_node('panda', namespace, ['-p', 'collision.avoid:=true'])
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    states, lock = [], threading.Lock()
+
+    def received(message):
+        with lock:
+            states.append(message)
+    semantic = ros_client.node.create_publisher(String, f'{namespace}/robot_description_semantic',
+                                                latched)
+    targets = ros_client.node.create_publisher(PoseStamped, f'{namespace}/ik_service/target_pose',
+                                               1)
+    subscription = ros_client.node.create_subscription(JointState, f'{namespace}/joint_states',
+                                                       received, 10)
+    apply = f'{namespace}/ik_service/apply_obstacles'
+    try:
+        assert wait_for(lambda: 'no SRDF: every pair but adjacent links' in node.output)
+        semantic.publish(String(data=open(SRDF).read()))
+        assert wait_for(lambda: 'reloaded with the SRDF of the topic' in node.output,
+                        timeout=20.0), node.output
+        assert 'the SRDF disables the others' in node.output
+        ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
+        assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
+        target = PoseStamped(pose=matrix_to_pose(tip))
+        for _ in range(5):  # every pose-reaching answer collides: nothing is published
+            targets.publish(target)
+            wait_for(lambda: False, timeout=0.2)
+        assert wait_for(lambda: 'in_collision' in node.output, timeout=10.0), node.output
+        with lock:
+            assert not states
+        ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request(
+            obstacles=[_obstacle('', Obstacle.REMOVE)]))
+
+        def published():
+            targets.publish(target)
+            with lock:
+                return list(states)
+        got = wait_for(published, timeout=20.0)
+        assert got and got[-1].name == list(model.joint_names)
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(targets)
+        ros_client.node.destroy_publisher(semantic)
+        node.assert_stops_cleanly()
+
+
+def test_an_srdf_that_is_not_one_is_refused_and_the_robot_kept(panda_node, ros_client):
+    for text, words in (('<robot', 'the SRDF is not XML'),
+                        ('<semantic/>', 'root element is <semantic>, not <robot>')):
+        result = _set(ros_client, f'{NAMESPACE}/ik_service', robot_description_semantic=text)
+        assert not result.successful and words in result.reason, result.reason
+    request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+    request.target.pose.position.x, request.target.pose.position.z = 0.4, 0.4
+    request.target.pose.orientation.x = 1.0
+    assert ros_client.call(SolveIK, SOLVE, request).success  # still Panda, with its geometry
+
+
+def test_a_huge_request_of_obstacles_is_refused_whole(panda_node, ros_client):
+    many = [_obstacle(f'o{i}', position=(0.0, 2.0 + i, 0.0)) for i in range(10001)]
+    response = _apply(ros_client, *many)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 10000' in response.message and response.ids == []
+    shapes = _obstacle('crowd', position=(0.0, 3.0, 0.0))
+    shapes.primitives = [SolidPrimitive(type=SolidPrimitive.SPHERE, dimensions=[0.01])] * 100
+    shapes.primitive_poses = [Pose()] * 100
+    crowds = []
+    for i in range(11):
+        crowd = Obstacle(id=f'crowd{i}', operation=Obstacle.ADD, pose=shapes.pose,
+                         primitives=shapes.primitives, primitive_poses=shapes.primitive_poses)
+        crowds.append(crowd)
+    response = _apply(ros_client, *crowds)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 1000' in response.message and response.ids == []
