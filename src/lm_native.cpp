@@ -32,7 +32,7 @@
 //   keep_solution               Search.keep_solution
 //   search, resume, run,        Search.run (the restart rows come from Python's
 //   attempts_from, finish       RestartSequence); the answer is a SearchOutcome
-//   search_many                 a worker of CompiledSearch.search_many (compiled.py, for
+//   search_many                 a job of CompiledSearch.search_many (compiled.py, run by
 //                               solve_batch): Search.run for each target it takes from the
 //                               TargetQueue its workers share, the GIL released throughout
 // Arrays cross the boundary as C-contiguous float64 buffers; a search holds the GIL for its

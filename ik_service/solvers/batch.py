@@ -11,6 +11,7 @@ is left (`CompiledSearch.search_many`); the answers come back as arrays. Otherwi
 targets are solved one after the other on the given backend.
 """
 
+import concurrent.futures
 import os
 import time
 import typing
@@ -94,11 +95,20 @@ def _compiled_rows(solver, search, frame, poses, seeds, workers):
     """
     Solve poses (N, 4, 4) of tip `frame` from seeds (N, m) in the compiled search; _Rows.
 
-    `CompiledSearch.search_many` on `workers` threads, its answers turned into rows at once
-    (numpy); a target that needs more restarts than the kept ones is solved again on its
-    own by `solver` (whose search is `search`), after the others.
+    The jobs of `CompiledSearch.search_many`, one in this thread and the others in a pool of
+    their own; their answers turned into rows at once (numpy); a target that needs more
+    restarts than the kept ones is solved again on its own by `solver` (whose search is
+    `search`), after the others.
     """
-    theta, errors, outcomes = search.search_many(poses, seeds, workers)
+    jobs, theta, errors, outcomes = search.search_many(poses, seeds, workers)
+    if len(jobs) == 1:
+        jobs[0]()
+    else:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=len(jobs) - 1) as pool:
+            futures = [pool.submit(job) for job in jobs[1:]]
+            jobs[0]()
+            for future in futures:
+                future.result()
     found, success, timed_out = (outcomes[flag] != 0 for flag in ('found', 'success', 'timed_out'))
     codes = (4 * found + 2 * success + timed_out).tolist()  # reason_of's, looked up by code:
     reasons = [reason_of(bool(code & 4), bool(code & 2), bool(code & 1)) for code in range(8)]

@@ -9,17 +9,17 @@ solution choice all run in one C++ call per solve, on a copy of the backend's re
 Pinocchio model. Python draws the restarts (the same `RestartSequence`: the first
 `KEPT_RESTARTS` are handed over together, later ones one at a time through `resume`) and
 builds the `IKResult`. The search holds the GIL for its first millisecond, then releases it,
-so a long search runs beside other threads. `search_many` runs many targets at once over
-worker threads (for `ik_service.solvers.batch`). test/test_solvers_native.py holds it to
-the reference search.
+so a long search runs beside other threads. `search_many` prepares the search of many
+targets by worker threads (the jobs `ik_service.solvers.batch` runs). test/test_solvers_native.py
+holds it to the reference search.
 
 Its interface is named on both sides: it is built from a `CompiledSearchSpec` (read by
 field name in C++) and answers with a `SearchOutcome` (named, read-only fields); a batch
 answers with one row of those fields per target, read by their names (`OUTCOME_FIELDS`).
 """
 
-import concurrent.futures
 import dataclasses
+import functools
 import time
 
 from ik_service.solvers.levenberg_marquardt import LevenbergMarquardt
@@ -155,16 +155,17 @@ class CompiledSearch:
 
     def search_many(self, poses, seeds, workers):
         """
-        Search each of poses (N, 4, 4) from its seed (N, m) on `workers` threads.
+        Prepare the search of each of poses (N, 4, 4) from its seed (N, m) by `workers` threads.
 
-        This thread and workers - 1 others, each with a C++ search of its own (`native`, and
-        copies of it: their own Pinocchio model and Data), take the targets one at a time from
-        a queue they share, with the GIL released until the queue is empty; each target is
-        searched as `run` would search it, its timeout from its own start. Returns (theta
-        (N, m) [rad | m], errors (N, k, 6), outcomes): outcomes maps each `SearchOutcome`
-        field to its (N,) float column (flags 0 or 1). A target whose search is not complete
-        (it needs more restarts than the kept ones) has complete 0 and its theta and errors
-        unwritten: solve it with `run`.
+        Returns (jobs, theta, errors, outcomes). jobs: `workers` callables without arguments,
+        to run at once, one per thread (the first on `native`, the others each on a copy of
+        it: their own Pinocchio model and Data); each takes the targets one at a time from a
+        queue they share, with the GIL released until the queue is empty, and searches each
+        as `run` would, its timeout from its own start. Once every job has returned, theta
+        (N, m) [rad | m], errors (N, k, 6) and outcomes (each `SearchOutcome` field mapped
+        to its (N,) float column, flags 0 or 1) hold the answers. A target whose search is
+        not complete (it needs more restarts than the kept ones) has complete 0 and its theta
+        and errors unwritten: solve it with `run`.
         """
         count, spec = len(poses), self.spec
         theta, errors = np.empty((count, spec.m)), np.empty((count, spec.k, 6))
@@ -172,13 +173,6 @@ class CompiledSearch:
         arguments = (_lm_native.TargetQueue(), _floats(poses), _floats(seeds), self.kept_starts,
                      self.options.max_restarts + 1, self.options.timeout, theta, errors, rows)
         model = self.problem.backend.pinocchio_model
-        others = [_lm_native.LMSearch(model, spec) for _ in range(workers - 1)]
-        if not others:
-            self.native.search_many(*arguments)
-        else:
-            with concurrent.futures.ThreadPoolExecutor(max_workers=len(others)) as pool:
-                futures = [pool.submit(native.search_many, *arguments) for native in others]
-                self.native.search_many(*arguments)
-                for future in futures:
-                    future.result()
-        return theta, errors, dict(zip(_lm_native.OUTCOME_FIELDS, rows.T))
+        natives = [self.native] + [_lm_native.LMSearch(model, spec) for _ in range(workers - 1)]
+        jobs = [functools.partial(native.search_many, *arguments) for native in natives]
+        return jobs, theta, errors, dict(zip(_lm_native.OUTCOME_FIELDS, rows.T))
