@@ -176,7 +176,9 @@ def test_namespaced_nodes_read_their_own_robot_description(ros_client):
                 publisher.publish(String(data=stream.read()))
         for namespace, joints in (('/left_robot', 2), ('/right_robot', 7)):
             def loaded(namespace=namespace):
-                response = solve(ros_client, SolveIK.Request(),
+                # a short timeout: an unreachable default target costs the whole timeout
+                # (the node's default restarts), and each resent copy of a call one more
+                response = solve(ros_client, SolveIK.Request(timeout=0.2),
                                  f'{namespace}/ik_service/solve')
                 return response if response.error_code != SolveIK.Response.NO_ROBOT_MODEL \
                     else None
