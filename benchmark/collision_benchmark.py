@@ -9,8 +9,8 @@ levenberg_marquardt, orientation_weight 1, a 5 ms timeout, padding 0, restarts u
 timeout (max_restarts 100000, the node's default):
 - full pose, avoidance off: `Solver.solve(target, mid, options)`;
 - full pose, avoidance on: the same with `collisions=CollisionChecker(...)`
-  (ik_service.solvers.avoiding: new branches; one free joint, no steering);
-- position only (orientation_weight 0), off and on: four free joints, so avoidance steers.
+  (ik_service.solvers.avoiding);
+- position only (orientation_weight 0), off and on.
 The rows take turns chunk by chunk of 100 targets, so the machine's load weighs on both
 alike; times are the wall clock around each call (median, p95). Every success is judged by
 an independent check: Pinocchio's model of the whole URDF, its own GeometryModel from the
@@ -124,7 +124,6 @@ def main():
                 if result.success:
                     entry['success'] += 1
                     entry['colliding'] += int(judge.collides(result.theta))
-                    entry['steered'] = entry.get('steered', 0) + ('steered' in result.note)
                 else:
                     entry['reasons'][result.reason] = entry['reasons'].get(result.reason, 0) + 1
     summary = {}
@@ -132,7 +131,6 @@ def main():
         times = np.array(entry['times']) * 1e6
         summary[name] = {'success_percent': 100.0 * entry['success'] / n,
                          'colliding_successes': entry['colliding'],
-                         'steered_successes': entry.get('steered', 0),
                          'failures': entry['reasons'],
                          'median_us': float(np.median(times)),
                          'p95_us': float(np.percentile(times, 95))}
@@ -145,12 +143,11 @@ def main():
              'mid-range seed, 5 ms timeout, restarts until the timeout, '
              'levenberg_marquardt, padding 0. Successes judged by an independent coal '
              'check.', '',
-             '| row | success | colliding successes | steered | failures | median [us] | '
-             'p95 [us] |', '|---|---|---|---|---|---|---|']
+             '| row | success | colliding successes | failures | median [us] | p95 [us] |',
+             '|---|---|---|---|---|---|']
     for name, row in summary.items():
         lines.append(f"| {name} | {row['success_percent']:.1f} % | "
-                     f"{row['colliding_successes']} | {row['steered_successes']} | "
-                     f"{row['failures'] or '-'} | "
+                     f"{row['colliding_successes']} | {row['failures'] or '-'} | "
                      f"{row['median_us']:.0f} | {row['p95_us']:.0f} |")
     plain = summary['full pose, avoidance off']['colliding_successes']
     lines += ['', 'Median with avoidance / without: '

@@ -123,35 +123,27 @@ def test_a_missing_mesh_is_an_error_naming_the_link_and_the_path(tmp_path):
     assert 'meshes/nowhere.stl' in str(error.value)
 
 
-def test_the_clearance_gradient_matches_central_differences(panda_geometry):
+def test_suspect_pairs_are_checked_first_and_a_free_answer_gets_every_pair(panda_geometry):
     model, geometry, _ = panda_geometry
     scene = Scene(model.frame_names).add(Obstacle.of(
         'box', 'panda_link0', _translation(0.45, 0.0, 0.35),
         [Shape.of('box', (0.15, 0.15, 0.15))]))
     checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
     rng = np.random.default_rng(2)
-    checked = penetrating = 0
+    seen = {'subset': 0, 'free': 0}
     for _ in range(300):
         theta = model.random_configuration(rng)
-        distances, gradients, pairs = checker.clearances(theta, 0.05)
-        if distances.size == 0:
-            continue
-        errors = {}
-        for h in (1e-4, 1e-5):
-            numeric = np.empty_like(gradients)
-            for j in range(model.m):
-                step = np.zeros(model.m)
-                step[j] = h
-                plus = checker.clearances(theta + step, np.inf, pairs)[0]
-                minus = checker.clearances(theta - step, np.inf, pairs)[0]
-                numeric[:, j] = (plus - minus) / (2 * h)
-            errors[h] = np.abs(numeric - gradients).max()
-        assert errors[1e-5] < 1e-6, errors
-        checked += 1
-        penetrating += int((distances < 0).any())
-        if checked >= 6 and penetrating >= 1:
-            break
-    assert checked >= 6 and penetrating >= 1
+        pairs = checker.colliding_pairs(theta)
+        everything = tuple(range(checker.pairs))
+        if pairs:
+            assert checker.colliding_pairs(theta, pairs[:1]) == pairs[:1]
+            others = tuple(p for p in everything if p not in pairs)
+            assert checker.colliding_pairs(theta, others[:3]) == pairs  # no suspect hit
+            seen['subset'] += 1
+        else:
+            assert checker.colliding_pairs(theta, everything[:5]) == ()
+            seen['free'] += 1
+    assert seen['subset'] >= 5 and seen['free'] >= 5
 
 
 def test_bad_obstacles_are_refused_with_the_reason(panda_geometry):
@@ -282,20 +274,6 @@ def test_padding_keeps_the_clearance(panda_geometry, table_and_box):
             assert not independent_collision(model, result.theta, judge, padding=0.02)
             checked += 1
     assert checked >= 20
-
-
-def test_position_only_answers_are_steered_clear_along_the_free_joints(table_and_box):
-    model, backend, solver, judge, checker = table_and_box
-    options = OPTIONS.replace(orientation_weight=0.0)  # the targets' positions only
-    steered = 0
-    for target in free_targets(model, backend, judge, 21, 300):
-        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
-        assert result.success, result.message
-        assert not independent_collision(model, result.theta, judge)
-        steered += 'steered clear' in result.note
-        if steered == 2:
-            break
-    assert steered == 2
 
 
 def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):

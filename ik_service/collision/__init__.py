@@ -5,8 +5,7 @@ Collision geometry, obstacles and collision checks: the ROS-free core of collisi
   package://, the ament index and the URDF's folders) with the pairs to check (SRDF, or
   every pair but adjacent links);
 - `scene`: `Obstacle`, `Shape` and the immutable `Scene` of the world's obstacles;
-- `checker`: `CollisionChecker`, the exact check (real meshes, at a padding) and the
-  cheap hull clearances with their gradients.
+- `checker`: `CollisionChecker`, the exact check (real meshes, at a padding).
 The search that uses them is `ik_service.solvers.avoiding.AvoidingSearch`; a
 `RobotSession` builds the geometry once per robot and a checker per thread
 (`RobotSession.checker_for`).

@@ -27,7 +27,7 @@ options.py                  `OPTIONS`, the one table of options, and `SolverOpti
 batch.py, path.py           `solve_batch` (many targets, over worker threads) and
                             `solve_path` (a Cartesian path into a joint trajectory)
 avoiding.py                 `AvoidingSearch`: any search's answers kept collision-free
-                            by a `CollisionChecker` (new branches, steering)
+                            by a `CollisionChecker` (new branches)
 kinematics                  the backend (`ik_service.core.pinocchio_backend`), nothing here
 ==========================  ==============================================================
 
