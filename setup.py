@@ -70,7 +70,8 @@ def analytic_extension():
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    # ik_testing is the support code of test/ and benchmark/: never installed
+    packages=find_packages(exclude=['test', 'test.*', 'ik_testing', 'ik_testing.*']),
     ext_modules=[native_extension(), analytic_extension()],
     data_files=[
         ('share/ament_index/resource_index/packages',

@@ -19,6 +19,9 @@ Protocol (issue 5):
   of random configurations, no seed (the node starts from its last solution), each checked
   by our own FK; with the first call's solve_time after start (the warm-up's effect).
 
+The node processes, the client and the percentiles are ik_testing's (ik_testing.processes,
+ik_testing.clients, ik_testing.numeric), as the tests use them.
+
 Usage: .venv/bin/python benchmark/node_benchmark.py [--calls 2000] [--stream-seconds 3]
        [--success-calls 2000] [--only success]
 Writes benchmark/results/node.md and node.json. Loopback only, a private ROS domain.
@@ -30,32 +33,33 @@ import json
 import os
 import random
 import signal
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 
-from geometry_msgs.msg import PoseStamped
-from ik_service.core.model import RobotModel
-from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.pose import pose_error
-from ik_service.core.robots import example_robot, example_robot_data_dir
-from ik_service.ros.conversions import CODE_NAMES, matrix_to_pose
-from ik_service_interfaces.srv import SolveIK
-import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from sensor_msgs.msg import JointState
-from shared import machine_notes
-from std_srvs.srv import Empty
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)  # the support package ik_testing
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402, I100 - the repository is on the path
+from ik_service.core.model import RobotModel  # noqa: E402
+from ik_service.core.pinocchio_backend import PinocchioBackend  # noqa: E402
+from ik_service.core.pose import pose_error  # noqa: E402
+from ik_service.core.robots import example_robot, example_robot_data_dir  # noqa: E402
+from ik_service.ros.conversions import CODE_NAMES, matrix_to_pose  # noqa: E402
+from ik_service_interfaces.srv import SolveIK  # noqa: E402
+from ik_testing.clients import CallingClient  # noqa: E402
+from ik_testing.numeric import percentiles  # noqa: E402
+from ik_testing.processes import ChildProcess, NodeProcess  # noqa: E402
+from ik_testing.robots import CONFIG, TWO_LINK_URDF  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from shared import machine_notes  # noqa: E402
+from std_srvs.srv import Empty  # noqa: E402
+
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
-CONFIG = os.path.join(REPO, 'config', 'ik_service.yaml')
 ARM_CONFIG = os.path.join(REPO, 'config', 'panda.yaml')
-TWO_LINK_URDF = os.path.join(REPO, 'config', 'two_link.urdf')
-IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
 EMPTY_SERVICE = '/node_benchmark/empty'
 RATES = (100, 500, 1000, 2000)
 MATCH_TOLERANCE = 1e-5  # [m] FK of a published solution vs its target (solver: 1e-6)
@@ -79,33 +83,6 @@ def run_empty_server():
         rclpy.try_shutdown()
 
 
-class Process:
-    """A child process with its output in a temporary log file."""
-
-    def __init__(self, command, env):
-        """Start `command` with `env`."""
-        self.command = command
-        self.log = tempfile.TemporaryFile(mode='w+')
-        self.process = subprocess.Popen(command, stdout=self.log, stderr=subprocess.STDOUT,
-                                        env=env)
-
-    def output(self):
-        """Return what the process printed so far."""
-        self.log.flush()
-        self.log.seek(0)
-        return self.log.read()
-
-    def stop(self):
-        """SIGINT, then kill after 10 s; return the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-        try:
-            return self.process.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            return self.process.wait()
-
-
 class Robot:
     """A benchmark robot: its node's namespace, its model and FK for targets and checks."""
 
@@ -114,10 +91,14 @@ class Robot:
         self.name, self.namespace = name, namespace
         self.model = RobotModel.from_urdf_file(path, base, (tip,))
         self.backend = PinocchioBackend(self.model)
-        self.arguments = ['--ros-args', '--params-file', config]
-        if namespace:
-            self.arguments += ['-r', f'__ns:={namespace}']
+        self.config = config
+        self.arguments = ['-r', f'__ns:={namespace}'] if namespace else []
         self.arguments += list(extra_arguments)
+
+    def start(self, env):
+        """Start this robot's ik_node (the solver timeout of its YAML) with `env`."""
+        return NodeProcess(self.arguments, params_file=self.config, solver_timeout=None,
+                           env=env)
 
     def random_tip_pose(self, rng):
         """Return the (4, 4) tip_in_base of a random configuration."""
@@ -130,55 +111,27 @@ class Robot:
         return self.backend.tip_poses(theta)[0][:3, 3]
 
 
-class BenchmarkClient:
-    """
-    An rclpy node spun by a SingleThreadedExecutor in a thread; sync-style calls.
-
-    rclpy's MultiThreadedExecutor delivered this client's joint-state messages tens to
-    thousands of milliseconds late here; the single-threaded one does not.
-    """
+class BenchmarkClient(CallingClient):
+    """The spinning CallingClient, with an inbox of joint states and calls that must answer."""
 
     def __init__(self):
         """Create the node and start spinning it."""
-        self.node = rclpy.create_node('node_benchmark')
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        super().__init__('node_benchmark')
         self.received = []
         self.answer = threading.Event()
 
-    def call(self, client, request, timeout=10.0):
-        """Call a service and wait on the future from this thread; return the response."""
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            client.remove_pending_request(future)
-            raise RuntimeError(f'{client.srv_name} did not answer within {timeout} s')
-        return future.result()
+    def ask(self, service, request, timeout=10.0):
+        """Call through the rclpy service client `service`; return the response or raise."""
+        response = self.send(service, request, timeout)
+        if response is None:
+            raise RuntimeError(f'{service.srv_name} did not answer within {timeout} s')
+        return response
 
     def on_joint_state(self, message):
         """Keep the arrival time [s] and the joints of a JointState."""
         self.received.append((time.perf_counter(), tuple(message.name),
                               tuple(message.position)))
         self.answer.set()
-
-    def close(self):
-        """Stop spinning and destroy the node."""
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()
-
-
-def percentiles(values_s):
-    """Return p50, p99, mean and max of durations [s] in [ms], with their count."""
-    if not len(values_s):
-        return {'n': 0}
-    values_ms = np.asarray(values_s) * 1e3
-    return {'n': int(values_ms.size), 'p50_ms': float(np.percentile(values_ms, 50)),
-            'p99_ms': float(np.percentile(values_ms, 99)), 'mean_ms': float(values_ms.mean()),
-            'max_ms': float(values_ms.max())}
 
 
 def ik_request(tip_in_base):
@@ -209,7 +162,7 @@ def round_trips(client, robots, calls, warmup, rng):
                 robot.random_tip_pose(rng)) for _ in range(count)]
             for request in requests:
                 begin = time.perf_counter()
-                response = client.call(service, request)
+                response = client.ask(service, request)
                 elapsed = time.perf_counter() - begin
                 if start < 0:
                     continue
@@ -353,23 +306,22 @@ def success_rates(client, calls, rng, env, commands, restarts=None):
     figures = {}
     for arm in ARMS:
         robot = arm_robot(*arm, restarts=restarts)
-        command = [IK_NODE] + robot.arguments
-        commands.append('  child: ' + ' '.join(command))
-        process = Process(command, env)
+        process = robot.start(env)
+        commands.append('  child: ' + ' '.join(process.command))
         try:
             service = client.node.create_client(SolveIK,
                                                 f'{robot.namespace}/ik_service/solve')
             if not service.wait_for_service(timeout_sec=60.0):
-                raise RuntimeError(f'{robot.name}: no service:\n{process.output()}')
+                raise RuntimeError(f'{robot.name}: no service:\n{process.output}')
             # first: a target the mid-range seed already reaches (no iteration: the fixed
             # cost of a call), on the fresh node, then again warm
             home = robot.backend.tip_poses(robot.model.mid_configuration())[0]
-            first, again = (client.call(service, ik_request(home)).solve_time
+            first, again = (client.ask(service, ik_request(home)).solve_time
                             for _ in range(2))
             targets = [robot.random_tip_pose(rng) for _ in range(calls)]
             codes, times, wrong = {}, [], 0
             for target in targets:
-                response = client.call(service, ik_request(target))
+                response = client.ask(service, ik_request(target))
                 times.append(response.solve_time)
                 codes[response.error_code] = codes.get(response.error_code, 0) + 1
                 if response.success:
@@ -389,7 +341,7 @@ def success_rates(client, calls, rng, env, commands, restarts=None):
             client.node.destroy_client(service)
             code = process.stop()
             if code not in (0, -signal.SIGINT):
-                print(f'{robot.name} node exit code {code}:\n{process.output()[-2000:]}')
+                print(f'{robot.name} node exit code {code}:\n{process.output[-2000:]}')
     return figures
 
 
@@ -551,10 +503,11 @@ def main():
             rclpy.try_shutdown()
         return
     try:
-        for command in [[IK_NODE] + robot.arguments for robot in robots] + [
-                [sys.executable, os.path.abspath(__file__), '--empty-server']]:
-            processes.append(Process(command, env))
-            commands.append('  child: ' + ' '.join(command))
+        for robot in robots:
+            processes.append(robot.start(env))
+        processes.append(ChildProcess([sys.executable, os.path.abspath(__file__),
+                                       '--empty-server'], env))
+        commands += ['  child: ' + ' '.join(process.command) for process in processes]
         client = BenchmarkClient()
         results = {'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
                    'machine': machine_notes(), 'parameters': {
@@ -569,7 +522,7 @@ def main():
         for process in processes:
             if process.process.poll() is not None:
                 raise RuntimeError(f'{process.command[0]} exited with '
-                                   f'{process.process.returncode}:\n{process.output()}')
+                                   f'{process.process.returncode}:\n{process.output}')
         for process in processes:
             process.stop()
         results['success'] = success_rates(client, arguments.success_calls, rng, env,
@@ -587,7 +540,7 @@ def main():
         for process in processes:
             code = process.stop()
             if code not in (0, -signal.SIGINT) or failed:
-                print(f'{process.command[0]} exit code {code}:\n{process.output()[-2000:]}')
+                print(f'{process.command[0]} exit code {code}:\n{process.output[-2000:]}')
         rclpy.try_shutdown()
 
 

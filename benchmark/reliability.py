@@ -2,7 +2,7 @@
 Reliability of the ik_service node under bad input, load and faults: the long profiles.
 
 Protocol (issue 6), every phase against real ik_node processes over loopback ROS:
-- fuzz: hypothesis-generated SolveIK requests (test/reliability_support.py, the same
+- fuzz: hypothesis-generated SolveIK requests (ik_testing/reliability.py, the same
   strategies as the CI test, randomized with a fixed seed) on the 2-link arm and on Panda,
   and generated target poses on the topic; each answer judged (known code, message,
   the invalid field's code, every success checked by FK and joint limits);
@@ -41,15 +41,13 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(REPO, 'test'))
+sys.path.insert(0, REPO)  # the support package ik_testing
 
-from conftest import NodeProcess, TWO_LINK_URDF  # noqa: E402, I100 - test/ is on the path
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from hypothesis import given, HealthCheck, Phase, seed, settings  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402, I100 - the repository is on the path
+from hypothesis import given  # noqa: E402
 from ik_service.core import IKError  # noqa: E402
 from ik_service.core.robots import (  # noqa: E402
     example_robot, example_robot_data_dir, EXAMPLE_ROBOTS,
@@ -57,16 +55,18 @@ from ik_service.core.robots import (  # noqa: E402
 from ik_service.reference.urdf import read_urdf_file  # noqa: E402
 from ik_service.session import RobotSession  # noqa: E402
 from ik_service_interfaces.srv import SolveIK  # noqa: E402
+from ik_testing import judge as checks  # noqa: E402
+from ik_testing import reliability as support  # noqa: E402
+from ik_testing.clients import CallingClient, KEEP_ALL_REPLIES  # noqa: E402
+from ik_testing.numeric import percentiles  # noqa: E402
+from ik_testing.processes import NodeProcess, topic_node  # noqa: E402
+from ik_testing.robots import three_link_urdf, TWO_LINK_URDF, two_link_xml  # noqa: E402
 import numpy as np  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 import rclpy  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import HistoryPolicy, QoSProfile  # noqa: E402
-import reliability_support as support  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from shared import machine_notes  # noqa: E402
-from test_node_topics import three_link_urdf  # noqa: E402
-from test_reliability_faults import BAD_PARAMETERS, reference_request  # noqa: E402
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 PANDA_PATH, PANDA_BASE, PANDA_TIPS = example_robot('panda')
@@ -111,23 +111,12 @@ def rss_kib(pid):
     raise RuntimeError(f'no VmRSS for {pid}')
 
 
-def percentiles(values_s):
-    """Return count, p50, p99 and max of durations [s], in [ms]."""
-    if not len(values_s):
-        return {'n': 0}
-    values = np.asarray(values_s) * 1e3
-    return {'n': int(values.size), 'p50_ms': float(np.percentile(values, 50)),
-            'p99_ms': float(np.percentile(values, 99)), 'max_ms': float(values.max())}
-
-
 def fuzz_service(client, service, check, cases, random_seed, tally, time_limit):
     """Run `cases` generated requests; return the phase's figures."""
     figures = {'cases': 0, 'replies': 0, 'lost': 0, 'judged_problems': 0, 'codes': {}}
     deadline = time.monotonic() + time_limit
 
-    @seed(random_seed)
-    @settings(max_examples=cases, deadline=None, database=None, phases=[Phase.generate],
-              suppress_health_check=list(HealthCheck))
+    @support.long_profile(cases, random_seed)
     @given(case=support.solve_cases(check))
     def run(case):
         if time.monotonic() > deadline or not rclpy.ok():
@@ -138,9 +127,9 @@ def fuzz_service(client, service, check, cases, random_seed, tally, time_limit):
             figures['lost'] += 1
             return
         figures['replies'] += 1
-        name = support.ERROR_CODES.get(response.error_code, str(response.error_code))
+        name = checks.ERROR_CODES.get(response.error_code, str(response.error_code))
         figures['codes'][name] = figures['codes'].get(name, 0) + 1
-        found = support.judge(check, case, response)
+        found = checks.judge(check, case, response)
         if found:
             figures['judged_problems'] += 1
             tally.problems([f'{p} <- {case!r}' for p in found])
@@ -152,34 +141,21 @@ def fuzz_service(client, service, check, cases, random_seed, tally, time_limit):
 def fuzz_topic(client, namespace, check, cases, random_seed, time_limit):
     """Publish `cases` generated target poses; match every joint state published."""
     recorder = support.StreamRecorder(client.node, namespace)
-    usable = []
     deadline = time.monotonic() + time_limit
     try:
         limit = time.monotonic() + 30.0
         while not recorder.connected() and time.monotonic() < limit:
             time.sleep(0.05)
-
-        @seed(random_seed)
-        @settings(max_examples=cases, deadline=None, database=None, phases=[Phase.generate],
-                  suppress_health_check=list(HealthCheck))
-        @given(item=support.target_messages(check))
-        def run(item):
-            if time.monotonic() > deadline or not rclpy.ok():
-                return
-            message, good = item
-            sent_at = recorder.publish(message)
-            if good:
-                usable.append((sent_at, message))
-            time.sleep(0.001)
-
-        run()
+        usable = support.publish_targets(
+            recorder, check, support.long_profile(cases, random_seed), pause=0.001,
+            stop=lambda: time.monotonic() > deadline or not rclpy.ok())
         time.sleep(1.0)
         sent, received = recorder.snapshot()
     finally:
         recorder.close()
-    _, unmatched, _, problems = support.match_joint_states([check], usable, received)
+    _, unmatched, _, problems = checks.match_joint_states([check], usable, received)
     if unmatched:  # which message, usable or not, did the unmatched joint states answer?
-        _, _, _, everything = support.match_joint_states([check], sent, received)
+        _, _, _, everything = checks.match_joint_states([check], sent, received)
         problems.append(f'{len(everything)} unmatched even against every message sent')
         for arrival, names, joints in received:
             reached = check.fk(np.array(joints), check.tip_frame)[:3, 3]
@@ -227,7 +203,7 @@ def stream(client, node, check, rate_hz, seconds, rng_seed=3):
     finally:
         recorder.close()
     sent, received = sent[len(warm_sent):], received[len(warm_received):]
-    latencies, unmatched, _, problems = support.match_joint_states([check], sent, received)
+    latencies, unmatched, _, problems = checks.match_joint_states([check], sent, received)
     tenth = max(1, len(latencies) // 10)
     figures = dict(percentiles(latencies), rate_hz=rate_hz, seconds=round(duration, 2),
                    published=len(sent), published_rate_hz=len(sent) / duration,
@@ -248,12 +224,12 @@ def parameter_rejections(client, service, node_name):
     figures = {'tried': 0, 'rejected_with_reason': 0, 'answer_unchanged': 0}
 
     def answer():
-        response = client.call(SolveIK, service, reference_request(), timeout=30.0)
+        response = client.call(SolveIK, service, support.reference_request(), timeout=30.0)
         return response and (response.message, tuple(response.positions),
                              response.iterations)
 
     before = answer()
-    for name, value in BAD_PARAMETERS:
+    for name, value in support.BAD_PARAMETERS:
         request = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
         response = client.call(SetParameters, f'{node_name}/set_parameters', request)
         figures['tried'] += 1
@@ -265,14 +241,6 @@ def parameter_rejections(client, service, node_name):
                          GetParameters.Request(names=['solver.method']))
     figures['method_after'] = values.values[0].string_value if values else None
     return figures
-
-
-def topic_node(namespace):
-    """Start a node reading `namespace`/robot_description, no robot named."""
-    return NodeProcess(['-r', f'__ns:={namespace}',
-                        '-p', f'robot_description_topic:={namespace}/robot_description',
-                        '-p', 'solver.orientation_weight:=0.0'], params_file=None,
-                       solver_timeout=None)
 
 
 def run_phase(tally, results, name, function):
@@ -333,13 +301,12 @@ def run_classic(arguments):
     tally = Tally()
     results = {'date': datetime.datetime.now().isoformat(timespec='seconds'),
                'machine': machine_notes(), 'parameters': vars(arguments)}
-    two_link = support.RobotCheck.from_file(TWO_LINK_URDF, orientation_weight=0.0)
-    panda = support.RobotCheck.from_file(PANDA_PATH, PANDA_BASE, PANDA_TIPS[0],
-                                         orientation_weight=1.0)
-    three_link = support.RobotCheck(three_link_urdf())
-    with open(TWO_LINK_URDF, encoding='utf-8') as stream_file:
-        two_link_xml = stream_file.read()
-    client = support.CallingClient(f'reliability_benchmark_{os.getpid()}')
+    two_link = checks.RobotCheck.from_file(TWO_LINK_URDF, orientation_weight=0.0)
+    panda = checks.RobotCheck.from_file(PANDA_PATH, PANDA_BASE, PANDA_TIPS[0],
+                                        orientation_weight=1.0)
+    three_link = checks.RobotCheck(three_link_urdf())
+    two_link_text = two_link_xml()
+    client = CallingClient(f'reliability_benchmark_{os.getpid()}')
     nodes = {}
     try:
         nodes['fuzz'] = NodeProcess(['-r', '__ns:=/rrel'], solver_timeout=None)
@@ -380,9 +347,9 @@ def run_classic(arguments):
             node = nodes.pop(name)
             tally.node_stopped(name, node, node.stop(signal.SIGINT))
 
-        nodes['swap'] = topic_node('/rrel_swap')
+        nodes['swap'] = topic_node('/rrel_swap', solver_timeout=None)
         run_phase(tally, results, 'swap_mid_stream', lambda: support.stream_during_swaps(
-            client.node, '/rrel_swap', [two_link, three_link], [two_link_xml,
+            client.node, '/rrel_swap', [two_link, three_link], [two_link_text,
                                                                 three_link_urdf()],
             rate_hz=500, seconds=15.0, swap_period=0.5, broken=support.BROKEN_URDFS[:3]))
         tally.false_successes += results['swap_mid_stream']['unmatched']
@@ -391,10 +358,10 @@ def run_classic(arguments):
         node = nodes.pop('swap')
         tally.node_stopped('swap', node, node.stop(signal.SIGINT))
 
-        nodes['broken'] = topic_node('/rrel_broken')
+        nodes['broken'] = topic_node('/rrel_broken', solver_timeout=None)
         publisher = client.node.create_publisher(
             support.String, '/rrel_broken/robot_description', support.LATCHED)
-        publisher.publish(support.String(data=two_link_xml))
+        publisher.publish(support.String(data=two_link_text))
         time.sleep(3.0)
         client.node.destroy_publisher(publisher)
         run_phase(tally, results, 'broken_urdfs', lambda: support.broken_urdfs_keep_serving(
@@ -507,7 +474,7 @@ nodes and any other work: load average at start {m['load_average_at_start']}), P
 
 ## Fuzz
 
-Generated by test/reliability_support.py (hypothesis, fixed seeds): NaN/inf/huge
+Generated by ik_testing/reliability.py (hypothesis, fixed seeds): NaN/inf/huge
 coordinates, zero, non-unit and huge quaternions, unknown frames and tips, seeds with missing,
 duplicate, extra or non-finite joints, bad damping/timeout/orientation weight, unknown
 methods, mismatched extra targets, mixed with valid reachable requests.
@@ -595,7 +562,7 @@ def judged_calls(client, service, check, count, rng_seed, tally):
     for _ in range(count):
         request, case = support.reachable_request(check, rng)
         response = client.call(SolveIK, service, request, timeout=30.0)
-        found = support.judge(check, case, response) if response else ['no reply']
+        found = checks.judge(check, case, response) if response else ['no reply']
         tally.problems(found)
         good += bool(response and response.success and not found)
     return good
@@ -614,7 +581,7 @@ def tip_combinations(client, combinations, tally):
     node = NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={PR2_PATH}',
                         '-p', f'base_frame:={PR2_BASE}', '-p', f'tip_frame:={PR2_TIP}',
                         '-p', 'solver.orientation_weight:=1.0'], solver_timeout=None)
-    check = support.RobotCheck.from_file(PR2_PATH, PR2_BASE, PR2_TIP, orientation_weight=1.0)
+    check = checks.RobotCheck.from_file(PR2_PATH, PR2_BASE, PR2_TIP, orientation_weight=1.0)
     tips = usable_tips(check)
     pool = itertools.chain(itertools.permutations(tips, 2), itertools.permutations(tips, 3))
     figures = {'usable_tips': len(tips), 'combinations': 0, 'replies': 0, 'lost': 0,
@@ -636,7 +603,7 @@ def tip_combinations(client, combinations, tally):
                 figures['lost'] += 1
             else:
                 figures['replies'] += 1
-                code = support.ERROR_CODES.get(response.error_code, str(response.error_code))
+                code = checks.ERROR_CODES.get(response.error_code, str(response.error_code))
                 figures['codes'][code] = figures['codes'].get(code, 0) + 1
             if figures['combinations'] % 500 == 0:
                 samples.append((figures['combinations'], rss_kib(node.process.pid)))
@@ -652,16 +619,16 @@ def tip_combinations(client, combinations, tally):
     return figures
 
 
-def panda_target(model, backend, index, rate_hz):
+def panda_target(check, index, rate_hz):
     """Return the PoseStamped of a smooth Panda trajectory at sample `index` (6-D, reachable)."""
     phase = 2 * np.pi * 0.2 * index / rate_hz
-    theta = model.mid_configuration() + 0.4 * np.sin(phase + np.arange(model.m))
-    pose = backend.frame_pose(theta, model.tip_frames[0])
+    theta = check.model.mid_configuration() + 0.4 * np.sin(phase + np.arange(check.model.m))
+    pose = check.fk(theta, check.tip_frame)
     message = PoseStamped()
     position, orientation = message.pose.position, message.pose.orientation
     position.x, position.y, position.z = (float(v) for v in pose[:3, 3])
     orientation.x, orientation.y, orientation.z, orientation.w = (
-        float(v) for v in support.matrix_quaternion(pose[:3, :3]))
+        float(v) for v in checks.matrix_quaternion(pose[:3, :3]))
     return message
 
 
@@ -689,9 +656,8 @@ def stream_under_hog(client, rate_hz, seconds):
     node = NodeProcess(['-r', f'__ns:={namespace}', '-p', f'robot_description_file:={PANDA_PATH}',
                         '-p', f'base_frame:={PANDA_BASE}', '-p', f'tip_frame:={PANDA_TIPS[0]}',
                         '-p', 'solver.orientation_weight:=1.0'], solver_timeout=None)
-    check = support.RobotCheck.from_file(PANDA_PATH, PANDA_BASE, PANDA_TIPS[0],
-                                         orientation_weight=1.0)
-    backend = check.backend(check.model)
+    check = checks.RobotCheck.from_file(PANDA_PATH, PANDA_BASE, PANDA_TIPS[0],
+                                        orientation_weight=1.0)
     recorder = support.StreamRecorder(client.node, namespace)
     hog = None
     try:
@@ -699,7 +665,7 @@ def stream_under_hog(client, rate_hz, seconds):
         while not recorder.connected() and time.monotonic() < limit:
             time.sleep(0.05)
         for index in range(200):  # warm-up, not measured
-            recorder.publish(panda_target(check.model, backend, index, rate_hz))
+            recorder.publish(panda_target(check, index, rate_hz))
             time.sleep(0.002)
         time.sleep(1.0)
         warm_sent, warm_received = recorder.snapshot()
@@ -711,7 +677,7 @@ def stream_under_hog(client, rate_hz, seconds):
             delay = start + index / rate_hz - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            recorder.publish(panda_target(check.model, backend, 200 + index, rate_hz))
+            recorder.publish(panda_target(check, 200 + index, rate_hz))
         duration = time.perf_counter() - start
         time.sleep(1.0)
         sent, received = recorder.snapshot()
@@ -724,7 +690,7 @@ def stream_under_hog(client, rate_hz, seconds):
         recorder.close()
         code = node.stop(signal.SIGINT)
     sent, received = sent[len(warm_sent):], received[len(warm_received):]
-    latencies, unmatched, _, problems = support.match_joint_states([check], sent, received)
+    latencies, unmatched, _, problems = checks.match_joint_states([check], sent, received)
     figures = dict(percentiles(latencies), rate_hz=rate_hz, seconds=round(duration, 2),
                    published=len(sent), answered=len(received),
                    answered_rate_hz=round(len(received) / duration, 1), unmatched=unmatched,
@@ -752,23 +718,16 @@ def client_worker(service, calls, rng_seed, depth):
     'slowest_s'}.
     """
     rclpy.init()
-    node = rclpy.create_node(f'reliability_qos_{os.getpid()}')
     depth = int(depth)
-    profile = {}
-    if depth > 0:
-        profile = {'qos_profile': QoSProfile(depth=depth)}
-    elif depth < 0:
-        profile = {'qos_profile': QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1)}
-    client = node.create_client(SolveIK, service, **profile)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+    reply_qos = (None if depth == 0 else KEEP_ALL_REPLIES if depth < 0
+                 else QoSProfile(depth=depth))
+    client = CallingClient(f'reliability_qos_{os.getpid()}', reply_qos=reply_qos)
+    service_client = client.client(SolveIK, service)
     rng = np.random.default_rng(int(rng_seed))
     figures = {'calls': 0, 'replies': 0, 'lost': 0, 'successes': 0, 'lost_at': [],
                'slowest_s': 0.0}
     try:
-        if not client.wait_for_service(timeout_sec=30.0):
+        if not service_client.wait_for_service(timeout_sec=30.0):
             return dict(figures, error='no service')
         started = time.monotonic()
         for index in range(int(calls)):
@@ -776,22 +735,18 @@ def client_worker(service, calls, rng_seed, depth):
             request = SolveIK.Request()
             request.target.pose.position.x = math.cos(t1) + math.cos(t1 + t2)
             request.target.pose.position.y = math.sin(t1) + math.sin(t1 + t2)
-            done = threading.Event()
             began = time.monotonic()
-            future = client.call_async(request)
-            future.add_done_callback(lambda _: done.set())
+            response = client.send(service_client, request, timeout=10.0)
             figures['calls'] += 1
-            if not done.wait(10.0):
-                client.remove_pending_request(future)
+            if response is None:
                 figures['lost'] += 1
                 figures['lost_at'].append((index, round(time.monotonic() - started, 2)))
                 continue
             figures['replies'] += 1
-            figures['successes'] += bool(future.result().success)
+            figures['successes'] += bool(response.success)
             figures['slowest_s'] = max(figures['slowest_s'], time.monotonic() - began)
     finally:
-        executor.shutdown(timeout_sec=5.0)
-        node.destroy_node()
+        client.close()
         rclpy.try_shutdown()
     return figures
 
@@ -828,7 +783,7 @@ def file_reads(client, tally):
     namespace, name = '/rrel_files', 'files'
     node_name, service = f'{namespace}/ik_service', f'{namespace}/ik_service/solve'
     node = NodeProcess(['-r', f'__ns:={namespace}'], solver_timeout=None)
-    check = support.RobotCheck.from_file(TWO_LINK_URDF, orientation_weight=0.0)
+    check = checks.RobotCheck.from_file(TWO_LINK_URDF, orientation_weight=0.0)
     folder = tempfile.mkdtemp(prefix='ik_reliability_')
     fifo = os.path.join(folder, 'fifo.urdf')
     os.mkfifo(fifo)
@@ -910,7 +865,7 @@ def run_hardening(arguments):
     tally = Tally()
     results = {'date': datetime.datetime.now().isoformat(timespec='seconds'),
                'machine': machine_notes(), 'parameters': vars(arguments)}
-    client = support.CallingClient(f'reliability_hardening_{os.getpid()}')
+    client = CallingClient(f'reliability_hardening_{os.getpid()}')
     try:
         run_phase(tally, results, 'load_times', load_times)
         run_phase(tally, results, 'file_reads', lambda: file_reads(client, tally))

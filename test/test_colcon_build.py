@@ -113,6 +113,7 @@ def test_python_package_installed(install_base):
     site_packages = install_base / 'ik_service' / 'lib' / PY_VERSION / 'site-packages'
     assert (site_packages / 'ik_service' / '__init__.py').is_file()
     assert not (site_packages / 'test').exists(), 'test/ must not be installed'
+    assert not (site_packages / 'ik_testing').exists(), 'ik_testing/ must not be installed'
 
 
 def test_interface_type_installed_and_importable(install_base):

@@ -1,6 +1,5 @@
 """Tests of pose errors, their Jacobian through the log map, and the Jacobian derivative."""
 
-from conftest import central_difference
 from ik_service.core import InvalidInputError
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import (
@@ -11,6 +10,7 @@ from ik_service.core.pose import (
     quaternion_to_matrix,
 )
 from ik_service.core.robots import load_example_robot
+from ik_testing.numeric import central_difference
 import numpy as np
 import pinocchio as pin
 import pytest

@@ -16,6 +16,7 @@ from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import load_example_robot
 from ik_service.reference.numpy_backend import NumpyBackend
 from ik_service.reference.urdf import parse_urdf
+from ik_testing.numeric import central_difference
 import numpy as np
 import pytest
 
@@ -66,18 +67,6 @@ def _fk_differences(backend, theta, h):
         for t in range(plus.shape[0]):
             result[t, :3, i] = (plus[t, :3, 3] - minus[t, :3, 3]) / (2 * h)
             result[t, 3:, i] = _log3(plus[t, :3, :3] @ minus[t, :3, :3].T) / (2 * h)
-    return result
-
-
-def _jacobian_differences(backend, theta, h):
-    """Return (k, 6, m, m) central differences of the tip Jacobians along each joint."""
-    m = theta.shape[0]
-    result = np.empty((len(backend.model.tip_frames), 6, m, m))
-    for i in range(m):
-        step = np.zeros(m)
-        step[i] = h
-        result[..., i] = (backend.tip_jacobians(theta + step)
-                          - backend.tip_jacobians(theta - step)) / (2 * h)
     return result
 
 
@@ -137,30 +126,35 @@ def test_frame_pose_of_every_link_matches_pinocchio(name):
         np.testing.assert_array_equal(ours.frame_pose(theta, tip), tips[t])
 
 
-@pytest.mark.parametrize('name', ('two_link', 'panda', 'kinova', 'allegro', 'tree_two_tips'))
-@pytest.mark.parametrize('backend_class', BACKENDS)
-def test_jacobian_matches_central_differences_of_fk(backend_class, name):
-    model = _model(name)
-    backend = backend_class(model)
-    rng = np.random.default_rng(5)
-    for _ in range(5):
-        theta = model.random_configuration(rng)
-        np.testing.assert_allclose(_fk_differences(backend, theta, 1e-6),
-                                   backend.tip_jacobians(theta), rtol=0, atol=1e-8)
+# What a derivative is checked against: (the backend's own, its central differences,
+# the seed and the number of random configurations).
+DERIVATIVES = {
+    'jacobian_vs_fk': (lambda backend, theta: backend.tip_jacobians(theta),
+                       lambda backend, theta: _fk_differences(backend, theta, 1e-6), 5, 5),
+    'second_order_vs_jacobian': (
+        lambda backend, theta: backend.tip_jacobian_derivatives(theta),
+        lambda backend, theta: central_difference(backend.tip_jacobians, theta, 1e-5), 6, 3),
+}
 
 
-@pytest.mark.parametrize('name', ('panda', 'kinova', 'allegro', 'tree_two_tips'))
+@pytest.mark.parametrize('derivative, name', [
+    *[('jacobian_vs_fk', name)
+      for name in ('two_link', 'panda', 'kinova', 'allegro', 'tree_two_tips')],
+    *[('second_order_vs_jacobian', name)
+      for name in ('panda', 'kinova', 'allegro', 'tree_two_tips')]])
 @pytest.mark.parametrize('backend_class', BACKENDS)
-def test_second_order_term_matches_central_differences_of_jacobian(backend_class, name):
+def test_derivatives_match_central_differences(backend_class, derivative, name):
+    """The Jacobians (k, 6, m) and their derivatives (k, 6, m, m), against differences."""
+    analytic, differences, seed, draws = DERIVATIVES[derivative]
     model = _model(name)
     backend = backend_class(model)
-    rng = np.random.default_rng(6)
-    for _ in range(3):
+    rng = np.random.default_rng(seed)
+    for _ in range(draws):
         theta = model.random_configuration(rng)
-        derivatives = backend.tip_jacobian_derivatives(theta)
-        assert derivatives.shape == (len(model.tip_frames), 6, model.m, model.m)
-        np.testing.assert_allclose(_jacobian_differences(backend, theta, 1e-5), derivatives,
-                                   rtol=0, atol=1e-8)
+        expected, computed = differences(backend, theta), analytic(backend, theta)
+        assert computed.shape == expected.shape == (len(model.tip_frames), 6) + (
+            model.m,) * (expected.ndim - 2)
+        np.testing.assert_allclose(expected, computed, rtol=0, atol=1e-8)
 
 
 def _slope(steps, errors):
@@ -183,7 +177,7 @@ def test_central_difference_error_falls_like_h_squared(backend_class, name):
         position_errors.append(np.abs(differences[:, :3] - jacobian[:, :3]).max())
         rotation_errors.append(np.abs(differences[:, 3:] - jacobian[:, 3:]).max())
         second_order_errors.append(
-            np.abs(_jacobian_differences(backend, theta, h) - derivatives).max())
+            np.abs(central_difference(backend.tip_jacobians, theta, h) - derivatives).max())
     assert 1.8 < _slope(steps, position_errors) < 2.2
     assert 1.8 < _slope(steps, second_order_errors) < 2.2
     # Moving one joint by +-h turns every frame beyond it by exp(+-h [w]): the quotient

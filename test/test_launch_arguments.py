@@ -10,10 +10,12 @@ import ast
 import os
 import signal
 
-from conftest import NodeProcess, REPOSITORY, wait_for
 from ik_service.core.robots import example_robot
 from ik_service.ros.launch_arguments import ARGUMENTS, LaunchArgumentError, plan_launch
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import wait_for
+from ik_testing.processes import NodeProcess
+from ik_testing.robots import REPOSITORY
 import pytest
 from rcl_interfaces.srv import GetParameters
 

@@ -2,11 +2,11 @@
 
 import signal
 
-from conftest import example_node
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion
 from ik_service.core.robots import load_example_robot
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.processes import example_node
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue

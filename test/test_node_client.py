@@ -6,8 +6,8 @@ import signal
 import subprocess
 import sys
 
-from conftest import NodeProcess
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.processes import NodeProcess
 import pytest
 
 IK_CLIENT = os.path.join(os.path.dirname(sys.executable), 'ik_client')

@@ -4,12 +4,12 @@ import math
 import signal
 import threading
 
-from conftest import example_node
 from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolveBatch, SolvePath
+from ik_testing.processes import example_node
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue

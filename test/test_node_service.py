@@ -3,16 +3,17 @@
 import math
 import signal
 
-from conftest import example_node, NodeProcess, TWO_LINK_URDF, wait_for
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
 from ik_service.core.robots import example_robot
 from ik_service.solvers.registry import STEP_METHODS
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import CallingClient, solve_request, wait_for
+from ik_testing.processes import example_node, NodeProcess
+from ik_testing.robots import TWO_LINK_URDF
 import numpy as np
 import pytest
-from reliability_support import CallingClient
 
 Response = SolveIK.Response
 
@@ -41,19 +42,7 @@ def two_link_model():
 
 def request_at(x, y, z=0.0, quaternion=(0.0, 0.0, 0.0, 1.0), **fields):
     """Return a SolveIK request for a target position (and orientation)."""
-    request = SolveIK.Request()
-    position = request.target.pose.position
-    position.x, position.y, position.z = float(x), float(y), float(z)
-    orientation = request.target.pose.orientation
-    orientation.x, orientation.y, orientation.z, orientation.w = quaternion
-    for name, value in fields.items():
-        setattr(request, name, value)
-    return request
-
-
-def solve(ros_client, request, service='/ik_service/solve'):
-    """Call the service and return its response."""
-    return ros_client.call(SolveIK, service, request)
+    return solve_request((x, y, z), quaternion, **fields)
 
 
 def assert_two_link_solution(response, x, y):
@@ -69,7 +58,7 @@ def assert_two_link_solution(response, x, y):
 
 
 def test_minimal_request_on_the_default_robot(two_link_node, ros_client):
-    response = solve(ros_client, request_at(1.2, 0.5))
+    response = ros_client.solve(request_at(1.2, 0.5))
     assert_two_link_solution(response, 1.2, 0.5)
     model, backend = two_link_model()
     tip = backend.tip_poses(np.array(response.positions))[0]
@@ -80,7 +69,7 @@ def test_minimal_request_on_the_default_robot(two_link_node, ros_client):
 def test_every_method_through_the_service(two_link_node, ros_client, method):
     request = request_at(0.3, -1.1, method=method)
     request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.5, 0.5]
-    response = solve(ros_client, request)
+    response = ros_client.solve(request)
     assert_two_link_solution(response, 0.3, -1.1)
     assert response.iterations > 0
     assert method in response.message
@@ -90,7 +79,7 @@ def test_seed_damping_and_timeout_overrides(two_link_node, ros_client):
     request = request_at(1.0, 1.0, method='damped_least_squares', damping=0.05, timeout=1.0)
     request.seed_names = ['joint2', 'joint1']
     request.seed_positions = [-1.0, 1.0]
-    response = solve(ros_client, request)
+    response = ros_client.solve(request)
     assert_two_link_solution(response, 1.0, 1.0)
     t1, t2 = response.positions
     assert t2 < 0, 'the elbow-down seed leads to the elbow-down solution'
@@ -101,7 +90,7 @@ def test_target_in_another_link_frame(two_link_node, ros_client):
     request.target.header.frame_id = 'link1'
     request.seed_names = ['joint1', 'joint2']
     request.seed_positions = [0.5, 0.3]
-    response = solve(ros_client, request)
+    response = ros_client.solve(request)
     expected = (1.5 * math.cos(0.5), 1.5 * math.sin(0.5))
     assert_two_link_solution(response, *expected)
 
@@ -142,15 +131,15 @@ def test_bad_requests_get_their_error_code_and_the_node_keeps_serving(
         request.seed_names, request.seed_positions = fields.pop('seed')
     for name, value in fields.items():
         setattr(request, name, value)
-    response = solve(ros_client, request)
+    response = ros_client.solve(request)
     assert not response.success
     assert response.error_code == code, response.message
     assert words in response.message
-    assert_two_link_solution(solve(ros_client, request_at(1.2, 0.5)), 1.2, 0.5)
+    assert_two_link_solution(ros_client.solve(request_at(1.2, 0.5)), 1.2, 0.5)
 
 
 def test_unreachable_target_is_a_failure_with_its_residual(two_link_node, ros_client):
-    response = solve(ros_client, request_at(3.0, 0.0, timeout=0.05))
+    response = ros_client.solve(request_at(3.0, 0.0, timeout=0.05))
     assert not response.success
     assert response.error_code in (Response.NO_IK_SOLUTION, Response.TIMED_OUT)
     assert response.position_error == pytest.approx(1.0, abs=1e-3)
@@ -166,7 +155,7 @@ def test_seven_dof_arm_reaches_poses_made_by_fk(panda_node, ros_client):
         target = backend.tip_poses(model.random_configuration(rng))[0]
         request = request_at(*target[:3, 3], quaternion=matrix_to_quaternion(target[:3, :3]),
                              timeout=5.0)
-        response = solve(ros_client, request, '/panda/ik_service/solve')
+        response = ros_client.solve(request, '/panda/ik_service/solve')
         assert response.success, response.message
         assert list(response.joint_names) == list(model.joint_names)
         theta = np.array(response.positions)
@@ -204,8 +193,8 @@ def test_sigint_and_sigterm_stop_cleanly_while_serving(ros_client, sig):
             ros_client, SolveIK, '/stop/ik_service/solve', request_at(1.2, 0.5), 2.0),
             timeout=30.0), node.output
         for _ in range(3):
-            assert_two_link_solution(solve(ros_client, request_at(1.2, 0.5),
-                                           '/stop/ik_service/solve'), 1.2, 0.5)
+            assert_two_link_solution(ros_client.solve(request_at(1.2, 0.5),
+                                                      '/stop/ik_service/solve'), 1.2, 0.5)
     finally:
         code = node.stop(sig)
     assert code == 0, node.output

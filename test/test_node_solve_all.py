@@ -2,12 +2,12 @@
 
 import signal
 
-from conftest import example_node
 from ik_service.analytic import closed_form_for
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
 from ik_service_interfaces.srv import SolveAll
+from ik_testing.processes import example_node
 import numpy as np
 import pytest
 

@@ -10,7 +10,6 @@ import signal
 import threading
 import time
 
-from conftest import NodeProcess, REPOSITORY, TWO_LINK_URDF, wait_for
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from ik_service.core import RobotModel
@@ -19,15 +18,18 @@ from ik_service.core.pose import matrix_to_quaternion, pose_error
 from ik_service.core.robots import example_robot, example_robot_data_dir
 from ik_service.ros.conversions import matrix_to_pose
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import set_parameter, solve_request, wait_for
+from ik_testing.processes import NodeProcess
+from ik_testing.robots import REPOSITORY, TWO_LINK_URDF
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from test_node_topics import set_parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 PANDA_YAML = os.path.join(REPOSITORY, 'config', 'panda.yaml')
+SERVICE = '/stack/ik_service/solve'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -93,23 +95,9 @@ def panda():
     return Panda()
 
 
-def pose_request(target, **fields):
-    """Return a SolveIK request of a (4, 4) target, without a seed."""
-    request = SolveIK.Request()
-    request.target.pose = matrix_to_pose(target)
-    for name, value in fields.items():
-        setattr(request, name, value)
-    return request
-
-
-def solve(ros_client, request, service='/stack/ik_service/solve'):
-    """Call the service; return the response."""
-    return ros_client.call(SolveIK, service, request)
-
-
 def test_a_six_d_solve_reports_its_true_residuals(panda_node, ros_client, panda):
     target = panda.random_target(np.random.default_rng(14))
-    response = solve(ros_client, pose_request(target))
+    response = ros_client.solve(solve_request(target), SERVICE)
     assert response.success, response.message
     error = pose_error(panda.reached(response), target)
     assert np.allclose(response.tip_errors, error, atol=1e-9)
@@ -126,9 +114,9 @@ def test_a_position_only_solve_reports_its_real_orientation_and_the_free_axes(
     flipped = target.copy()
     flipped[:3, :3] = target[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # pi about the tool x
     seed = panda.model.mid_configuration()
-    response = solve(ros_client, pose_request(flipped, orientation_weight=0.0,
+    response = ros_client.solve(solve_request(flipped, orientation_weight=0.0,
                                               seed_names=list(panda.model.joint_names),
-                                              seed_positions=seed.tolist()))
+                                              seed_positions=seed.tolist()), SERVICE)
     assert response.success, response.message
     error = pose_error(panda.reached(response), flipped)
     assert np.linalg.norm(error[:3]) < 1e-5
@@ -176,8 +164,7 @@ def test_namespaced_nodes_read_their_own_robot_description(ros_client):
                 publisher.publish(String(data=stream.read()))
         for namespace, joints in (('/left_robot', 2), ('/right_robot', 7)):
             def loaded(namespace=namespace):
-                response = solve(ros_client, SolveIK.Request(),
-                                 f'{namespace}/ik_service/solve')
+                response = ros_client.solve(SolveIK.Request(), f'{namespace}/ik_service/solve')
                 return response if response.error_code != SolveIK.Response.NO_ROBOT_MODEL \
                     else None
             response = wait_for(loaded)
@@ -228,7 +215,7 @@ def axes_origin(marker):
     return np.array([point.x, point.y, point.z])
 
 
-def solve_until_drawn(ros_client, inbox, request, drawn, service='/stack/ik_service/solve'):
+def solve_until_drawn(ros_client, inbox, request, drawn, service=SERVICE):
     """
     Solve `request` until markers that satisfy `drawn` arrive; return (response, array).
 
@@ -237,7 +224,7 @@ def solve_until_drawn(ros_client, inbox, request, drawn, service='/stack/ik_serv
     """
     response, array = None, None
     for _ in range(10):
-        response = solve(ros_client, request, service)
+        response = ros_client.solve(request, service)
         array = inbox.wait_for(drawn, timeout=2.0)
         if array:
             break
@@ -255,7 +242,7 @@ def test_markers_show_the_target_the_reached_pose_and_the_error(
             markers = {(m.ns, m.id): m for m in array.markers}
             return ('target', 0) in markers and np.allclose(
                 axes_origin(markers['target', 0]), target[:3, 3], atol=1e-6)
-        response, array = solve_until_drawn(ros_client, inbox, pose_request(target),
+        response, array = solve_until_drawn(ros_client, inbox, solve_request(target),
                                             shows_target)
         assert response.success, response.message
         assert array, 'no markers of the solve'
@@ -278,7 +265,7 @@ def test_markers_show_the_target_the_reached_pose_and_the_error(
             markers = {(m.ns, m.id): m for m in array.markers}
             return ('error', 0) in markers and markers['error', 0].color.r > 0.5
         failed, array = solve_until_drawn(ros_client, inbox,
-                                          pose_request(unreachable, timeout=0.2),
+                                          solve_request(unreachable, timeout=0.2),
                                           shows_failure)
         assert not failed.success
         assert array, 'no red markers of the failed solve'
@@ -297,11 +284,11 @@ def test_markers_can_be_switched_off_and_on(ros_client):
         request = SolveIK.Request()
         request.target.pose.position.x, request.target.pose.position.y = 1.2, 0.5
         for _ in range(5):
-            assert solve(ros_client, request, service).success
+            assert ros_client.solve(request, service).success
         assert set_parameter(ros_client, '/markers_off/ik_service', 'markers.max_rate',
                              20.0).successful
         request.target.pose.position.x = 0.5
-        assert solve(ros_client, request, service).success
+        assert ros_client.solve(request, service).success
         array = inbox.wait_for()
         assert array, 'markers after switching them on'
         target = {(m.ns, m.id): m for m in array.markers}['target', 0]
@@ -361,9 +348,9 @@ def test_diagnostics_report_the_model_the_solves_and_the_following(panda_node, r
     try:
         rng = np.random.default_rng(5)
         for _ in range(12):
-            assert solve(ros_client, pose_request(panda.random_target(rng))).success
-        unknown_tip = solve(ros_client, pose_request(panda.random_target(rng),
-                                                     tip_frame='hand'))
+            assert ros_client.solve(solve_request(panda.random_target(rng)), SERVICE).success
+        unknown_tip = ros_client.solve(solve_request(panda.random_target(rng),
+                                                     tip_frame='hand'), SERVICE)
         assert unknown_tip.error_code == SolveIK.Response.INVALID_LINK_NAME
 
         def counted(array):

@@ -6,42 +6,19 @@ import signal
 import threading
 import time
 
-from conftest import NodeProcess, TWO_LINK_URDF, wait_for
 from geometry_msgs.msg import PoseStamped
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import CallingClient, get_parameter, set_parameter, wait_for
+from ik_testing.processes import NodeProcess
+from ik_testing.robots import three_link_urdf, TWO_LINK_URDF
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import DescribeParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from reliability_support import CallingClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 Response = SolveIK.Response
-
-
-def value_of(python_value):
-    """Return the rcl_interfaces ParameterValue of a Python value."""
-    if isinstance(python_value, bool):
-        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=python_value)
-    if isinstance(python_value, int):
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=python_value)
-    if isinstance(python_value, float):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=python_value)
-    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=python_value)
-
-
-def set_parameter(ros_client, node, name, python_value):
-    """Set one parameter of `node` through its set_parameters service; return the result."""
-    request = SetParameters.Request(parameters=[Parameter(name=name,
-                                                          value=value_of(python_value))])
-    return ros_client.call(SetParameters, f'{node}/set_parameters', request).results[0]
-
-
-def get_parameter(ros_client, node, name):
-    """Return the ParameterValue of one parameter of `node`."""
-    request = GetParameters.Request(names=[name])
-    return ros_client.call(GetParameters, f'{node}/get_parameters', request).values[0]
 
 
 def solve_at(ros_client, service, x, y):
@@ -275,22 +252,6 @@ def test_unreachable_target_publishes_nothing_by_default(node, ros_client):
     finally:
         ros_client.node.destroy_subscription(subscription)
         ros_client.node.destroy_publisher(publisher)
-
-
-def three_link_urdf():
-    """Return a 3-link planar arm (joints a, b, c; 0.5 m links) with other joint names."""
-    joints = []
-    for index, (name, parent, child) in enumerate((('a', 'base', 'l1'), ('b', 'l1', 'l2'),
-                                                   ('c', 'l2', 'l3'))):
-        offset = 0.0 if index == 0 else 0.5
-        joints.append(
-            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
-            f'<child link="{child}"/><origin xyz="{offset} 0 0"/><axis xyz="0 0 1"/>'
-            '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>')
-    return ('<robot name="three"><link name="base"/><link name="l1"/><link name="l2"/>'
-            '<link name="l3"/><link name="tip"/>' + ''.join(joints)
-            + '<joint name="tip_joint" type="fixed"><parent link="l3"/><child link="tip"/>'
-            '<origin xyz="0.5 0 0"/></joint></robot>')
 
 
 def test_robot_description_from_the_topic_and_its_swap(ros_client):

@@ -32,6 +32,7 @@ import re
 import xml.etree.ElementTree as ET
 
 from catkin_pkg.package import parse_package
+from ik_service.solvers.registry import METHOD_NAMES
 import numpy as np
 import pinocchio
 import pytest
@@ -43,8 +44,6 @@ URDF = REPO_ROOT / 'config' / 'two_link.urdf'
 LAUNCH = REPO_ROOT / 'launch' / 'ik_service.launch.py'
 PARAMS = REPO_ROOT / 'config' / 'ik_service.yaml'
 PANDA_PARAMS = REPO_ROOT / 'config' / 'panda.yaml'
-METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
-           'levenberg_marquardt', 'newton')
 
 
 def _names(dependencies):
@@ -166,7 +165,7 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
     }
     assert expected <= set(parameters), expected - set(parameters)
     assert parameters['solver.orientation_weight'] == 0.0
-    assert parameters['solver.method'] in METHODS
+    assert parameters['solver.method'] in METHOD_NAMES
     assert parameters['solver.solution_choice'] in ('first', 'closest')
     assert parameters['solver.damping'] >= 0
     assert parameters['solver.timeout'] > 0

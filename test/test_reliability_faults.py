@@ -8,24 +8,25 @@ sees is checked by the core's FK against its target and the joint limits.
 import math
 import signal
 
-from conftest import NodeProcess, TWO_LINK_URDF, wait_for
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import get_parameter, value_of, wait_for
+from ik_testing.judge import RobotCheck
+from ik_testing.processes import NodeProcess, topic_node
+from ik_testing.reliability import (
+    BAD_PARAMETERS, broken_urdfs_keep_serving, concurrent_calls, kill_and_restart, LATCHED,
+    reference_request, stream_during_swaps,
+)
+from ik_testing.robots import three_link_urdf, two_link_xml
 import numpy as np
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
-from reliability_support import (
-    broken_urdfs_keep_serving, concurrent_calls, kill_and_restart, LATCHED, RobotCheck,
-    stream_during_swaps,
-)
 from std_msgs.msg import String
-from test_node_topics import get_parameter, three_link_urdf, value_of
 
 NAMESPACE = '/rfaults'
 NODE = f'{NAMESPACE}/ik_service'
 SERVICE = f'{NODE}/solve'
-with open(TWO_LINK_URDF, encoding='utf-8') as _stream:
-    TWO_LINK_XML = _stream.read()
+TWO_LINK_XML = two_link_xml()
 TWO_LINK = RobotCheck(TWO_LINK_XML)
 THREE_LINK = RobotCheck(three_link_urdf())
 
@@ -38,63 +39,11 @@ def node():
     process.assert_stops_cleanly(signal.SIGINT)
 
 
-def reference_request():
-    """Return a request with an explicit seed: the same request gives the same answer."""
-    request = SolveIK.Request()
-    request.target.pose.position.x, request.target.pose.position.y = 0.7, -1.1
-    request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.3, 0.4]
-    return request
-
-
 def answer_of(ros_client):
     """Return what the node answers to the reference request, as comparable values."""
     response = ros_client.call(SolveIK, SERVICE, reference_request())
     assert response.success, response.message
     return (response.message, tuple(response.positions), response.iterations)
-
-
-def raw_value(kind, **field):
-    """Return a ParameterValue of an explicit type (for the wrong-type cases)."""
-    return ParameterValue(type=kind, **field)
-
-
-DOUBLE, INTEGER = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER
-STRING, BOOL = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
-BAD_PARAMETERS = [
-    ('solver.damping', value_of(math.nan)),
-    ('solver.damping', value_of(math.inf)),
-    ('solver.damping', value_of(-math.inf)),
-    ('solver.damping', value_of(1e300)),
-    ('solver.timeout', value_of(math.nan)),
-    ('solver.timeout', value_of(-0.001)),
-    ('solver.timeout', value_of(math.inf)),
-    ('solver.orientation_weight', value_of(math.nan)),
-    ('solver.orientation_tolerance', value_of(4.0)),
-    ('solver.position_tolerance', value_of(0.0)),
-    ('following.max_joint_step', value_of(math.inf)),
-    ('following.max_joint_step', value_of(-1.0)),
-    ('solver.max_iterations', value_of(2 ** 62)),
-    ('solver.max_iterations', value_of(-(2 ** 63))),
-    ('solver.max_restarts', value_of(-1)),
-    ('solver.random_seed', value_of(2 ** 40)),
-    ('solver.random_seed', value_of(-5)),
-    ('solver.damping', value_of('0.1')),
-    ('solver.damping', value_of(True)),
-    ('solver.max_iterations', value_of(1.5)),
-    ('solver.max_iterations', value_of('100')),
-    ('solver.solution_choice', value_of('nearest')),
-    ('solver.solution_choice', value_of(1)),
-    ('solver.method', value_of('')),
-    ('solver.method', raw_value(ParameterType.PARAMETER_STRING_ARRAY,
-                                string_array_value=['newton'])),
-    ('following.publish_best_effort', value_of(1)),
-    ('following.publish_best_effort', value_of('true')),
-    ('base_frame', value_of(2.0)),
-    ('tip_frame', raw_value(ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0])),
-    ('robot_description', value_of('<robot name="empty"></robot>')),
-    ('following.joint_states_output_topic', value_of('/elsewhere')),
-    ('no.such.parameter', value_of(1.0)),
-]
 
 
 @pytest.mark.parametrize('name, value', BAD_PARAMETERS,
@@ -142,13 +91,6 @@ def test_concurrent_clients_get_every_reply(node, ros_client, clients, calls_per
     assert figures['false_successes'] == 0 and not figures['problems'], figures['problems'][:3]
     assert figures['successes'] >= 0.95 * figures['calls'], figures
     assert node.process.poll() is None, node.output
-
-
-def topic_node(namespace):
-    """Start ik_node with no robot named: it reads `namespace`/robot_description."""
-    return NodeProcess(['-r', f'__ns:={namespace}',
-                        '-p', f'robot_description_topic:={namespace}/robot_description',
-                        '-p', 'solver.orientation_weight:=0.0'], params_file=None)
 
 
 def test_robot_swapped_mid_stream_every_joint_state_matches_its_robot(ros_client):

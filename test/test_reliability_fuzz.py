@@ -13,17 +13,19 @@ import math
 import signal
 import time
 
-from conftest import NodeProcess, TWO_LINK_URDF, wait_for
 from geometry_msgs.msg import PoseStamped
 from hypothesis import example, given, HealthCheck, settings
 from ik_service.core.robots import example_robot
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import solve_request, wait_for
+from ik_testing.judge import judge, match_joint_states, RobotCheck
+from ik_testing.processes import NodeProcess
+from ik_testing.reliability import (
+    Case, empty_case, publish_targets, reachable_request, solve_cases, StreamRecorder,
+)
+from ik_testing.robots import TWO_LINK_URDF
 import numpy as np
 import pytest
-from reliability_support import (
-    Case, empty_case, judge, match_joint_states, reachable_request, RobotCheck,
-    solve_cases, StreamRecorder, target_messages,
-)
 
 Response = SolveIK.Response
 NAMESPACE = '/rfuzz'
@@ -40,12 +42,7 @@ CI_PROFILE = settings(max_examples=200, deadline=None, derandomize=True, databas
 def hand_picked(position=(1.2, 0.5, 0.0), quaternion=(0.0, 0.0, 0.0, 1.0), invalid=(),
                 **fields):
     """Return a Case of a target (default: the 2-link arm's reachable (1.2, 0.5)), fields set."""
-    request = SolveIK.Request()
-    p, o = request.target.pose.position, request.target.pose.orientation
-    p.x, p.y, p.z = position
-    o.x, o.y, o.z, o.w = quaternion
-    for name, value in fields.items():
-        setattr(request, name, value)
+    request = solve_request(position, quaternion, **fields)
     return Case(request, invalid, label='hand-picked')
 
 
@@ -103,20 +100,11 @@ def test_service_fuzz_on_a_seven_dof_arm(panda_node, ros_client, case):
 
 def test_target_topic_fuzz_publishes_only_matching_joint_states(fuzz_node, ros_client):
     recorder = StreamRecorder(ros_client.node, NAMESPACE)
-    good = []
     try:
         assert wait_for(recorder.connected, timeout=30.0)
 
-        @settings(CI_PROFILE, max_examples=150)
-        @given(item=target_messages(TWO_LINK))
-        def storm(item):
-            message, usable = item
-            sent_at = recorder.publish(message)
-            if usable:
-                good.append((sent_at, message))
-            time.sleep(0.002)
-
-        storm()
+        good = publish_targets(recorder, TWO_LINK, settings(CI_PROFILE, max_examples=150),
+                               pause=0.002)
         sentinel = PoseStamped()
         sentinel.pose.position.x, sentinel.pose.position.y = 0.123456, 1.654321
 

@@ -11,22 +11,25 @@ import os
 import signal
 import time
 
-from conftest import NodeProcess, wait_for
 from ik_service.core.robots import example_robot_data_dir
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import get_parameter, set_parameter, wait_for
+from ik_testing.judge import RobotCheck
+from ik_testing.processes import NodeProcess, topic_node
+from ik_testing.reliability import LATCHED, reachable_request
+from ik_testing.robots import three_link_urdf, two_link_xml
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
-from reliability_support import LATCHED, reachable_request, RobotCheck
 from std_msgs.msg import String
-from test_node_topics import get_parameter, set_parameter, three_link_urdf
-from test_reliability_faults import topic_node, TWO_LINK, TWO_LINK_XML
 
 NAMESPACE = '/hard'
 NODE = f'{NAMESPACE}/ik_service'
 SERVICE = f'{NODE}/solve'
+TWO_LINK_XML = two_link_xml()
+TWO_LINK = RobotCheck(TWO_LINK_XML)
 LIMIT = '<limit lower="-3" upper="3" effort="1" velocity="1"/>'
 
 

@@ -1,8 +1,8 @@
 """Method 'analytic': the nearest in-limit closed-form solution, or the numerical fallback."""
 
-from conftest import backend_of
 from ik_service.analytic import closed_form_for
 from ik_service.solvers import IKTarget, METHOD_NAMES, Solver, SolverOptions
+from ik_testing.robots import backend_of
 import numpy as np
 import pytest
 

@@ -2,11 +2,11 @@
 
 import re
 
-from conftest import backend_of
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.batch import solve_batch
 from ik_service.solvers.path import interpolate, solve_path
+from ik_testing.robots import backend_of
 import numpy as np
 import pinocchio as pin
 import pytest

@@ -5,7 +5,6 @@ import subprocess
 import sys
 import time
 
-from conftest import backend_of
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import InvalidInputError, UnknownFrameError, UnknownMethodError
 from ik_service.core.pinocchio_backend import PinocchioBackend
@@ -21,6 +20,7 @@ from ik_service.solvers import (
 )
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.targets import as_targets
+from ik_testing.robots import backend_of
 import numpy as np
 import pytest
 

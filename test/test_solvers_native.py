@@ -16,7 +16,6 @@ import sys
 import threading
 import time
 
-from conftest import backend_of, TWO_LINK_URDF
 from ik_service.core.model import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.reference.numpy_backend import NumpyBackend
@@ -26,6 +25,7 @@ from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.result import verify
 from ik_service.solvers.targets import as_targets
+from ik_testing.robots import backend_of, TWO_LINK_URDF
 import numpy as np
 import pinocchio as pin
 import pytest

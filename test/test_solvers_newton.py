@@ -1,6 +1,5 @@
 """The regularised Newton method: analytic second-order term and descent of every step."""
 
-from conftest import backend_of, central_difference
 from hypothesis import given, settings, strategies
 from ik_service.solvers import IKTarget, SolverOptions
 from ik_service.solvers.newton import Newton
@@ -12,6 +11,8 @@ from ik_service.solvers.second_order import (
     left_jacobian_inverse_derivative,
 )
 from ik_service.solvers.targets import as_targets
+from ik_testing.numeric import central_difference
+from ik_testing.robots import backend_of
 import numpy as np
 import pinocchio as pin
 import pytest

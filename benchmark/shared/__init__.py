@@ -1,5 +1,8 @@
 """
-Helpers shared by the benchmark scripts.
+The machine notes of the benchmark results.
+
+The support code the benchmarks share with test/ is the package ik_testing at the
+repository root.
 
 A package, so `make benchmark` (which runs benchmark/*.py) does not run it; the scripts are
 run as `python benchmark/<name>.py`, which puts benchmark/ on the path.

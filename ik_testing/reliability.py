@@ -1,15 +1,15 @@
 """
-Shared pieces of the reliability tests and of benchmark/reliability.py.
+The reliability drills of the tests and of benchmark/reliability.py (one code, two profiles).
 
-- `RobotCheck`: an independent judge of answers, built from the URDF with the core's
-  Pinocchio backend (never the node's code path): FK of returned joints against the target,
-  joint limits, joint names.
 - `solve_cases` / `target_messages`: hypothesis strategies of SolveIK requests and target
-  poses, malformed and valid mixed, each case knowing which of its fields are invalid.
-- `CallingClient`: an rclpy node of its own, spun in a thread, whose calls time out instead
-  of failing, so a dead server is counted rather than fatal.
+  poses, malformed and valid mixed, each case knowing which of its fields are invalid;
+  `long_profile` runs them from a fixed seed for the benchmark, `publish_targets` sends
+  the target poses.
 - Fault drills (`concurrent_calls`, `stream_during_swaps`, `broken_urdfs_keep_serving`,
   `kill_and_restart`): each returns counts; the tests assert on them, the benchmark reports.
+  Every answer is judged by `ik_testing.judge`.
+- `BAD_PARAMETERS` (each must be rejected with a reason and change nothing) and
+  `reference_request` (the same request gives the same answer).
 
 Every loop here is bounded in count and in time.
 """
@@ -21,164 +21,21 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
+from hypothesis import given, HealthCheck, Phase, seed, settings
 from hypothesis import strategies as st
-from ik_service.core import IKError, NoMovableJointError, RobotModel, UnknownFrameError
-from ik_service.core.pinocchio_backend import PinocchioBackend
-from ik_service.core.pose import pose_error
+from ik_service.core import IKError, NoMovableJointError, UnknownFrameError
+from ik_service.solvers.registry import STEP_METHODS
 from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import CallingClient, value_of
+from ik_testing.judge import judge, match_joint_states, matrix_quaternion, Response
 import numpy as np
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-Response = SolveIK.Response
-CODE_NAMES = ('SUCCESS', 'FAILURE', 'TIMED_OUT', 'INVALID_ROBOT_STATE', 'INVALID_LINK_NAME',
-              'FRAME_TRANSFORM_FAILURE', 'NO_IK_SOLUTION', 'INVALID_REQUEST', 'UNKNOWN_METHOD',
-              'NO_ROBOT_MODEL')
-ERROR_CODES = {getattr(Response, name): name for name in CODE_NAMES}
-# Outcomes of a request without any invalid field.
-VALID_OUTCOMES = (Response.SUCCESS, Response.NO_IK_SOLUTION, Response.TIMED_OUT)
-METHODS = ('jacobian_transpose', 'gauss_newton', 'damped_least_squares',
-           'levenberg_marquardt', 'newton')
-POSITION_TOLERANCE = 1e-5     # [m] the judge's bound (the node's default is 1e-6)
-ORIENTATION_TOLERANCE = 1e-5  # [rad]
-LIMIT_TOLERANCE = 1e-9        # [rad] or [m]
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def quaternion_matrix(x, y, z, w):
-    """
-    Return the (3, 3) rotation of a quaternion, scaled first so no square overflows.
-
-    None for a non-finite or zero quaternion (it has no rotation).
-    """
-    quaternion = np.array([x, y, z, w], dtype=np.float64)
-    if not np.all(np.isfinite(quaternion)):
-        return None
-    scale = np.max(np.abs(quaternion))
-    if scale == 0.0:
-        return None
-    quaternion = quaternion / scale
-    x, y, z, w = quaternion / np.sqrt(quaternion @ quaternion)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def pose_matrix_of(pose):
-    """Return the (4, 4) matrix of a geometry_msgs/Pose, or None if it has none."""
-    o = pose.orientation
-    rotation = quaternion_matrix(o.x, o.y, o.z, o.w)
-    position = np.array([pose.position.x, pose.position.y, pose.position.z])
-    if rotation is None or not np.all(np.isfinite(position)):
-        return None
-    matrix = np.eye(4)
-    matrix[:3, :3], matrix[:3, 3] = rotation, position
-    return matrix
-
-
-def matrix_quaternion(rotation):
-    """Return (x, y, z, w) of a (3, 3) rotation (Shepperd's method)."""
-    trace = np.trace(rotation)
-    index = int(np.argmax([rotation[0, 0], rotation[1, 1], rotation[2, 2], trace]))
-    if index == 3:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        return ((rotation[2, 1] - rotation[1, 2]) / s, (rotation[0, 2] - rotation[2, 0]) / s,
-                (rotation[1, 0] - rotation[0, 1]) / s, s / 4.0)
-    i, j, k = index, (index + 1) % 3, (index + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + rotation[i, i] - rotation[j, j] - rotation[k, k])
-    q = [0.0, 0.0, 0.0]
-    q[i] = s / 4.0
-    q[j] = (rotation[j, i] + rotation[i, j]) / s
-    q[k] = (rotation[k, i] + rotation[i, k]) / s
-    return q[0], q[1], q[2], (rotation[k, j] - rotation[j, k]) / s
-
-
-class RobotCheck:
-    """Judge answers for one robot: FK of the returned joints vs the target, limits, names."""
-
-    def __init__(self, urdf_xml, base_frame=None, tip_frame=None, orientation_weight=0.0):
-        """Build the default model; orientation_weight is the node's parameter value."""
-        self.urdf_xml = urdf_xml
-        self.model = RobotModel.from_urdf_string(urdf_xml, base_frame, tip_frame and
-                                                 (tip_frame,))
-        self.base_frame = self.model.base_frame
-        self.tip_frame = self.model.tip_frames[0]
-        self.orientation_weight = orientation_weight
-        self.joint_names = self.model.joint_names
-        self.frame_names = self.model.frame_names
-        self._models = {self.model.tip_frames: self.model}
-        self._backends = {}
-        self._lock = threading.Lock()
-
-    @classmethod
-    def from_file(cls, path, base_frame=None, tip_frame=None, orientation_weight=0.0):
-        """Build from a URDF file."""
-        with open(path, encoding='utf-8') as stream:
-            return cls(stream.read(), base_frame, tip_frame, orientation_weight)
-
-    def model_for(self, tips):
-        """Return the model of a tuple of tip frames (built once)."""
-        with self._lock:
-            if tips not in self._models:
-                self._models[tips] = RobotModel.from_urdf_string(self.urdf_xml,
-                                                                 self.base_frame, tips)
-            return self._models[tips]
-
-    def backend(self, model):
-        """Return this thread's Pinocchio backend of `model`."""
-        key = (threading.get_ident(), id(model))
-        with self._lock:
-            if key not in self._backends:
-                self._backends[key] = PinocchioBackend(model)
-            return self._backends[key]
-
-    def fk(self, theta, frame):
-        """Return frame_in_base (4, 4) of the default model at theta (m,)."""
-        return self.backend(self.model).frame_pose(np.asarray(theta, dtype=float), frame)
-
-    def random_theta(self, rng):
-        """Return a random configuration (m,) of the default model."""
-        return self.model.random_configuration(rng)
-
-    def reaches(self, names, positions, targets, seed=None, weight=None):
-        """
-        Return '' if joints (names, positions) put every tip on its target, else why not.
-
-        targets: [(tip, PoseStamped)]; seed: {joint: position} at which a target given
-        in a moving link's frame is read (the node's semantics, on the tips' chain), or None;
-        weight: the effective orientation weight (None = the node's parameter).
-        """
-        tips = tuple(tip for tip, _ in targets)
-        model = self.model_for(tips)
-        if tuple(names) != tuple(model.joint_names):
-            return f'joint names {list(names)} are not {list(model.joint_names)}'
-        theta = np.array(positions, dtype=float)
-        if theta.shape != (model.m,) or not np.all(np.isfinite(theta)):
-            return f'joint positions {list(positions)} are not {model.m} finite numbers'
-        if not model.within_limits(theta, LIMIT_TOLERANCE):
-            return f'joint positions {theta.tolist()} break the limits'
-        weight = self.orientation_weight if weight is None else weight
-        backend = self.backend(model)
-        for tip, pose_stamped in targets:
-            target = pose_matrix_of(pose_stamped.pose)
-            if target is None:
-                return f'success claimed for a target without a pose: {pose_stamped.pose}'
-            frame = pose_stamped.header.frame_id
-            if frame not in ('', self.base_frame):
-                if seed is None:
-                    return f"success for a target in '{frame}' without a known seed"
-                at_seed = np.array([seed[n] for n in model.joint_names])
-                target = backend.frame_pose(at_seed, frame) @ target
-            error = pose_error(backend.frame_pose(theta, tip), target)
-            if not np.linalg.norm(error[:3]) <= POSITION_TOLERANCE:
-                return f'{tip} misses its target by {np.linalg.norm(error[:3]):.3g} m'
-            if weight > 0 and not np.linalg.norm(error[3:]) <= ORIENTATION_TOLERANCE:
-                return f'{tip} misses its orientation by {np.linalg.norm(error[3:]):.3g} rad'
-        return ''
 
 
 # ---------------------------------------------------------------- request cases
@@ -363,10 +220,10 @@ def solve_cases(draw, check):
         invalid['frame'] = Response.FRAME_TRANSFORM_FAILURE
     request.target = _pose_stamped(position, quaternion, frame)
     request.seed_names, request.seed_positions = names, seed_positions
-    method = draw(st.one_of(st.just(''), st.just(''), st.sampled_from(METHODS),
+    method = draw(st.one_of(st.just(''), st.just(''), st.sampled_from(STEP_METHODS),
                             st.sampled_from(('simplex', 'NEWTON', ' newton', 'lm', 'newton\t',
                                              'é' * 3))))
-    if method and method not in METHODS:
+    if method and method not in STEP_METHODS:
         invalid['method'] = Response.UNKNOWN_METHOD
     request.method = method
     for field, valid, bad in (
@@ -402,39 +259,6 @@ def empty_case():
     return Case(SolveIK.Request(), label='empty')
 
 
-def judge(check, case, response):
-    """
-    Return the list of problems with `response` to `case` (empty when it is right).
-
-    Every answer has a known code and a message; success agrees with its code; a request
-    with invalid fields never succeeds, and with a single invalid field gets that field's
-    code; a valid request gets success or a no-solution code; a success is checked by FK.
-    """
-    problems = []
-    if response.error_code not in ERROR_CODES:
-        problems.append(f'unknown error code {response.error_code}')
-    if not response.message:
-        problems.append('empty message')
-    if response.success != (response.error_code == Response.SUCCESS):
-        problems.append(f'success={response.success} with code {response.error_code}')
-    codes = set(case.invalid.values())
-    if case.invalid and response.success:
-        problems.append(f'success for an invalid request ({sorted(case.invalid)})')
-    if len(case.invalid) == 1 and not case.ambiguous and response.error_code not in codes:
-        problems.append(f'code {ERROR_CODES.get(response.error_code)} for invalid '
-                        f'{sorted(case.invalid)}; expected {ERROR_CODES[codes.pop()]}: '
-                        f'{response.message}')
-    if not case.invalid and not case.ambiguous and response.error_code not in VALID_OUTCOMES:
-        problems.append(f'code {ERROR_CODES.get(response.error_code)} for a valid request: '
-                        f'{response.message}')
-    if response.success:
-        why = check.reaches(response.joint_names, response.positions,
-                            case.targets(check), case.seed, case.weight)
-        if why:
-            problems.append(f'false success: {why}')
-    return problems
-
-
 def target_messages(check):
     """
     Return a strategy of (PoseStamped, usable?) for the target topic.
@@ -458,58 +282,43 @@ def target_messages(check):
 # ---------------------------------------------------------------- clients
 
 
-class CallingClient:
-    """An rclpy node of its own, spun by its own executor in a thread; calls time out."""
+def long_profile(examples, random_seed):
+    """
+    Return hypothesis' decorator of the benchmark's runs: `examples` draws from a fixed seed.
 
-    def __init__(self, name, context=None):
-        """Create the node and start spinning it (rclpy must be initialised)."""
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+    Generation only (no shrinking), no database, no deadline, no health check: every draw is
+    a measured case. Apply it to a function already wrapped by `given`.
+    """
+    def decorate(test):
+        return seed(random_seed)(settings(
+            max_examples=examples, deadline=None, database=None, phases=[Phase.generate],
+            suppress_health_check=list(HealthCheck))(test))
+    return decorate
 
-        self.node = rclpy.create_node(name, context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
-        self._clients = {}
 
-    def client(self, service_type, name):
-        """
-        Return a cached service client whose reply queue keeps all replies.
+def publish_targets(recorder, check, profile, pause, stop=lambda: False):
+    """
+    Publish generated target poses (`target_messages(check)`) through a StreamRecorder.
 
-        rmw_fastrtps hands every reply of a service to the reader of every client, each
-        taking them one per executor wake-up and keeping its own; a client whose executor
-        is starved while other clients keep calling finds its reply pushed out of a keep-last
-        queue (4 processes x 2,500 calls on 2 busy cores: 4-6 lost at the default depth 10,
-        0-2 at depth 100, none with keep all; benchmark/results/reliability_hardening.md).
-        """
-        key = (service_type, name)
-        if key not in self._clients:
-            self._clients[key] = self.node.create_client(
-                service_type, name, qos_profile=QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                                                           depth=1))
-        return self._clients[key]
+    profile: hypothesis settings (a decorator) of the run; pause [s] after each message;
+    stop: a callable, true when the remaining draws are to be skipped. Returns the usable
+    messages [(time sent [s], PoseStamped)]: those the node may answer.
+    """
+    usable = []
 
-    def call(self, service_type, name, request, timeout=10.0):
-        """Return the response, or None if none arrived within `timeout` [s] (or rclpy is down)."""
-        if not self.node.context.ok():
-            return None
-        client = self.client(service_type, name)
-        if not client.wait_for_service(timeout_sec=timeout):
-            return None
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            client.remove_pending_request(future)
-            return None
-        return future.result()
+    @profile
+    @given(item=target_messages(check))
+    def storm(item):
+        if stop():
+            return
+        message, good = item
+        sent_at = recorder.publish(message)
+        if good:
+            usable.append((sent_at, message))
+        time.sleep(pause)
 
-    def close(self):
-        """Stop spinning and destroy the node."""
-        self.executor.shutdown(timeout_sec=5.0)
-        self.node.destroy_node()
-        self._thread.join(timeout=5.0)
+    storm()
+    return usable
 
 
 def reachable_request(check, rng, seeded=True):
@@ -633,45 +442,6 @@ class StreamRecorder:
         """Destroy the publisher and the subscription."""
         self.node.destroy_publisher(self.publisher)
         self.node.destroy_subscription(self.subscription)
-
-
-def match_joint_states(checks, sent, received, window=5.0):
-    """
-    Match every received joint state to a sent target its FK reaches (position).
-
-    checks: RobotCheck of every robot the node may be serving, told apart by joint names.
-    Returns (latencies [s] in arrival order, unmatched count, robots seen {name: count},
-    problems): a joint state that matches no target sent before it within `window` [s], or
-    breaks its robot's limits, is unmatched and a false success.
-    """
-    by_joints = {tuple(check.joint_names): check for check in checks}
-    times = np.array([t for t, _ in sent])
-    targets = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
-                        for _, m in sent]) if sent else np.zeros((0, 3))
-    latencies, unmatched, seen, problems = [], 0, {}, []
-    for arrival, names, joints in received:
-        check = by_joints.get(tuple(names))
-        if check is None:
-            unmatched += 1
-            problems.append(f'joint state for unknown joints {names}')
-            continue
-        seen[names[0]] = seen.get(names[0], 0) + 1
-        theta = np.array(joints)
-        if not check.model.within_limits(theta, LIMIT_TOLERANCE):
-            unmatched += 1
-            problems.append(f'joint state {joints} breaks the limits')
-            continue
-        reached = check.fk(theta, check.tip_frame)[:3, 3]
-        low, high = np.searchsorted(times, [arrival - window, arrival])
-        distance = np.linalg.norm(targets[low:high] - reached, axis=1)
-        hits = np.flatnonzero(distance <= POSITION_TOLERANCE)
-        if hits.size:
-            latencies.append(arrival - times[low + hits[-1]])
-        else:
-            unmatched += 1
-            problems.append(f'joint state {names}={joints} reaches {reached.tolist()}, '
-                            'no target sent')
-    return np.array(latencies), unmatched, seen, problems
 
 
 def planar_target(rng, low=0.4, high=1.4):
@@ -848,3 +618,57 @@ def kill_and_restart(start_node, check, service, clients, seconds_before, second
             client.close()
         node.stop()
     return dict(counts, problems=problems, kill_code=kill_code, output=node.output)
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def reference_request():
+    """Return a 2-link request with an explicit seed: the same request gives the same answer."""
+    request = SolveIK.Request()
+    request.target.pose.position.x, request.target.pose.position.y = 0.7, -1.1
+    request.seed_names, request.seed_positions = ['joint1', 'joint2'], [0.3, 0.4]
+    return request
+
+
+def _raw_value(kind, **field):
+    """Return a ParameterValue of an explicit type (for the wrong-type cases)."""
+    return ParameterValue(type=kind, **field)
+
+
+# (name, value) pairs the node must reject, each with a reason, changing nothing.
+BAD_PARAMETERS = [
+    ('solver.damping', value_of(math.nan)),
+    ('solver.damping', value_of(math.inf)),
+    ('solver.damping', value_of(-math.inf)),
+    ('solver.damping', value_of(1e300)),
+    ('solver.timeout', value_of(math.nan)),
+    ('solver.timeout', value_of(-0.001)),
+    ('solver.timeout', value_of(math.inf)),
+    ('solver.orientation_weight', value_of(math.nan)),
+    ('solver.orientation_tolerance', value_of(4.0)),
+    ('solver.position_tolerance', value_of(0.0)),
+    ('following.max_joint_step', value_of(math.inf)),
+    ('following.max_joint_step', value_of(-1.0)),
+    ('solver.max_iterations', value_of(2 ** 62)),
+    ('solver.max_iterations', value_of(-(2 ** 63))),
+    ('solver.max_restarts', value_of(-1)),
+    ('solver.random_seed', value_of(2 ** 40)),
+    ('solver.random_seed', value_of(-5)),
+    ('solver.damping', value_of('0.1')),
+    ('solver.damping', value_of(True)),
+    ('solver.max_iterations', value_of(1.5)),
+    ('solver.max_iterations', value_of('100')),
+    ('solver.solution_choice', value_of('nearest')),
+    ('solver.solution_choice', value_of(1)),
+    ('solver.method', value_of('')),
+    ('solver.method', _raw_value(ParameterType.PARAMETER_STRING_ARRAY,
+                                 string_array_value=['newton'])),
+    ('following.publish_best_effort', value_of(1)),
+    ('following.publish_best_effort', value_of('true')),
+    ('base_frame', value_of(2.0)),
+    ('tip_frame', _raw_value(ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0])),
+    ('robot_description', value_of('<robot name="empty"></robot>')),
+    ('following.joint_states_output_topic', value_of('/elsewhere')),
+    ('no.such.parameter', value_of(1.0)),
+]
