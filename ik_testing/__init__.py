@@ -6,8 +6,8 @@ is installed. pytest finds it through `pythonpath = .` (setup.cfg); a benchmark 
 puts the repository root on sys.path before importing it. Neither test/ nor benchmark/
 imports the other.
 
-- `ik_testing.robots`: the bundled and generated URDFs, Pinocchio backends of the test
-  robots (`backend_of`).
+- `ik_testing.robots`: the bundled and generated URDFs (`TREE`: every joint type),
+  Pinocchio backends of the test robots (`backend_of`).
 - `ik_testing.processes`: `ChildProcess` and `NodeProcess`, a real ik_node process with
   its output captured; `example_node`, `topic_node`.
 - `ik_testing.clients`: `CallingClient`, the one rclpy client spun in a thread of its own

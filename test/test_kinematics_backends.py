@@ -17,10 +17,10 @@ from ik_service.core.robots import load_example_robot
 from ik_service.reference.numpy_backend import NumpyBackend
 from ik_service.reference.urdf import parse_urdf
 from ik_testing.numeric import central_difference
+from ik_testing.robots import TREE
 import numpy as np
 import pytest
 
-from test_kinematics_urdf import TREE
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TWO_LINK_URDF = REPO_ROOT / 'config' / 'two_link.urdf'

@@ -13,7 +13,9 @@ from geometry_msgs.msg import PoseStamped
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot, example_robot_data_dir
+from ik_service.reference.urdf import read_urdf_file
 from ik_testing.judge import matrix_quaternion, RobotCheck
+from ik_testing.robots import TREE
 import numpy as np
 import pytest
 
@@ -22,6 +24,8 @@ PR2 = os.path.join(example_robot_data_dir(), 'pr2_description', 'urdf', 'pr2.urd
 
 def _robot(name):
     """Return (URDF path, base, tips) of a test robot."""
+    if name == 'tree':  # a mimic joint, floating and planar joints locked off the chains
+        return TREE, 'base', ('tool', 'finger')
     if name == 'pr2':
         return PR2, 'torso_lift_link', ('r_gripper_tool_frame',)
     if name == 'panda_from_link2':
@@ -39,13 +43,14 @@ def _target(pose):
     return message
 
 
-@pytest.mark.parametrize('name', ('panda', 'panda_from_link2', 'allegro', 'talos_arms', 'z1',
-                                  'pr2'))
+@pytest.mark.parametrize('name', ('tree', 'panda', 'panda_from_link2', 'allegro', 'talos_arms',
+                                  'z1', 'pr2'))
 def test_the_judge_agrees_with_the_reduced_model_on_every_frame(name):
     path, base, tips = _robot(name)
-    model = RobotModel.from_urdf_file(path, base, tips)
+    xml = path if name == 'tree' else read_urdf_file(path)
+    model = RobotModel.from_urdf_string(xml, base, tips)
     backend = PinocchioBackend(model)
-    check = RobotCheck.from_file(path, base, tips[0])
+    check = RobotCheck(xml, base, tips[0])
     assert check.chain(tips) == model.joint_names
     lower, upper = check.limits(model.joint_names)
     np.testing.assert_array_equal(lower, model.lower)
