@@ -24,9 +24,9 @@ import numpy as np
 import pinocchio as pin
 
 Response = SolveIK.Response
-CODE_NAMES = ('SUCCESS', 'FAILURE', 'TIMED_OUT', 'INVALID_ROBOT_STATE', 'INVALID_LINK_NAME',
-              'FRAME_TRANSFORM_FAILURE', 'NO_IK_SOLUTION', 'INVALID_REQUEST', 'UNKNOWN_METHOD',
-              'NO_ROBOT_MODEL')
+CODE_NAMES = ('SUCCESS', 'FAILURE', 'TIMED_OUT', 'GOAL_IN_COLLISION', 'INVALID_ROBOT_STATE',
+              'INVALID_LINK_NAME', 'FRAME_TRANSFORM_FAILURE', 'COLLISION_CHECKING_UNAVAILABLE',
+              'NO_IK_SOLUTION', 'INVALID_REQUEST', 'UNKNOWN_METHOD', 'NO_ROBOT_MODEL')
 ERROR_CODES = {getattr(Response, name): name for name in CODE_NAMES}
 # Outcomes of a request without any invalid field.
 VALID_OUTCOMES = (Response.SUCCESS, Response.NO_IK_SOLUTION, Response.TIMED_OUT)

@@ -9,12 +9,13 @@ obstacles go through ~/apply_obstacles and the ~/obstacles topic, the solves thr
 import math
 import os
 
-from conftest import example_node, NodeProcess, wait_for
 from geometry_msgs.msg import Pose
 from ik_service.core.robots import example_robot_data_dir
 from ik_service.ros.conversions import matrix_to_pose
 from ik_service_interfaces.msg import Obstacle, Obstacles
 from ik_service_interfaces.srv import ApplyObstacles, SolveIK
+from ik_testing.clients import wait_for
+from ik_testing.processes import example_node, NodeProcess
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shape_msgs.msg import SolidPrimitive
