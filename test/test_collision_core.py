@@ -275,3 +275,110 @@ def test_padding_keeps_the_clearance(panda_geometry):
             assert not independent_collision(model, result.theta, judge, padding=0.02)
             checked += 1
     assert checked >= 20
+
+
+def test_position_only_answers_are_steered_clear_along_the_free_joints(panda_geometry):
+    model, geometry, backend = panda_geometry
+    scene, judge = _scene_and_judge(model)
+    checker = CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+    solver = Solver(backend)
+    options = OPTIONS.replace(orientation_weight=0.0)
+    rng = np.random.default_rng(21)
+    steered = 0
+    for _ in range(300):
+        theta = model.random_configuration(rng)
+        if independent_collision(model, theta, judge):
+            continue
+        target = backend.tip_poses(theta)[0]  # orientation_weight 0: its position only
+        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
+        assert result.success, result.message
+        assert not independent_collision(model, result.theta, judge)
+        steered += 'steered clear' in result.note
+        if steered == 2:
+            break
+    assert steered == 2
+
+
+def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
+    from ik_service.solvers import solve_path
+
+    model, geometry, backend = panda_geometry
+    start_theta = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    start = backend.tip_poses(start_theta)[0]
+    waypoints = []
+    for offset in (0.1, 0.2, 0.3):
+        waypoint = start.copy()
+        waypoint[:3, 3] += [0.0, offset, 0.0]
+        waypoints.append(waypoint)
+    options = OPTIONS.replace(timeout=0.2)
+    free = solve_path(backend, waypoints, start_theta, options, max_step=0.01,
+                      jump_threshold=0.2)
+    assert free.fraction == 1.0, free.message
+    # a post on the line at 0.25 m: the hand, 0.2 m wide, meets it on the second segment
+    post_position = start[:3, 3] + [0.0, 0.25, 0.0]
+    post = Obstacle.of('post', 'panda_link0', _translation(*post_position),
+                       [Shape.of('cylinder', (0.3, 0.02))])
+    checker = CollisionChecker(model, geometry.for_model(model),
+                               Scene(model.frame_names).add(post), 0.0)
+    blocked = solve_path(backend, waypoints, start_theta, options, max_step=0.01,
+                         jump_threshold=0.2, collisions=checker)
+    assert blocked.reason in (IN_COLLISION, 'jump'), blocked.message
+    assert blocked.failed_waypoint == 1 and 0.3 < blocked.fraction < 0.5, blocked.message
+    for theta in blocked.theta[1:]:
+        assert checker.first_collision(theta) is None
+    if blocked.reason == IN_COLLISION:
+        assert "vs obstacle 'post'" in blocked.message
+
+
+@pytest.mark.parametrize('relative, geometries', [
+    ('ur_description/urdf/ur5_robot.urdf', 8),
+    ('baxter_description/urdf/baxter.urdf', 41),
+    ('talos_data/robots/talos_full_v2.urdf', 52),  # writes package:///example-robot-data/...
+])
+def test_example_robot_data_meshes_resolve_from_the_folders_above_the_urdf(relative,
+                                                                           geometries):
+    path = os.path.join(ROBOTS, relative)
+    xml = open(path).read()
+    full = build_full_model(xml, parse_urdf(xml))
+    geometry = RobotGeometry(xml, full, path)  # no package_dirs: found above the file
+    assert geometry.geometry_model.ngeoms == geometries
+    assert geometry.pair_rule == 'adjacent' and len(geometry.geometry_model.collisionPairs) > 0
+
+
+def test_every_success_in_a_fuzz_of_targets_and_obstacles_is_collision_free(panda_geometry):
+    import coal
+
+    model, geometry, backend = panda_geometry
+    robot_geometry = geometry.for_model(model)
+    solver = Solver(backend)
+    rng = np.random.default_rng(23)
+    options = OPTIONS.replace(timeout=0.05)
+    outcomes = {'free': 0, IN_COLLISION: 0, 'other': 0}
+    for case in range(60):
+        scene, judge = Scene(model.frame_names), []
+        for index in range(int(rng.integers(1, 4))):
+            pose = np.eye(4)
+            pose[:3, :3] = pin.exp3(rng.uniform(-np.pi, np.pi, 3))
+            pose[:3, 3] = rng.uniform((-0.7, -0.7, 0.0), (0.7, 0.7, 1.0))
+            kind = ('box', 'sphere', 'cylinder')[index % 3]
+            if kind == 'box':
+                size = tuple(rng.uniform(0.05, 0.3, 3))
+                shape = coal.Box(*size)
+            elif kind == 'sphere':
+                size = (rng.uniform(0.03, 0.15),)
+                shape = coal.Sphere(size[0])
+            else:
+                size = (rng.uniform(0.1, 0.5), rng.uniform(0.02, 0.1))
+                shape = coal.Cylinder(size[1], size[0])
+            scene = scene.add(Obstacle.of(f'o{index}', 'panda_link0', pose,
+                                          [Shape.of(kind, size)]))
+            judge.append((f'o{index}', pose, shape))
+        checker = CollisionChecker(model, robot_geometry, scene, 0.0)
+        target = backend.tip_poses(model.random_configuration(rng))[0]
+        result = solver.solve(target, model.mid_configuration(), options, collisions=checker)
+        if result.success:
+            assert not independent_collision(model, result.theta, judge), (case, result.message)
+            outcomes['free'] += 1
+        else:
+            outcomes[IN_COLLISION if result.reason == IN_COLLISION else 'other'] += 1
+    assert outcomes['free'] >= 30 and outcomes[IN_COLLISION] >= 1, outcomes

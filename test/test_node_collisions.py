@@ -16,9 +16,11 @@ from ik_service_interfaces.msg import Obstacle, Obstacles
 from ik_service_interfaces.srv import ApplyObstacles, SolveIK
 from ik_testing.clients import wait_for
 from ik_testing.processes import example_node, NodeProcess
+from ik_testing.robots import TWO_LINK_URDF
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shape_msgs.msg import SolidPrimitive
+from visualization_msgs.msg import MarkerArray
 
 NAMESPACE = '/collide'
 SOLVE = f'{NAMESPACE}/ik_service/solve'
@@ -138,6 +140,18 @@ def test_obstacles_from_the_latched_topic_reach_the_scene(panda_node, ros_client
             _obstacle('wall', kind=SolidPrimitive.BOX, dimensions=(0.05, 1.0, 1.0),
                       position=(-0.6, 0.0, 0.5))]))
         assert wait_for(lambda: _apply(ros_client).ids == ['wall'], timeout=10.0)
+        arrays = []
+        subscription = ros_client.node.create_subscription(
+            MarkerArray, f'{NAMESPACE}/ik_service/obstacle_markers', arrays.append, latched)
+        try:
+            assert wait_for(lambda: arrays, timeout=10.0)  # latched: the scene as it is
+            markers = [m for m in arrays[-1].markers if m.ns == 'obstacle:wall']
+            assert len(markers) == 1 and markers[0].type == markers[0].CUBE
+            assert (markers[0].scale.x, markers[0].scale.y, markers[0].scale.z) == (0.05, 1, 1)
+            assert markers[0].header.frame_id == 'panda_link0'
+            assert markers[0].pose.position.x == -0.6
+        finally:
+            ros_client.node.destroy_subscription(subscription)
     finally:
         ros_client.node.destroy_publisher(publisher)
         _apply(ros_client, _obstacle('', Obstacle.REMOVE))
@@ -163,3 +177,136 @@ def _unavailable(ros_client):
     response = ros_client.call(SolveIK, '/collide_two/ik_service/solve', request)
     assert response.error_code == SolveIK.Response.INVALID_REQUEST
     assert 'collisions is 9' in response.message
+
+
+def _set(ros_client, node_name, **values):
+    """Set string parameters of `node_name` at once (one atomic call); return its result."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParametersAtomically
+
+    request = SetParametersAtomically.Request(parameters=[Parameter(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))
+        for name, value in values.items()])
+    return ros_client.call(SetParametersAtomically, f'{node_name}/set_parameters_atomically',
+                           request).result
+
+
+def test_a_robot_swap_carries_the_scene_or_drops_what_the_new_robot_lacks(
+        ros_client, panda, mid_poses):
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    node = example_node('panda', '/collide_swap',
+                        ['-p', f'robot_description_semantic_file:={SRDF}'])
+    apply = '/collide_swap/ik_service/apply_obstacles'
+    solve = '/collide_swap/ik_service/solve'
+    try:
+        ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
+        assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
+        request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+        request.target.pose = matrix_to_pose(tip)
+        request.seed_names, request.seed_positions = list(model.joint_names), theta.tolist()
+        assert ros_client.call(SolveIK, solve, request).error_code == \
+            SolveIK.Response.GOAL_IN_COLLISION
+        # a new model of the same robot: the scene and the geometry come along
+        assert _set(ros_client, '/collide_swap/ik_service', tip_frame='panda_hand').successful
+        assert ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request()).ids == ['ball']
+        request.target.pose = matrix_to_pose(panda[1].frame_pose(theta, 'panda_hand'))
+        answer = ros_client.call(SolveIK, solve, request)
+        assert answer.error_code == SolveIK.Response.GOAL_IN_COLLISION, answer.message
+        # another robot: the ball hung on panda_link0 goes, and there is no geometry
+        assert _set(ros_client, '/collide_swap/ik_service', robot_description_file=TWO_LINK_URDF,
+                    base_frame='', tip_frame='').successful
+        assert ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request()).ids == []
+        request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+        request.target.pose.position.x, request.target.pose.position.y = 1.2, 0.5
+        answer = ros_client.call(SolveIK, solve, request)
+        assert answer.error_code == SolveIK.Response.COLLISION_CHECKING_UNAVAILABLE
+        assert 'removed' in node.output and "'ball'" in node.output
+    finally:
+        node.assert_stops_cleanly()
+
+
+def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
+        ros_client, panda, mid_poses):
+    import threading
+
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    namespace = '/collide_follow'
+    node = example_node('panda', namespace, ['-p', 'collision.avoid:=true'])
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    states, lock = [], threading.Lock()
+
+    def received(message):
+        with lock:
+            states.append(message)
+    semantic = ros_client.node.create_publisher(String, f'{namespace}/robot_description_semantic',
+                                                latched)
+    targets = ros_client.node.create_publisher(PoseStamped, f'{namespace}/ik_service/target_pose',
+                                               1)
+    subscription = ros_client.node.create_subscription(JointState, f'{namespace}/joint_states',
+                                                       received, 10)
+    apply = f'{namespace}/ik_service/apply_obstacles'
+    try:
+        assert wait_for(lambda: 'no SRDF: every pair but adjacent links' in node.output)
+        semantic.publish(String(data=open(SRDF).read()))
+        assert wait_for(lambda: 'reloaded with the SRDF of the topic' in node.output,
+                        timeout=20.0), node.output
+        assert 'the SRDF disables the others' in node.output
+        ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
+        assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
+        target = PoseStamped(pose=matrix_to_pose(tip))
+        for _ in range(5):  # every pose-reaching answer collides: nothing is published
+            targets.publish(target)
+            wait_for(lambda: False, timeout=0.2)
+        assert wait_for(lambda: 'in_collision' in node.output, timeout=10.0), node.output
+        with lock:
+            assert not states
+        ros_client.call(ApplyObstacles, apply, ApplyObstacles.Request(
+            obstacles=[_obstacle('', Obstacle.REMOVE)]))
+
+        def published():
+            targets.publish(target)
+            with lock:
+                return list(states)
+        got = wait_for(published, timeout=20.0)
+        assert got and got[-1].name == list(model.joint_names)
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        ros_client.node.destroy_publisher(targets)
+        ros_client.node.destroy_publisher(semantic)
+        node.assert_stops_cleanly()
+
+
+def test_an_srdf_that_is_not_one_is_refused_and_the_robot_kept(panda_node, ros_client):
+    for text, words in (('<robot', 'the SRDF is not XML'),
+                        ('<semantic/>', 'root element is <semantic>, not <robot>')):
+        result = _set(ros_client, f'{NAMESPACE}/ik_service', robot_description_semantic=text)
+        assert not result.successful and words in result.reason, result.reason
+    request = SolveIK.Request(collisions=SolveIK.Request.COLLISIONS_AVOID)
+    request.target.pose.position.x, request.target.pose.position.z = 0.4, 0.4
+    request.target.pose.orientation.x = 1.0
+    assert ros_client.call(SolveIK, SOLVE, request).success  # still Panda, with its geometry
+
+
+def test_a_huge_request_of_obstacles_is_refused_whole(panda_node, ros_client):
+    many = [_obstacle(f'o{i}', position=(0.0, 2.0 + i, 0.0)) for i in range(10001)]
+    response = _apply(ros_client, *many)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 10000' in response.message and response.ids == []
+    shapes = _obstacle('crowd', position=(0.0, 3.0, 0.0))
+    shapes.primitives = [SolidPrimitive(type=SolidPrimitive.SPHERE, dimensions=[0.01])] * 100
+    shapes.primitive_poses = [Pose()] * 100
+    crowds = []
+    for i in range(11):
+        crowd = Obstacle(id=f'crowd{i}', operation=Obstacle.ADD, pose=shapes.pose,
+                         primitives=shapes.primitives, primitive_poses=shapes.primitive_poses)
+        crowds.append(crowd)
+    response = _apply(ros_client, *crowds)
+    assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
+    assert 'at most 1000' in response.message and response.ids == []
