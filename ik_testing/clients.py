@@ -106,21 +106,38 @@ class RosClient(CallingClient):
         The first call to a service name is sent again, after 1, 2, 4, ... s, until one copy
         is answered: just after discovery the server may not have matched this client's
         reply reader yet, and rmw_fastrtps drops a reply it cannot deliver within 100 ms
-        (a fresh PR2 node's first reply was lost so on a busy CI machine). Later calls to
-        the name are sent once, so a node that stops answering still fails the test.
+        (a fresh PR2 node's first reply was lost so on a busy CI machine). Every copy stays
+        pending until the first answer or `timeout` [s], so a slow first answer (a solve
+        that runs to its solver timeout, the copies queued behind it) is still taken.
+        Later calls to the name are sent once, so a node that stops answering still fails
+        the test.
         """
         deadline = time.monotonic() + timeout
-        assert self.client(service_type, name).wait_for_service(timeout_sec=timeout), \
-            f'{name} is not available'
+        client = self.client(service_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f'{name} is not available'
+        assert self.node.context.ok(), 'rclpy is shut down'
+        done = threading.Event()
+        futures = []
+
+        def send():
+            future = client.call_async(request)
+            future.add_done_callback(lambda _: done.set())
+            futures.append(future)
+
+        send()
         wait = timeout if name in self._answered else 1.0
-        response = None
-        while response is None and time.monotonic() < deadline:
-            wait = min(wait, max(deadline - time.monotonic(), 0.0))
-            response = super().call(service_type, name, request, wait)
+        while not done.wait(max(min(wait, deadline - time.monotonic()), 0.0)):
+            if time.monotonic() >= deadline:
+                break
+            send()
             wait *= 2
-        assert response is not None, f'{name} did not answer within {timeout} s'
+        answered = next((future for future in futures if future.done()), None)
+        for future in futures:
+            if not future.done():
+                client.remove_pending_request(future)
+        assert answered is not None, f'{name} did not answer within {timeout} s'
         self._answered.add(name)
-        return response
+        return answered.result()
 
     def solve(self, request, service='/ik_service/solve'):
         """Call the SolveIK service `service`; return its response."""
