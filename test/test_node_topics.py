@@ -136,7 +136,10 @@ def test_a_stream_of_targets_is_answered_by_matching_joint_states(node, ros_clie
     publisher = ros_client.node.create_publisher(PoseStamped, '/params/ik_service/target_pose',
                                                  1)
     try:
-        assert wait_for(lambda: publisher.get_subscription_count() > 0)
+        # both ways matched: a joint state published before this subscription matched the
+        # node's publisher is lost (it is not latched), and no other would follow
+        assert wait_for(lambda: publisher.get_subscription_count() > 0
+                        and subscription.get_publisher_count() > 0)
         for k in range(10):
             target = (1.5 * math.cos(0.1 * k), 1.5 * math.sin(0.1 * k))
             message = PoseStamped()
