@@ -9,12 +9,14 @@ obstacles go through ~/apply_obstacles and the ~/obstacles topic, the solves thr
 import math
 import os
 
-from conftest import example_node, NodeProcess, wait_for
 from geometry_msgs.msg import Pose
 from ik_service.core.robots import example_robot_data_dir
 from ik_service.ros.conversions import matrix_to_pose
 from ik_service_interfaces.msg import Obstacle, Obstacles
 from ik_service_interfaces.srv import ApplyObstacles, SolveIK
+from ik_testing.clients import wait_for
+from ik_testing.processes import example_node, NodeProcess
+from ik_testing.robots import TWO_LINK_URDF
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shape_msgs.msg import SolidPrimitive
@@ -191,8 +193,6 @@ def _set(ros_client, node_name, **values):
 
 def test_a_robot_swap_carries_the_scene_or_drops_what_the_new_robot_lacks(
         ros_client, panda, mid_poses):
-    from conftest import TWO_LINK_URDF
-
     model = panda[0]
     theta, tip, hand = mid_poses
     node = example_node('panda', '/collide_swap',
