@@ -359,3 +359,26 @@ def test_every_success_in_a_fuzz_of_targets_and_obstacles_is_collision_free(pand
         else:
             outcomes[IN_COLLISION if result.reason == IN_COLLISION else 'other'] += 1
     assert outcomes['free'] >= 30 and outcomes[IN_COLLISION] >= 1, outcomes
+
+
+def test_a_batch_keeps_clear_and_changes_only_the_colliding_answers(table_and_box):
+    from ik_service.solvers import solve_batch
+
+    model, backend, _, judge, checker = table_and_box
+    rng = np.random.default_rng(31)
+    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
+                      for _ in range(200)])
+    plain = solve_batch(backend, poses, None, OPTIONS)
+    clear = solve_batch(backend, poses, None, OPTIONS, collisions=checker)
+    colliding = [i for i in np.flatnonzero(plain.success)
+                 if independent_collision(model, plain.theta[i], judge)]
+    assert len(colliding) >= 2  # the scene matters for these targets
+    for i in range(len(poses)):
+        if clear.success[i]:
+            assert not independent_collision(model, clear.theta[i], judge)
+        if i not in colliding and plain.success[i]:
+            np.testing.assert_array_equal(clear.theta[i], plain.theta[i])
+        if i in colliding:
+            assert clear.success[i] or clear.reasons[i] == IN_COLLISION
+            if clear.success[i]:
+                assert not np.array_equal(clear.theta[i], plain.theta[i])

@@ -310,3 +310,24 @@ def test_a_huge_request_of_obstacles_is_refused_whole(panda_node, ros_client):
     response = _apply(ros_client, *crowds)
     assert response.error_code == ApplyObstacles.Response.INVALID_REQUEST
     assert 'at most 1000' in response.message and response.ids == []
+
+
+def test_a_batch_over_ros_takes_the_scene(panda_node, ros_client, panda, mid_poses):
+    from ik_service_interfaces.srv import SolveBatch
+
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    assert _apply(ros_client, _obstacle('ball', position=tuple(hand))).ids == ['ball']
+    try:
+        request = SolveBatch.Request(targets=[matrix_to_pose(tip)] * 3,
+                                     seed_names=list(model.joint_names),
+                                     seed_positions=theta.tolist(),
+                                     collisions=SolveBatch.Request.COLLISIONS_AVOID)
+        service = f'{NAMESPACE}/ik_service/solve_batch'
+        blocked = ros_client.call(SolveBatch, service, request)
+        assert not blocked.success and list(blocked.error_codes) == [
+            SolveBatch.Response.GOAL_IN_COLLISION] * 3, blocked.message
+        request.collisions = SolveBatch.Request.COLLISIONS_IGNORE
+        assert ros_client.call(SolveBatch, service, request).solved == [True] * 3
+    finally:
+        _apply(ros_client, _obstacle('', Obstacle.REMOVE))

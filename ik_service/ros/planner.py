@@ -64,7 +64,7 @@ class Planner:
         session, settings, _ = self._node.current()
         try:
             return handle_batch(session, settings.options, settings.values, request,
-                                response)
+                                response, self._node.collision_settings(settings.values))
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             return self._failed(SolveBatch.Response(), 'solve_batch', exc)
 

@@ -156,11 +156,12 @@ def _batch_seeds(session, model, request, count):
     return seeds[0] if len(seeds) == 1 else seeds
 
 
-def handle_batch(session, options, values, request, response):
+def handle_batch(session, options, values, request, response, collisions):
     """
     Answer one SolveBatch request by filling `response`; never raises for a bad request.
 
-    values: the node's parameter values (batch.max_targets bounds the request).
+    values: the node's parameter values (batch.max_targets bounds the request);
+    collisions: the node's CollisionSettings.
     """
     started = time.perf_counter()
     if session is None:
@@ -186,8 +187,10 @@ def handle_batch(session, options, values, request, response):
             at = model.mid_configuration() if seeds is None else np.atleast_2d(seeds)[0]
             frame = target_of(session, model, at, tip, _stamped(request), 'frame_id')
             poses = np.einsum('ij,njk->nik', frame.target_in_base, poses)
+        options_of_request = request_options(options, request)
+        checker = checker_of(session, model, collisions, request.collisions)
         result = solve_batch(session.solver_for(model).backend, poses, seeds,
-                             request_options(options, request), tip)
+                             options_of_request, tip, collisions=checker)
         response.joint_names = list(model.joint_names)
         response.solved = result.success.tolist()
         response.error_codes = [response.SUCCESS if ok else

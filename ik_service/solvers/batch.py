@@ -116,16 +116,34 @@ def _compiled_rows(solver, search, frame, poses, seeds, workers):
                  outcomes['orientation_error'].copy(), [reasons[code] for code in codes],
                  outcomes['iterations'].astype(int), outcomes['attempts_started'].astype(int) - 1)
     for i in np.flatnonzero(outcomes['complete'] == 0):  # past the kept restarts: on its own
-        result = solver.solve(IKTarget(frame, poses[i]), seeds[i])
-        rows.success[i], rows.theta[i] = result.success, result.theta
-        rows.position_error[i] = result.position_error
-        rows.orientation_error[i] = result.orientation_error
-        rows.reasons[i] = result.reason
-        rows.iterations[i], rows.restarts[i] = result.iterations, result.restarts
+        _put(rows, i, solver.solve(IKTarget(frame, poses[i]), seeds[i]))
     return rows
 
 
-def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, workers=None):
+def _put(rows, i, result):
+    """Write the IKResult `result` into row i of `rows` (_Rows of arrays, in place)."""
+    rows.success[i], rows.theta[i] = result.success, result.theta
+    rows.position_error[i] = result.position_error
+    rows.orientation_error[i] = result.orientation_error
+    rows.reasons[i] = result.reason
+    rows.iterations[i], rows.restarts[i] = result.iterations, result.restarts
+
+
+def _keep_clear(rows, solver, frame, poses, seeds, collisions):
+    """
+    Replace every success of `rows` that collides by the avoiding search's answer (in place).
+
+    collisions: the CollisionChecker; each success gets its exact check, and a colliding one
+    is solved again by `Solver.solve(..., collisions=...)` from its seed, in this thread.
+    """
+    for i in np.flatnonzero(rows.success):
+        if collisions.colliding_pairs(rows.theta[i]):
+            _put(rows, i, solver.solve(IKTarget(frame, poses[i]), seeds[i],
+                                       collisions=collisions))
+
+
+def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, workers=None,
+                collisions=None):
     """
     Solve many independent targets of one tip frame; return a `BatchResult`.
 
@@ -133,7 +151,9 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
     seeds: None (each from the mid-range configuration), (m,) for all, or (N, m) one each
     [rad | m]; options: SolverOptions (None: the defaults); tip_frame: one of the model's
     tip frames (None: the first); workers: threads (None: one per core, fewer for a small
-    batch; compiled search only).
+    batch; compiled search only); collisions: a `CollisionChecker` of the backend's model,
+    or None: with one, every success is collision-free (the workers' answers are checked,
+    and a colliding one is solved again by the avoiding search, in the calling thread).
     Raises InvalidInputError for malformed poses, seeds or options, UnknownFrameError.
     """
     start = time.perf_counter()
@@ -154,5 +174,7 @@ def solve_batch(backend, poses, seeds=None, options=None, tip_frame=None, worker
         used = 1
         rows = _rows_of([solver.solve(IKTarget(frame, pose), seed)
                          for pose, seed in zip(poses, seeds)])
+    if collisions is not None:
+        _keep_clear(rows, solver, frame, poses, seeds, collisions)
     return BatchResult(*rows[:4], tuple(rows.reasons), rows.iterations, rows.restarts,
                        elapsed=time.perf_counter() - start, workers=used)
