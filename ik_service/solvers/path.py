@@ -147,7 +147,7 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
         raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '
                                 f'and max_rotation_step {max_rotation_step:g} rad; at most '
                                 f'{max_points} are allowed: take larger steps')
-    speeds = _velocities(model, velocity_scaling)
+    slowness = (1.0 / _velocities(model, velocity_scaling)).tolist()  # [s per rad | m]
     problem = search.problem
     thetas, times = [theta], [0.0]
     max_jump = max_position = max_orientation = 0.0
@@ -157,21 +157,22 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
         # the search of every point is the same: aim it, run it (Solver.solve's checks hold)
         problem.set_targets((IKTarget.of_rigid(frame, pose),))
         result = search.run(thetas[-1], clock())
-        step = np.abs(result.theta - thetas[-1])
-        jump = step.max()
+        # per joint |change| in floats: for m ~ 7 cheaper than numpy's reductions
+        step = [abs(change) for change in (result.theta - thetas[-1]).tolist()]
+        jump = max(step)
         if not result.success or jump > jump_threshold:
             where = f'point {number + 1} of {len(points)} (segment to waypoint {waypoint})'
             failed = waypoint
             if not result.success:
                 reason, message = result.reason, f'{where}: {result.reason}, {result.message}'
             else:
-                joint = model.joint_names[int(step.argmax())]
+                joint = model.joint_names[step.index(jump)]
                 reason = JUMP
                 message = (f"{where}: joint '{joint}' jumps {jump:.3g} > jump_threshold "
                            f'{jump_threshold:g}')
             break
         thetas.append(result.theta)
-        times.append(times[-1] + (step / speeds).max())
+        times.append(times[-1] + max(map(float.__mul__, step, slowness)))
         max_jump = max(max_jump, jump)
         max_position = max(max_position, result.position_error)
         max_orientation = max(max_orientation, result.orientation_error)
