@@ -90,7 +90,7 @@ def main():
     tree = parse_urdf(xml)
     full = build_full_model(xml, tree)
     model = RobotModel(xml, tree=tree, full=full)
-    geometry = RobotGeometry(xml, full, URDF, (), open(SRDF).read())
+    geometry = RobotGeometry(tree, full, URDF, (), open(SRDF).read())
     scene = Scene(model.frame_names)
     for name, position, size in OBSTACLES:
         scene = scene.add(Obstacle.of(name, 'panda_link0', placement(position),

@@ -127,7 +127,8 @@ class RobotSession:
             self.model.locked_joints)
         self.geometry, self.geometry_problem = None, ''
         try:
-            self.geometry = RobotGeometry(urdf_xml, self._full, urdf_path, package_dirs, srdf_xml)
+            self.geometry = RobotGeometry(self.urdf_tree, self._full, urdf_path, package_dirs,
+                                          srdf_xml)
             if not self.geometry.has_geometry:
                 self.geometry, self.geometry_problem = None, NO_COLLISION_GEOMETRY
         except CollisionGeometryError as exc:

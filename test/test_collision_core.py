@@ -38,14 +38,19 @@ def _translation(x, y, z):
     return pose
 
 
+def _read(path, xml=None):
+    """Return (URDFModel, Pinocchio's whole-URDF model) of a URDF file (or of its text)."""
+    xml = open(path).read() if xml is None else xml
+    tree = parse_urdf(xml)
+    return tree, build_full_model(xml, tree)
+
+
 @pytest.fixture(scope='module')
 def panda_geometry():
     """Return (model, RobotGeometry with the SRDF, backend) of Panda."""
-    xml = open(PANDA_URDF).read()
-    tree = parse_urdf(xml)
-    full = build_full_model(xml, tree)
-    geometry = RobotGeometry(xml, full, PANDA_URDF, (), open(PANDA_SRDF).read())
-    model = RobotModel(xml, tree=tree, full=full)
+    tree, full = _read(PANDA_URDF)
+    geometry = RobotGeometry(tree, full, PANDA_URDF, (), open(PANDA_SRDF).read())
+    model = RobotModel(open(PANDA_URDF).read(), tree=tree, full=full)
     return model, geometry, PinocchioBackend(model)
 
 
@@ -83,7 +88,7 @@ def test_panda_with_its_srdf_is_free_at_its_mid_configuration(panda_geometry):
     assert geometry.pair_rule == 'srdf' and geometry.has_geometry
     checker = CollisionChecker(model, geometry.for_model(model), Scene(model.frame_names), 0.0)
     assert checker.pairs == 44
-    assert checker.first_collision(model.mid_configuration()) is None
+    assert checker.colliding_pairs(model.mid_configuration()) == ()
     assert not independent_collision(model, model.mid_configuration(), [])
 
 
@@ -93,16 +98,17 @@ def test_a_folded_panda_collides_with_itself_and_the_pair_is_named(panda_geometr
     rng = np.random.default_rng(0)
     colliding = next(theta for theta in (model.random_configuration(rng) for _ in range(500))
                      if independent_collision(model, theta, []))
-    pair = checker.first_collision(colliding)
-    assert pair is not None and ' vs ' in pair
+    pairs = checker.colliding_pairs(colliding)
+    assert pairs
+    pair = checker.describe(pairs[0])
+    assert ' vs ' in pair
     assert all(side in model.frame_names for side in pair.split(' vs '))
 
 
 def test_without_an_srdf_only_adjacent_links_are_left_out(panda_geometry):
     model, with_srdf, _ = panda_geometry
-    xml = open(PANDA_URDF).read()
-    full = build_full_model(xml, parse_urdf(xml))
-    geometry = RobotGeometry(xml, full, PANDA_URDF)
+    tree, full = _read(PANDA_URDF)
+    geometry = RobotGeometry(tree, full, PANDA_URDF)
     assert geometry.pair_rule == 'adjacent' and 'no SRDF' in geometry.summary
     objects = geometry.geometry_model.geometryObjects
     for pair in geometry.geometry_model.collisionPairs:
@@ -116,9 +122,8 @@ def test_a_missing_mesh_is_an_error_naming_the_link_and_the_path(tmp_path):
     xml = open(PANDA_URDF).read().replace('meshes/collision/link4.stl', 'meshes/nowhere.stl')
     path = tmp_path / 'panda.urdf'
     path.write_text(xml)
-    full = build_full_model(xml, parse_urdf(xml))
     with pytest.raises(CollisionGeometryError) as error:
-        RobotGeometry(xml, full, str(path), package_dirs=[SHARE])
+        RobotGeometry(*_read(path, xml), str(path), package_dirs=[SHARE])
     assert "link 'panda_link4'" in str(error.value)
     assert 'meshes/nowhere.stl' in str(error.value)
 
@@ -302,7 +307,7 @@ def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
     assert blocked.reason in (IN_COLLISION, 'jump'), blocked.message
     assert blocked.failed_waypoint == 1 and 0.3 < blocked.fraction < 0.5, blocked.message
     for theta in blocked.theta[1:]:
-        assert checker.first_collision(theta) is None
+        assert checker.colliding_pairs(theta) == ()
     if blocked.reason == IN_COLLISION:
         assert "vs obstacle 'post'" in blocked.message
 
@@ -315,9 +320,7 @@ def test_a_line_through_an_obstacle_stops_where_it_meets_it(panda_geometry):
 def test_example_robot_data_meshes_resolve_from_the_folders_above_the_urdf(relative,
                                                                            geometries):
     path = os.path.join(ROBOTS, relative)
-    xml = open(path).read()
-    full = build_full_model(xml, parse_urdf(xml))
-    geometry = RobotGeometry(xml, full, path)  # no package_dirs: found above the file
+    geometry = RobotGeometry(*_read(path), path)  # no package_dirs: found above the file
     assert geometry.geometry_model.ngeoms == geometries
     assert geometry.pair_rule == 'adjacent' and len(geometry.geometry_model.collisionPairs) > 0
 

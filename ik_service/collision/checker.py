@@ -34,8 +34,9 @@ class CollisionChecker:
 
     model: the RobotModel; robot_geometry: its reduced pinocchio.GeometryModel
     (`RobotGeometry.for_model(model)`), not changed; scene: the Scene; padding [m] >= 0:
-    the clearance a configuration must keep. Attributes: model, scene, padding, labels
-    (per geometry: its link's name, or "obstacle '<id>'"), pairs (the number checked).
+    the clearance a configuration must keep. Attributes: model, scene, padding, pairs (the
+    number of pairs checked; `describe` names one: its geometries' links, or
+    "obstacle '<id>'").
     """
 
     def __init__(self, model, robot_geometry, scene, padding):
@@ -59,7 +60,6 @@ class CollisionChecker:
                 for r in range(robot_count):
                     if geometry.geometryObjects[r].parentJoint != frame.parentJoint:
                         geometry.addCollisionPair(pin.CollisionPair(r, index))
-        self.labels = tuple(labels)
         self.pairs = len(geometry.collisionPairs)
         self._geometry = geometry
         self._data = pin_model.createData()
@@ -98,8 +98,3 @@ class CollisionChecker:
             return ()
         return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
                      if result.isCollision())
-
-    def first_collision(self, theta):
-        """Return the text of a pair colliding at theta (m,) (`colliding_pairs`), or None."""
-        pairs = self.colliding_pairs(theta)
-        return self.describe(pairs[0]) if pairs else None

@@ -15,6 +15,7 @@ pairs of adjacent bodies (a joint's parent and child). `for_model` then keeps, f
 `RobotModel`, the pairs whose relative placement the solved joints can change.
 """
 
+import copy
 import os
 import xml.etree.ElementTree as ElementTree
 
@@ -60,16 +61,14 @@ def resolve_mesh(filename, roots, urdf_path):
     return None
 
 
-def _resolved_urdf(urdf_xml, package_dirs, urdf_path):
+def _resolved_urdf(tree, package_dirs, urdf_path):
     """
     Return (URDF text with every collision mesh's absolute path, count of collision elements).
 
+    tree: the URDFModel of the project's reader (its document is copied, not changed).
     Raises CollisionGeometryError naming the first link whose mesh cannot be found.
     """
-    try:
-        document = ElementTree.fromstring(urdf_xml)
-    except ElementTree.ParseError as exc:
-        raise CollisionGeometryError(f'the URDF is not XML: {exc}') from None
+    document = copy.deepcopy(tree.document)
     roots = _package_roots(package_dirs, urdf_path)
     count = 0
     for link in document.findall('link'):
@@ -114,9 +113,11 @@ class RobotGeometry:
     (one line for the log).
     """
 
-    def __init__(self, urdf_xml, full_model, urdf_path=None, package_dirs=(), srdf_xml=None):
+    def __init__(self, tree, full_model, urdf_path=None, package_dirs=(), srdf_xml=None):
         """
         Load the URDF's collision geometry on `full_model` (Pinocchio's whole-URDF model).
+
+        tree: the URDF as the project's reader parsed it (`ik_service.reference.urdf.parse_urdf`).
 
         urdf_path: the URDF's file (for relative meshes and the folders above it), or None;
         package_dirs: folders holding packages, for package:// meshes; srdf_xml: the SRDF
@@ -124,7 +125,7 @@ class RobotGeometry:
         Raises CollisionGeometryError (a mesh not found or not loadable) or
         SemanticDescriptionError (an SRDF that is not one).
         """
-        resolved, count = _resolved_urdf(urdf_xml, package_dirs, urdf_path)
+        resolved, count = _resolved_urdf(tree, package_dirs, urdf_path)
         self._full = full_model
         if count == 0:
             self.geometry_model = pin.GeometryModel()

@@ -150,12 +150,12 @@ _SHAPE_MARKERS = {'box': Marker.CUBE, 'sphere': Marker.SPHERE, 'cylinder': Marke
 OBSTACLE_COLOUR = (0.6, 0.45, 0.2)
 
 
-def obstacle_markers(scene, base_frame, stamp):
+def obstacle_markers(scene, stamp):
     """
     Return the MarkerArray of a Scene's obstacles (`~/obstacle_markers`), DELETEALL first.
 
     One marker per shape, ns 'obstacle:<id>', id its index in the obstacle, in the
-    obstacle's frame (`base_frame` for the base), translucent brown; stamp: the header's.
+    obstacle's frame (a link of the robot), translucent brown; stamp: the header's.
     """
     array = MarkerArray()
     array.markers.append(Marker(action=Marker.DELETEALL))
@@ -163,7 +163,7 @@ def obstacle_markers(scene, base_frame, stamp):
         for index, shape in enumerate(obstacle.shapes):
             marker = Marker(ns=f'obstacle:{obstacle.name}', id=index,
                             type=_SHAPE_MARKERS[shape.kind], action=Marker.ADD)
-            marker.header.frame_id = obstacle.frame or base_frame
+            marker.header.frame_id = obstacle.frame
             marker.header.stamp = stamp
             marker.pose = matrix_to_pose(obstacle.obstacle_in_frame @ shape.shape_in_obstacle)
             if shape.kind == 'box':

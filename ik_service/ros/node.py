@@ -405,8 +405,8 @@ class IKServiceNode(Node):
 
     def _publish_obstacles(self):
         """Publish the scene on ~/obstacle_markers (latched), under the scene lock."""
-        self._obstacle_markers.publish(obstacle_markers(
-            self._scene, self._session.base_frame, self.get_clock().now().to_msg()))
+        self._obstacle_markers.publish(obstacle_markers(self._scene,
+                                                        self.get_clock().now().to_msg()))
 
     def _on_apply_obstacles(self, request, response):
         """Serve ~/apply_obstacles; every failure is an error code, the scene unchanged."""

@@ -18,7 +18,6 @@ import time
 import typing
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
-from ik_service.solvers.avoiding import AvoidingSearch
 from ik_service.solvers.options import SolverOptions
 from ik_service.solvers.solver import Solver
 from ik_service.solvers.targets import IKTarget, rigid_stack
@@ -139,9 +138,8 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     solver = Solver(backend, options)
     theta = model.clamp(model.check_joint_vector(seed))
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
-    search = solver.search_for(IKTarget(frame, start))  # built now, not in a first timeout
-    if collisions is not None:
-        search = AvoidingSearch(search, collisions, options)
+    # built now, not in a first timeout
+    search = solver.search_for(IKTarget(frame, start), collisions=collisions)
     points = interpolate(start, waypoints, max_step, max_rotation_step)
     if max_points is not None and len(points) > max_points:
         raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '

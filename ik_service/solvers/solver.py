@@ -73,30 +73,32 @@ class Solver:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
                 f'{model.m} joints: {list(model.joint_names)}')
-        search = self._search(targets, options)
-        if collisions is not None:
-            search = self._avoiding(search, collisions, options)
-        return search.run(seed, start)
+        return self._search(targets, options, collisions).run(seed, start)
 
-    def _avoiding(self, search, checker, options):
-        """Return the AvoidingSearch of `search` with `checker` (the last one kept)."""
-        if checker.model is not self.model:
-            raise InvalidInputError('the collision checker is of another robot model')
-        kept = self._avoiding_search
-        if kept is None or kept.search is not search or kept.checker is not checker:
-            kept = self._avoiding_search = AvoidingSearch(search, checker, options)
-        return kept
-
-    def search_for(self, targets, options=None):
+    def search_for(self, targets, options=None, collisions=None):
         """
-        Return the search `solve` runs for these targets and options (built once, cached).
+        Return the search `solve` runs for these targets, options and collisions (cached).
 
-        A `Search` or a `CompiledSearch`, aimed at the targets; for tests and tools.
+        A `Search`, `CompiledSearch` or `ClosedFormSearch` aimed at the targets, inside an
+        `AvoidingSearch` when `collisions` (a CollisionChecker) is given; for paths, tests
+        and tools.
         """
         options = self.options if options is None else options
-        return self._search(as_targets(self.model, targets), options)
+        return self._search(as_targets(self.model, targets), options, collisions)
 
-    def _search(self, targets, options):
+    def _search(self, targets, options, collisions=None):
+        """Return the search of these targets and options, avoiding with `collisions`."""
+        search = self._plain_search(targets, options)
+        if collisions is None:
+            return search
+        if collisions.model is not self.model:
+            raise InvalidInputError('the collision checker is of another robot model')
+        kept = self._avoiding_search  # the last one: a stream solves with one checker
+        if kept is None or kept.search is not search or kept.checker is not collisions:
+            kept = self._avoiding_search = AvoidingSearch(search, collisions, options)
+        return kept
+
+    def _plain_search(self, targets, options):
         """Return the search for these target frames, weights and options (cached)."""
         if len(targets) == 1 and targets[0].weights is None and targets[0].tolerances is None:
             key = (options, targets[0].frame)
