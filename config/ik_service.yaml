@@ -12,7 +12,8 @@
     # URDF file, as a path or a package:// URI; used when robot_description is "".
     # With both "", the node waits for the robot on robot_description_topic.
     robot_description_file: package://ik_service/config/two_link.urdf
-    # Largest robot_description_file read [bytes]; only regular UTF-8 files are read.
+    # Largest robot_description_file (and robot_description_semantic_file) read [bytes];
+    # only regular UTF-8 files are read.
     robot_description_file_max_bytes: 8388608
     # std_msgs/String topic (reliable, transient local) carrying the URDF, as
     # robot_state_publisher publishes it: relative, so in the node's namespace. Read-only.

@@ -86,7 +86,8 @@ SPECS = (
     _node('robot_description_file', '',
           'path or package:// URI of a URDF file, used when robot_description is empty'),
     _node('robot_description_file_max_bytes', 8 * 1024 * 1024,
-          'largest robot_description_file read; only regular files are read',
+          'largest robot_description_file (and robot_description_semantic_file) read; only '
+          'regular files are read',
           low=1, high=2 ** 31 - 1, unit='bytes'),
     _node('robot_description_topic', 'robot_description',
           'std_msgs/String topic (transient local) read when neither parameter names a '
