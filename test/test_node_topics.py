@@ -145,8 +145,13 @@ def test_a_stream_of_targets_is_answered_by_matching_joint_states(node, ros_clie
             message = PoseStamped()
             message.pose.position.x, message.pose.position.y = target
             count = len(received)
-            publisher.publish(message)
-            assert wait_for(lambda: len(received) > count, timeout=10.0), 'no joint states'
+
+            def answered():
+                # the node takes targets best effort (depth 1): a sample may be lost, as in
+                # any stream, so the same target goes out again until it is answered
+                publisher.publish(message)
+                return len(received) > count
+            assert wait_for(answered, timeout=10.0, interval=0.2), 'no joint states'
             state = received[-1]
             assert list(state.name) == ['joint1', 'joint2']
             assert math.dist(two_link_reach(state.position), target) < 1e-5
