@@ -196,17 +196,22 @@ private:
   std::atomic<long> next_{0};
 };
 
-// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
-// reciprocals of its pivots into inverse_pivots (as Eigen's LLT: false when a pivot is <= 0).
-// Plain loops: at m <= ~20 they beat Eigen's blocked code.
-bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
+// The kernels below take their sizes as template arguments where the dispatchers give them
+// (M joints, N residual rows; 0: the runtime size), so that the compiler unrolls the loops of
+// a 6- or 7-joint arm; the order of every floating-point operation is the same either way.
+
+// Cholesky factor of the symmetric (m, m) column-major matrix a into the lower triangle of l,
+// and the reciprocals of its pivots into inverse_pivots (as Eigen's LLT: false when a pivot
+// is <= 0).
+template<int M>
+bool cholesky_of(Index size, const double * a, double * l, double * inverse_pivots)
 {
-  const Index m = a.rows();
+  const Index m = M > 0 ? M : size;
   for (Index j = 0; j < m; ++j) {
-    double * column = &l(0, j);
-    double pivot = a(j, j);
+    double * column = l + j * m;
+    double pivot = a[j * m + j];
     for (Index k = 0; k < j; ++k) {
-      pivot -= l(j, k) * l(j, k);
+      pivot -= l[k * m + j] * l[k * m + j];
     }
     if (pivot <= 0.0) {
       return false;
@@ -216,9 +221,9 @@ bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
     const double inverse = 1.0 / pivot;
     inverse_pivots[j] = inverse;
     for (Index i = j + 1; i < m; ++i) {
-      double value = a(i, j);
+      double value = a[j * m + i];
       for (Index k = 0; k < j; ++k) {
-        value -= l(i, k) * l(j, k);
+        value -= l[k * m + i] * l[k * m + j];
       }
       column[i] = value * inverse;
     }
@@ -226,14 +231,17 @@ bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
   return true;
 }
 
-// x = (l l^T)^-1 b for the factor of `cholesky`; both passes walk l by columns (contiguous).
-void cholesky_solve(
-  const MatrixXd & l, const VectorXd & inverse_pivots, const VectorXd & b, VectorXd & x)
+// x = (l l^T)^-1 b (m,) for the factor of `cholesky_of`; both passes walk l by columns.
+template<int M>
+void cholesky_solve_of(
+  Index size, const double * l, const double * inverse_pivots, const double * b, double * x)
 {
-  const Index m = l.rows();
-  x = b;
+  const Index m = M > 0 ? M : size;
+  for (Index i = 0; i < m; ++i) {
+    x[i] = b[i];
+  }
   for (Index k = 0; k < m; ++k) {
-    const double * column = &l(0, k);
+    const double * column = l + k * m;
     const double value = x[k] * inverse_pivots[k];
     x[k] = value;
     for (Index i = k + 1; i < m; ++i) {
@@ -241,12 +249,81 @@ void cholesky_solve(
     }
   }
   for (Index i = m - 1; i >= 0; --i) {
-    const double * column = &l(0, i);
+    const double * column = l + i * m;
     double value = x[i];
     for (Index k = i + 1; k < m; ++k) {
       value -= column[k] * x[k];
     }
     x[i] = value * inverse_pivots[i];
+  }
+}
+
+// normal = J^T J (m, m) and gradient = J^T e (m,) of the (n, m) column-major jacobian, by
+// dot products of its contiguous columns (the lower triangle, mirrored).
+template<int M, int N>
+void normal_equations_of(
+  Index columns, Index rows, const double * jacobian, const double * e, double * normal,
+  double * gradient)
+{
+  const Index m = M > 0 ? M : columns;
+  const Index n = N > 0 ? N : rows;
+  for (Index j = 0; j < m; ++j) {
+    const double * column_j = jacobian + j * n;
+    for (Index i = j; i < m; ++i) {
+      const double * column_i = jacobian + i * n;
+      double value = 0.0;
+      for (Index r = 0; r < n; ++r) {
+        value += column_i[r] * column_j[r];
+      }
+      normal[j * m + i] = value;
+      normal[i * m + j] = value;
+    }
+    double value = 0.0;
+    for (Index r = 0; r < n; ++r) {
+      value += column_j[r] * e[r];
+    }
+    gradient[j] = value;
+  }
+}
+
+// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
+// reciprocals of its pivots into inverse_pivots; false when a pivot is <= 0. Plain loops: at
+// m <= ~20 they beat Eigen's blocked code.
+bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
+{
+  switch (a.rows()) {
+    case 6: return cholesky_of<6>(6, a.data(), l.data(), inverse_pivots.data());
+    case 7: return cholesky_of<7>(7, a.data(), l.data(), inverse_pivots.data());
+    default: return cholesky_of<0>(a.rows(), a.data(), l.data(), inverse_pivots.data());
+  }
+}
+
+// x = (l l^T)^-1 b for the factor of `cholesky`.
+void cholesky_solve(
+  const MatrixXd & l, const VectorXd & inverse_pivots, const VectorXd & b, VectorXd & x)
+{
+  switch (l.rows()) {
+    case 6: return cholesky_solve_of<6>(6, l.data(), inverse_pivots.data(), b.data(), x.data());
+    case 7: return cholesky_solve_of<7>(7, l.data(), inverse_pivots.data(), b.data(), x.data());
+    default:
+      return cholesky_solve_of<0>(
+        l.rows(), l.data(), inverse_pivots.data(), b.data(), x.data());
+  }
+}
+
+// normal = J^T J and gradient = J^T e of jacobian (n, m) and e (n,): at n <= 12 rows dot
+// products of columns beat Eigen's general product.
+void normal_equations(
+  const MatrixXd & jacobian, const VectorXd & e, MatrixXd & normal, VectorXd & gradient)
+{
+  const Index m = jacobian.cols(), n = jacobian.rows();
+  const double * j = jacobian.data();
+  if (n == 6 && m == 6) {
+    normal_equations_of<6, 6>(m, n, j, e.data(), normal.data(), gradient.data());
+  } else if (n == 6 && m == 7) {
+    normal_equations_of<7, 6>(m, n, j, e.data(), normal.data(), gradient.data());
+  } else {
+    normal_equations_of<0, 0>(m, n, j, e.data(), normal.data(), gradient.data());
   }
 }
 
@@ -449,35 +526,11 @@ public:
     return true;
   }
 
-  // normal_ = J^T J and gradient_ = J^T e, by dot products of J's contiguous columns (the
-  // lower triangle, mirrored): at n <= 12 rows this beats Eigen's general product.
-  void normal_equations(const MatrixXd & jacobian, const VectorXd & e)
-  {
-    const Index n = jacobian.rows();
-    for (Index j = 0; j < m_; ++j) {
-      const double * column_j = jacobian.data() + j * n;
-      for (Index i = j; i < m_; ++i) {
-        const double * column_i = jacobian.data() + i * n;
-        double value = 0.0;
-        for (Index r = 0; r < n; ++r) {
-          value += column_i[r] * column_j[r];
-        }
-        normal_(i, j) = value;
-        normal_(j, i) = value;
-      }
-      double value = 0.0;
-      for (Index r = 0; r < n; ++r) {
-        value += column_j[r] * e[r];
-      }
-      gradient_[j] = value;
-    }
-  }
-
   // The trial theta from current_ into trial_.theta; false once lambda > 1e12.
   bool propose()
   {
     if (!normal_valid_) {
-      normal_equations(current_.J, current_.e);
+      normal_equations(current_.J, current_.e, normal_, gradient_);
       scale_ = 1.0 + normal_.diagonal().maxCoeff();
       normal_valid_ = true;
     }
