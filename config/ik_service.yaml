@@ -34,8 +34,8 @@
       # jacobian_transpose | gauss_newton | damped_least_squares |
       # levenberg_marquardt | newton | analytic (closed form where the chain has one)
       method: levenberg_marquardt
-      # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt, the fixed
-      # lambda of damped_least_squares, the initial shift r of newton, the step bound mu
+      # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt over
+      # 1 + max diag J^T J, the fixed lambda of damped_least_squares, the initial shift r of newton, the step bound mu
       # of jacobian_transpose; gauss_newton ignores it.
       damping: 0.01
       # Iterations (kinematics passes) per attempt, in [1, 100000].

@@ -526,13 +526,19 @@ public:
     return true;
   }
 
+  // normal_ = J^T J, gradient_ = J^T e and scale_ = 1 + max diag J^T J of current_.
+  void current_normal_equations()
+  {
+    normal_equations(current_.J, current_.e, normal_, gradient_);
+    scale_ = 1.0 + normal_.diagonal().maxCoeff();
+    normal_valid_ = true;
+  }
+
   // The trial theta from current_ into trial_.theta; false once lambda > 1e12.
   bool propose()
   {
     if (!normal_valid_) {
-      normal_equations(current_.J, current_.e, normal_, gradient_);
-      scale_ = 1.0 + normal_.diagonal().maxCoeff();
-      normal_valid_ = true;
+      current_normal_equations();
     }
     while (true) {
       if (lambda_ > 1e12) {
@@ -594,9 +600,9 @@ public:
   std::pair<bool, bool> attempt(Clock::time_point deadline, long & iterations)
   {
     evaluate(current_);
-    lambda_ = damping_;
+    current_normal_equations();
+    lambda_ = damping_ * scale_;  // LevenbergMarquardt.reset
     nu_ = 2.0;
-    normal_valid_ = false;
     iterations = 0;
     double window_energy = current_.energy;
     while (true) {

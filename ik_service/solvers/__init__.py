@@ -43,14 +43,15 @@ jacobian_transpose    mu of the step alpha = |g|^2 / (|J g|^2 + mu |g|^2) along 
 gauss_newton          not used: the undamped pseudo-inverse step -J^+ e (SVD, cut-off
                       at machine precision, rank-robust)
 damped_least_squares  fixed lambda of d = -(J^T J + lambda^2 I)^-1 J^T e
-levenberg_marquardt   initial lambda of (J^T J + lambda I) d = -g, adapted every step
-                      (Nielsen); the DEFAULT method
+levenberg_marquardt   initial lambda of (J^T J + lambda I) d = -g over 1 + max diag J^T J
+                      (dimensionless), adapted every step (Nielsen); the DEFAULT method
 newton                initial shift r of (H + r I) d = -g, H the full Hessian, raised
                       until the step descends
 ====================  ==================================================================
 
-lambda, mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weights),
-except damped_least_squares' lambda, whose square enters the matrix.
+mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weights),
+damped_least_squares' lambda in their square root, and levenberg_marquardt's damping is
+relative to its matrix's scale.
 
 levenberg_marquardt runs the compiled search by default (`SolverOptions(native=False)` or a
 rest-posture pull run the reference search); the other methods run the reference search.

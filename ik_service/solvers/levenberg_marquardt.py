@@ -11,9 +11,11 @@ The algorithm, exactly (so that it can be ported):
     s = t - theta,  predicted = -(g^T s + 1/2 s^T A s),  actual = E(theta) - E(t)
     accepted if actual > 0:  lambda *= max(1/3, 1 - (2 actual/predicted - 1)^3),  nu = 2
     rejected otherwise:      lambda *= nu,  nu *= 2
-The attempt starts with lambda = damping and nu = 2 (lambda never falls below
-1e-12 (1 + max diag A)) and gives up when lambda exceeds 1e12, or when E fell by less than
-10% over the last 3 trials (the search's stall rule, stall_window 3, stall_ratio 0.9).
+The attempt starts with lambda = damping (1 + max diag A) at its first state and nu = 2
+(lambda never falls below 1e-12 (1 + max diag A)), and gives up when lambda exceeds 1e12,
+or when E fell by less than 10% over the last 3 trials (the search's stall rule,
+stall_window 3, stall_ratio 0.9). Damping is relative to the scale of A (the book's
+tau, eq. 3.14): the same damping fits a small arm and a long one.
 Reference: K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
 problems", 2004, section 3.2.
 
@@ -34,8 +36,9 @@ class LevenbergMarquardt(Step):
     """
     Levenberg-Marquardt: damped Gauss-Newton steps, damping adapted to the step's quality.
 
-    damping: the initial lambda of every attempt, in the units of J^T J ([m^2/rad^2] for a
-    revolute arm): small (1e-3 .. 1e-1) starts near Gauss-Newton, large near gradient descent.
+    damping: the initial lambda of every attempt over the scale 1 + max diag J^T J of its
+    first state (dimensionless): small (1e-3 .. 1e-1) starts near Gauss-Newton, large near
+    gradient descent.
     """
 
     name = 'levenberg_marquardt'
@@ -52,19 +55,23 @@ class LevenbergMarquardt(Step):
         self._eye = np.eye(self.model.m)
 
     def reset(self, state):
-        """Start with lambda = damping, nu = 2, and forget the cached normal equations."""
-        self._lambda = self.damping
+        """Start at `state` with lambda = damping (1 + max diag J^T J), nu = 2."""
+        self._normal_equations(state)
+        self._lambda = self.damping * self._diagonal_scale
         self._nu = 2.0
-        self._normal_state = None
+
+    def _normal_equations(self, state):
+        """Compute A = J^T J, g = J^T e and the scale 1 + max diag A of `state` (kept)."""
+        jacobian = state.J
+        self._normal = jacobian.T @ jacobian
+        self._gradient = jacobian.T @ state.e
+        self._diagonal_scale = 1.0 + float(self._normal.diagonal().max())
+        self._normal_state = state
 
     def propose(self, state):
         """Return the projected trial theta (m,), or None once lambda > 1e12."""
         if self._normal_state is not state:
-            jacobian = state.J
-            self._normal = jacobian.T @ jacobian
-            self._gradient = jacobian.T @ state.e
-            self._diagonal_scale = 1.0 + float(self._normal.diagonal().max())
-            self._normal_state = state
+            self._normal_equations(state)
         normal, gradient, llt = self._normal, self._gradient, self._llt
         while True:
             if self._lambda > 1e12:

@@ -115,8 +115,9 @@ OPTIONS = (
            'IK method (see ik_service.solvers for what each one does)', choices=METHOD_NAMES),
     Option('damping', float, 0.01,
            "the method's one knob: the fixed lambda of damped_least_squares [m/rad], the "
-           'initial lambda of levenberg_marquardt and the initial shift r of newton (units '
-           'of J^T J, m^2/rad^2), mu of the step 1 / (|J g|^2 / |g|^2 + mu) of '
+           'initial lambda of levenberg_marquardt over 1 + max diag J^T J (dimensionless), '
+           'the initial shift r of newton (units of J^T J, m^2/rad^2), mu of the step '
+           '1 / (|J g|^2 / |g|^2 + mu) of '
            'jacobian_transpose; gauss_newton does not use it', low=0.0, high=1e6),
     Option('max_iterations', int, 100,
            'trial evaluations (kinematics passes) per attempt', low=1, high=100000),
