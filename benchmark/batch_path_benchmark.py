@@ -81,8 +81,10 @@ def batch_runs(robot, n):
     zero = np.zeros(model.m)
     offset = ets.eval(zero) @ np.linalg.inv(backend.tip_poses(zero)[0])
 
+    batcher = Solver(backend, options())  # kept, as a node keeps its solver
+
     def batch(chunk):
-        return solve_batch(backend, chunk, seed, options()).theta
+        return solve_batch(batcher, chunk, seed).theta
 
     def single(chunk):
         return np.array([solver.solve(IKTarget(frame, pose), seed).theta for pose in chunk])
@@ -196,7 +198,8 @@ def main():
              f'independent FK (only those count as successes); ik_LM with its default settings '
              f'but tol = 1/2 tolerance^2 = {IK_LM_TOL:g} (its E = 1/2 |e|^2, so both norms '
              f'are within the tolerance); runners take turns in chunks of {CHUNK}, '
-             'solve_batch called once per chunk (its set-up counted in each). Cores used: the '
+             'solve_batch called once per chunk with one Solver kept for all (as the node '
+             'keeps its own; the set-up of each call counted). Cores used: the '
              "runner's CPU time over its wall time (the machine's other users take the rest); "
              'solves per CPU s: solves/s over cores used. Machine: '
              f'{os.cpu_count()} cores, load average {results["machine"]["load_average_start"]:.2f}'

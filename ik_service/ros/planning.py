@@ -97,7 +97,7 @@ def handle_path(session, options, values, request, response, last_solution, coll
             steps[field] = values[parameter] if value == 0.0 else value
         options_of_request = request_options(options, request)
         checker = checker_of(session, model, collisions, request.collisions)
-        path = solve_path(session.solver_for(model).backend, poses, seed,
+        path = solve_path(session.solver_for(model), poses, seed,
                           options_of_request, tip, progress=progress,
                           max_points=values['path.max_points'], collisions=checker, **steps)
         outcome.append((model, path))
@@ -189,7 +189,7 @@ def handle_batch(session, options, values, request, response, collisions):
             poses = np.einsum('ij,njk->nik', frame.target_in_base, poses)
         options_of_request = request_options(options, request)
         checker = checker_of(session, model, collisions, request.collisions)
-        result = solve_batch(session.solver_for(model).backend, poses, seeds,
+        result = solve_batch(session.solver_for(model), poses, seeds,
                              options_of_request, tip, collisions=checker)
         response.joint_names = list(model.joint_names)
         response.solved = result.success.tolist()

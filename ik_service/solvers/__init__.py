@@ -6,8 +6,8 @@ Use::
     from ik_service.solvers import IKTarget, Solver, SolverOptions
     solver = Solver(PinocchioBackend(model), SolverOptions(method='levenberg_marquardt'))
     result = solver.solve(IKTarget('tool0', target_in_base), seed=theta0)
-    batch = solve_batch(backend, poses, seeds, options)          # poses (N, 4, 4)
-    path = solve_path(backend, waypoints, seed, options, max_step=0.01)
+    batch = solve_batch(solver, poses, seeds, options)           # poses (N, 4, 4)
+    path = solve_path(solver, waypoints, seed, options, max_step=0.01)
     free = solver.solve(target, seed, collisions=checker)  # ik_service.collision
 
 Where each part of a solve lives, in one place each:

@@ -130,6 +130,7 @@ class CompiledSearch:
         self.restarts = RestartSequence(problem.model, options.random_seed)
         self.native = _lm_native.LMSearch(problem.backend.pinocchio_model, self.spec)
         self.kept_starts = self.restarts.first(options.max_restarts)  # drawn once, here
+        self._copies = []  # search_many's searches of its other threads
 
     def run(self, seed, start_time):
         """Search from seed (m,); return the verified `IKResult` (time from start_time [s])."""
@@ -159,11 +160,12 @@ class CompiledSearch:
 
         Returns (jobs, theta, errors, outcomes). jobs: `workers` callables without arguments,
         to run at once, one per thread (the first on `native`, the others each on a copy of
-        it: their own Pinocchio model and Data); each takes the targets one at a time from a
-        queue they share, with the GIL released until the queue is empty, and searches each
-        as `run` would, its timeout from its own start. Once every job has returned, theta
-        (N, m) [rad | m], errors (N, k, 6) and outcomes (each `SearchOutcome` field mapped
-        to its (N,) float column, flags 0 or 1) hold the answers. A target whose search is
+        it: their own Pinocchio model and Data, kept for later calls); each takes the
+        targets one at a time from a queue they share, with the GIL released until the queue
+        is empty, and searches each as `run` would, its timeout from its own start. Once
+        every job has returned, theta (N, m) [rad | m], errors (N, k, 6) and outcomes (each
+        `SearchOutcome` field mapped to its (N,) float column, flags 0 or 1) hold the
+        answers. A target whose search is
         not complete (it needs more restarts than the kept ones) has complete 0 and its theta
         and errors unwritten: solve it with `run`.
         """
@@ -173,6 +175,8 @@ class CompiledSearch:
         arguments = (_lm_native.TargetQueue(), _floats(poses), _floats(seeds), self.kept_starts,
                      self.options.max_restarts + 1, self.options.timeout, theta, errors, rows)
         model = self.problem.backend.pinocchio_model
-        natives = [self.native] + [_lm_native.LMSearch(model, spec) for _ in range(workers - 1)]
+        while len(self._copies) < workers - 1:  # kept for the next batch
+            self._copies.append(_lm_native.LMSearch(model, spec))
+        natives = [self.native] + self._copies[:workers - 1]
         jobs = [functools.partial(native.search_many, *arguments) for native in natives]
         return jobs, theta, errors, dict(zip(_lm_native.OUTCOME_FIELDS, rows.T))

@@ -18,8 +18,7 @@ import time
 import typing
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
-from ik_service.solvers.options import SolverOptions
-from ik_service.solvers.solver import Solver
+from ik_service.solvers.solver import solver_of
 from ik_service.solvers.targets import IKTarget, rigid_stack
 import numpy as np
 import pinocchio as pin
@@ -102,15 +101,16 @@ def _velocities(model, velocity_scaling):
     return limits * velocity_scaling
 
 
-def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=0.01,
+def solve_path(robot, waypoints, seed, options=None, tip_frame=None, max_step=0.01,
                max_rotation_step=0.05, jump_threshold=0.5, velocity_scaling=1.0,
                progress=None, max_points=None, collisions=None):
     """
     Solve a Cartesian path of one tip frame; return a `PathResult`.
 
-    backend: the KinematicsBackend; waypoints: (w, 4, 4) tip_in_base poses [m], w >= 1;
-    seed: (m,) the start configuration [rad | m] (the path starts at its tip pose);
-    options: SolverOptions of every point (None: the defaults); tip_frame: one of the
+    robot: the `Solver` of the model (its cached search is reused) or its KinematicsBackend
+    (a new Solver); waypoints: (w, 4, 4) tip_in_base poses [m], w >= 1; seed: (m,) the
+    start configuration [rad | m] (the path starts at its tip pose); options:
+    SolverOptions of every point (None: the solver's); tip_frame: one of the
     model's tip frames (None: the first); max_step [m], max_rotation_step [rad]: the
     largest step between points; jump_threshold [rad or m]: the largest joint change
     between consecutive points; velocity_scaling: in (0, 1], times the velocity limits;
@@ -123,8 +123,9 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
     collision-free solution within the jump threshold ends the path there.
     Raises InvalidInputError for malformed arguments, UnknownFrameError for the tip.
     """
-    model = backend.model
-    options = SolverOptions() if options is None else options
+    solver = solver_of(robot)
+    model, backend = solver.model, solver.backend
+    options = solver.options if options is None else options
     frame = model.tip_frames[0] if tip_frame is None else tip_frame
     waypoints = rigid_stack(waypoints, 'waypoints')
     max_step = _positive('max_step', max_step, 'm')
@@ -135,11 +136,10 @@ def solve_path(backend, waypoints, seed, options=None, tip_frame=None, max_step=
         raise InvalidInputError(f'velocity_scaling must be in (0, 1], got {velocity_scaling}')
     if frame not in model.tip_frames:
         raise UnknownFrameError(frame, model.tip_frames, kind='tip frame')
-    solver = Solver(backend, options)
     theta = model.clamp(model.check_joint_vector(seed))
     start = backend.tip_poses(theta)[model.tip_frames.index(frame)]
     # built now, not in a first timeout
-    search = solver.search_for(IKTarget(frame, start), collisions=collisions)
+    search = solver.search_for(IKTarget(frame, start), options, collisions)
     points = interpolate(start, waypoints, max_step, max_rotation_step)
     if max_points is not None and len(points) > max_points:
         raise InvalidInputError(f'the path is {len(points)} points at max_step {max_step:g} m '

@@ -84,6 +84,8 @@ class Solver:
         and tools.
         """
         options = self.options if options is None else options
+        if not isinstance(options, SolverOptions):
+            raise InvalidInputError('options must be a SolverOptions')
         return self._search(as_targets(self.model, targets), options, collisions)
 
     def _search(self, targets, options, collisions=None):
@@ -141,6 +143,16 @@ class Solver:
                             orientation_error=float('nan'), iterations=0, restarts=0,
                             elapsed=time.perf_counter() - start, reason=INVALID_INPUT,
                             method=method, tip_errors=np.zeros((0, 6)), detail=str(error))
+
+
+def solver_of(robot):
+    """
+    Return `robot` if it is a Solver, else a new Solver of it (a KinematicsBackend).
+
+    For `solve_batch` and `solve_path`: given the caller's Solver they reuse its cached
+    searches (and their worker copies) from call to call.
+    """
+    return robot if isinstance(robot, Solver) else Solver(robot)
 
 
 def solve(backend, targets, seed=None, options=None):
