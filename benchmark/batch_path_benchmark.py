@@ -6,14 +6,17 @@ tolerance 1e-5; throughput [solves/s] of solve_batch on every core, of a loop of
 solves (`Solver.solve`), and of a Python loop of roboticstoolbox's C++ ik_LM (its default
 settings but the tolerance: E = 1/2 |e|^2 < 1/2 tolerance^2, the loosest E that keeps both
 error norms within the tolerance), in the same run, the same targets and seed, taking turns
-chunk by chunk (so the load of a shared machine falls on all alike). Every answer is
-checked here with an independent FK; only those count as successes. Each runner's CPU time
-over its wall time says how many cores it had (the machine's other users take the rest).
+chunk by chunk (so the load of a shared machine falls on all alike), for R rounds; the
+ratio of two runners is given over all rounds and as the median of their ratios on each
+chunk (robust to a busy spell of the machine). Every answer is checked here with an
+independent FK; only those count as successes. Each runner's CPU time over its wall time
+says how many cores it had (the machine's other users take the rest).
 Path: a path of P interpolated points on Panda (a square in a plane in front of the arm,
 0.25 m sides, points 1 mm apart), time per point, against the single-solve median of the
 same poses from the mid-range seed, in the same run, the two taking turns.
 
 Usage: .venv/bin/python benchmark/batch_path_benchmark.py [--n 10000] [--points 1000]
+    [--rounds 3]
 Writes benchmark/results/batch_path.md and batch_path.json. Requires
 requirements-benchmark.txt (roboticstoolbox).
 """
@@ -60,8 +63,8 @@ def successes(backend, thetas, poses):
     return count
 
 
-def batch_runs(robot, n):
-    """Return the batch, single-loop and ik_LM-loop figures of one robot."""
+def batch_runs(robot, n, rounds):
+    """Return the batch, single-loop and ik_LM-loop figures of one robot over `rounds` rounds."""
     model = load_example_robot(robot)
     backend = PinocchioBackend(model)
     checking = PinocchioBackend(model)
@@ -97,23 +100,40 @@ def batch_runs(robot, n):
         return np.array(rows)
 
     runners = {'solve_batch': batch, 'single solves': single, 'ik_LM loop': ik_lm}
-    seconds = dict.fromkeys(runners, 0.0)
+    chunk_seconds = {name: [] for name in runners}
     cpu = dict.fromkeys(runners, 0.0)
     solved = dict.fromkeys(runners, 0)
     for name, run in runners.items():
         run(poses[:20])  # warm
-    for index, first in enumerate(range(0, n, CHUNK)):
-        chunk = poses[first:first + CHUNK]
-        names = list(runners)
-        for offset_ in range(len(names)):
-            name = names[(index + offset_) % len(names)]
-            start, start_cpu = time.perf_counter(), time.process_time()
-            thetas = runners[name](chunk)
-            seconds[name] += time.perf_counter() - start
-            cpu[name] += time.process_time() - start_cpu
-            solved[name] += successes(checking, thetas, chunk)
-    return {name: {'solves_per_s': n / seconds[name], 'success': solved[name] / n,
-                   'cores_used': cpu[name] / seconds[name]} for name in runners}
+    names = list(runners)
+    turn = 0
+    for round_ in range(rounds):
+        for first in range(0, n, CHUNK):
+            chunk = poses[first:first + CHUNK]
+            for offset_ in range(len(names)):
+                name = names[(turn + offset_) % len(names)]
+                start, start_cpu = time.perf_counter(), time.process_time()
+                thetas = runners[name](chunk)
+                chunk_seconds[name].append(time.perf_counter() - start)
+                cpu[name] += time.process_time() - start_cpu
+                if round_ == 0:
+                    solved[name] += successes(checking, thetas, chunk)
+            turn += 1
+    figures = {}
+    batch_seconds = np.array(chunk_seconds['solve_batch'])
+    for name in runners:
+        seconds = np.array(chunk_seconds[name])
+        ratios = seconds / batch_seconds  # the same chunk, one after the other
+        figures[name] = {'solves_per_s': rounds * n / seconds.sum(), 'success': solved[name] / n,
+                         'cores_used': cpu[name] / seconds.sum(),
+                         'chunk_ratio_quartiles': np.percentile(ratios, [25, 50, 75]).tolist()}
+    return figures
+
+
+def low_median_high(quartiles):
+    """Return '2.00x [1.90, 2.10]' for quartiles (3,): the median and the others."""
+    low, median, high = quartiles
+    return f'{median:.2f}x [{low:.2f}, {high:.2f}]'
 
 
 def square_path(backend, seed, side=0.25, spacing=0.001):
@@ -181,13 +201,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     parser.add_argument('--n', type=int, default=10000)
     parser.add_argument('--points', type=int, default=1000)
+    parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--robots', nargs='+', default=['panda', 'ur5'])
     args = parser.parse_args()
     results = {'batch': {}, 'machine': {'machine': platform.machine(),
                                         'cores': os.cpu_count(),
                                         'load_average_start': os.getloadavg()[0]}}
     for robot in args.robots:
-        results['batch'][robot] = batch_runs(robot, args.n)
+        results['batch'][robot] = batch_runs(robot, args.n, args.rounds)
         print(robot, results['batch'][robot], flush=True)
     results['path'] = path_run(args.points)
     print('path', results['path'], flush=True)
@@ -197,24 +218,30 @@ def main():
              f'seed, {TIMEOUT * 1e3:g} ms timeout, tolerance {TOLERANCE:g}, checked by an '
              f'independent FK (only those count as successes); ik_LM with its default settings '
              f'but tol = 1/2 tolerance^2 = {IK_LM_TOL:g} (its E = 1/2 |e|^2, so both norms '
-             f'are within the tolerance); runners take turns in chunks of {CHUNK}, '
-             'solve_batch called once per chunk with one Solver kept for all (as the node '
-             'keeps its own; the set-up of each call counted). Cores used: the '
+             f'are within the tolerance); runners take turns in chunks of {CHUNK} (the first '
+             'rotating), solve_batch called once per chunk with one Solver kept for all (as '
+             'the node keeps its own; the set-up of each call counted), over '
+             f'{args.rounds} rounds of all the targets (successes: the first round). '
+             'solves/s: over all rounds; per chunk: the runner\'s time over solve_batch\'s '
+             'on the same chunk, run one after the other, median [quartiles] over the '
+             f'{args.rounds * args.n // CHUNK} chunks (the machine is shared: a busy spell '
+             'falls on few chunks). Cores used: the '
              "runner's CPU time over its wall time (the machine's other users take the rest); "
              'solves per CPU s: solves/s over cores used. Machine: '
              f'{os.cpu_count()} cores, load average {results["machine"]["load_average_start"]:.2f}'
              f' at the start, {results["machine"]["load_average_end"]:.2f} at the end. '
              'Command: `.venv/bin/python benchmark/batch_path_benchmark.py '
-             f'--n {args.n} --points {args.points}`.', '',
+             f'--n {args.n} --points {args.points} --rounds {args.rounds}`.', '',
              '| robot | runner | solves/s | success | cores used | solves per CPU s '
-             '| solve_batch / runner |', '|---|---|---|---|---|---|---|']
+             '| solve_batch / runner | per chunk |', '|---|---|---|---|---|---|---|---|']
     for robot, runners in results['batch'].items():
         batch = runners['solve_batch']['solves_per_s']
         for name, figures in runners.items():
             lines.append(f'| {robot} | {name} | {figures["solves_per_s"]:.0f} | '
                          f'{100 * figures["success"]:.2f}% | {figures["cores_used"]:.2f} | '
                          f'{figures["solves_per_s"] / figures["cores_used"]:.0f} | '
-                         f'{batch / figures["solves_per_s"]:.2f}x |')
+                         f'{batch / figures["solves_per_s"]:.2f}x | '
+                         f'{low_median_high(figures["chunk_ratio_quartiles"])} |')
     path = results['path']
     lines += ['', f'Path (Panda, a square of {path["points"]} points 1 mm apart): '
               f'{path["us_per_point"]:.0f} us per point (the median of {path["rounds"]} runs) '
