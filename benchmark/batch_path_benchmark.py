@@ -222,7 +222,7 @@ def main():
              'rotating), solve_batch called once per chunk with one Solver kept for all (as '
              'the node keeps its own; the set-up of each call counted), over '
              f'{args.rounds} rounds of all the targets (successes: the first round). '
-             'solves/s: over all rounds; per chunk: the runner\'s time over solve_batch\'s '
+             "solves/s: over all rounds; per chunk: the runner's time over solve_batch's "
              'on the same chunk, run one after the other, median [quartiles] over the '
              f'{args.rounds * args.n // CHUNK} chunks (the machine is shared: a busy spell '
              'falls on few chunks). Cores used: the '
