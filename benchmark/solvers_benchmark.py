@@ -36,6 +36,7 @@ from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
 from ik_service.core.robots import example_robot, load_example_robot
 from ik_service.solvers import IKTarget, METHOD_NAMES, Solver, SolverOptions
+from ik_service.solvers.registry import STEP_METHODS
 import numpy as np
 
 ROBOTS = ('two_link', 'ur5', 'panda', 'xarm7', 'kinova', 'z1')
@@ -203,12 +204,12 @@ def measure(solvers, targets, checker, chunk=100):
 
 
 def convergence_traces(robot='panda', seed=3):
-    """Return {method: [|e| per iteration]} on one typical target of `robot`."""
+    """Return {method: [|e| per iteration]} on one typical target, for each iterative method."""
     model = load_example_robot(robot)
     backend = PinocchioBackend(model)
     target = backend.tip_poses(model.random_configuration(np.random.default_rng(seed)))[0]
     traces = {}
-    for method in METHOD_NAMES:
+    for method in STEP_METHODS:  # the closed form has no iterations
         solver = Solver(backend, SolverOptions(method=method, max_restarts=0, native=False,
                                                max_iterations=300, timeout=10.0))
         target_of = IKTarget(model.tip_frames[0], target)

@@ -45,6 +45,30 @@ def test_a_batch_gives_the_answers_of_single_solves():
     assert batch.success.mean() > 0.99
 
 
+def test_a_kept_solver_serves_batches_paths_and_single_solves_alike():
+    backend = backend_of('panda')
+    frame = backend.model.tip_frames[0]
+    options = SolverOptions(timeout=30.0, max_restarts=40)
+    solver = Solver(backend, options)  # its cached search and worker copies serve every call
+    poses = random_poses(backend, 200, seed=5)
+    first = solve_batch(solver, poses[:100], workers=2)
+    singles = [solver.solve(IKTarget(frame, pose)) for pose in poses[100:]]
+    second = solve_batch(solver, poses[100:], workers=2)
+    fresh = solve_batch(backend, poses[:100], options=options, workers=2)
+    assert first.workers == second.workers == 2
+    np.testing.assert_array_equal(first.theta, fresh.theta)
+    np.testing.assert_array_equal(first.iterations, fresh.iterations)
+    np.testing.assert_array_equal(second.theta, [single.theta for single in singles])
+    np.testing.assert_array_equal(second.restarts, [single.restarts for single in singles])
+    assert first.success.all() and second.success.all()
+    end = backend.tip_poses(PANDA_START)[0]
+    end[:3, 3] += [0.0, 0.1, 0.05]
+    kept = solve_path(solver, [end], PANDA_START, PATIENT)
+    new = solve_path(backend, [end], PANDA_START, PATIENT)
+    assert kept.fraction == new.fraction == 1.0
+    np.testing.assert_array_equal(kept.theta, new.theta)
+
+
 def test_a_batch_of_a_python_method_runs_in_order_on_one_thread():
     backend = backend_of('ur5')
     options = SolverOptions(method='gauss_newton', timeout=30.0)
