@@ -41,7 +41,7 @@ RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TIMEOUT = 0.005
 TOLERANCE = 1e-5
 CHUNK = 1000
-PATH_ROUNDS = 5
+PATH_ROUNDS = 9
 IK_LM_TOL = 0.5 * TOLERANCE ** 2  # ik_LM's E = 1/2 e^T e below it: both norms < TOLERANCE
 
 
@@ -153,34 +153,39 @@ def path_run(points, rounds=PATH_ROUNDS):
     Return the path's figures on Panda and the single-solve median of the same poses.
 
     The path and the single solves of its poses take turns for `rounds` rounds (each
-    round's first runner alternating); the path's time per point is its median round's.
+    round's first runner alternating), on one kept Solver; the path's time per point is
+    its median round's, and each round also gives the ratio of its path's time per point
+    to its single solves' median (the two run one after the other).
     """
     model = load_example_robot('panda')
     backend = PinocchioBackend(model)
     seed = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     side = 0.25 * points / 1000
     waypoints, _ = square_path(backend, seed, side=side)
-    solve_path(backend, waypoints[:1], seed, options())  # warm
     solver = Solver(backend, options())
+    solve_path(solver, waypoints[:1], seed)  # warm
     frame = model.tip_frames[0]
-    path_seconds, times, poses = [], [], None
+    path_seconds, times, round_medians, poses = [], [], [], None
     cpu = {'path': 0.0, 'single': 0.0}
 
     def path_round():
         start, start_cpu = time.perf_counter(), time.process_time()
-        answer = solve_path(backend, waypoints, seed, options(), max_step=0.001,
-                            max_rotation_step=0.05, jump_threshold=0.2)
+        answer = solve_path(solver, waypoints, seed, max_step=0.001, max_rotation_step=0.05,
+                            jump_threshold=0.2)
         path_seconds.append(time.perf_counter() - start)
         cpu['path'] += time.process_time() - start_cpu
         return answer
 
     def single_round():
         start_cpu = time.process_time()
+        these = []
         for pose in poses:
             begin = time.perf_counter()
             solver.solve(IKTarget(frame, pose), model.mid_configuration())
-            times.append(time.perf_counter() - begin)
+            these.append(time.perf_counter() - begin)
         cpu['single'] += time.process_time() - start_cpu
+        times.extend(these)
+        round_medians.append(float(np.median(these)))
 
     path = path_round()
     poses = [backend.tip_poses(theta)[0] for theta in path.theta[1:]]
@@ -188,9 +193,11 @@ def path_run(points, rounds=PATH_ROUNDS):
     for index in range(1, rounds):
         for run in ((single_round, path_round) if index % 2 else (path_round, single_round)):
             run()
+    ratios = np.array(path_seconds) / path.points / np.array(round_medians)
     return {'points': path.points, 'fraction': path.fraction, 'reason': path.reason,
             'rounds': rounds, 'us_per_point': float(np.median(path_seconds)) / path.points * 1e6,
             'single_median_us': float(np.median(times) * 1e6),
+            'round_ratio_quartiles': np.percentile(ratios, [25, 50, 75]).tolist(),
             'path_cpu_us_per_point': cpu['path'] / (rounds * path.points) * 1e6,
             'single_cpu_us_per_solve': cpu['single'] / len(times) * 1e6,
             'max_jump_rad': path.max_jump, 'duration_s': float(path.times[-1])}
@@ -247,7 +254,8 @@ def main():
               f'{path["us_per_point"]:.0f} us per point (the median of {path["rounds"]} runs) '
               f'against a single-solve median of {path["single_median_us"]:.0f} us for the '
               'same poses from the mid-range seed, taking turns with the path '
-              f'({path["us_per_point"] / path["single_median_us"]:.2f}x); in CPU time '
+              f'({path["us_per_point"] / path["single_median_us"]:.2f}x; round by round '
+              f'{low_median_high(path["round_ratio_quartiles"])}); in CPU time '
               f'{path["path_cpu_us_per_point"]:.0f} us per point against '
               f'{path["single_cpu_us_per_solve"]:.0f} us per single solve (a mean) '
               f'({path["path_cpu_us_per_point"] / path["single_cpu_us_per_solve"]:.2f}x); '

@@ -21,7 +21,8 @@
 //                               by field name from the spec; the model is copied
 //   to_q                        RobotModel.to_pinocchio_q (core/model.py)
 //   kinematics, evaluate        PinocchioBackend.solve_kinematics (core/pinocchio_backend.py)
-//                               and Problem.evaluate (solvers/problem.py)
+//                               and Problem.evaluate (solvers/problem.py); the rotation
+//                               error's log3 through its quaternion (equal to rounding)
 //   converged                   Criterion.met (search.py)
 //   normal_equations, propose   LevenbergMarquardt.propose
 //   accept                      LevenbergMarquardt.accept
@@ -473,8 +474,12 @@ public:
       block.topRows<3>() = frame_jacobian_.topRows<3>();
       if (has_rotation_[t] != 0.0) {
         Eigen::Matrix3d rotation_error = placement.rotation() * rotations_t_[t];
+        // log3 through the error's quaternion: the vector of the matrix log3 (Python's) to
+        // rounding, for one atan2 where the branch-free matrix log3 evaluates its near-pi
+        // branches every call (about 10% of a solve); `verify` keeps the matrix log3
         double angle;
-        Eigen::Vector3d log = pinocchio::log3(rotation_error, angle);
+        Eigen::Vector3d log = pinocchio::quaternion::log3(
+          Eigen::Quaterniond(rotation_error), angle);
         raw.segment<3>(6 * t + 3) = log;
         Eigen::Matrix3d jlog;
         pinocchio::Jlog3(angle, log, jlog);  // from log3's angle: no second log3
