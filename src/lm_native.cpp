@@ -24,9 +24,11 @@
 //                               and Problem.evaluate (solvers/problem.py); the rotation
 //                               error's log3 through its quaternion (equal to rounding)
 //   converged                   Criterion.met (search.py)
-//   normal_equations, propose   LevenbergMarquardt.propose
+//   normal_equations, propose   LevenbergMarquardt.propose (its Cholesky as L D L^T: no
+//                               square roots; the same system)
 //   accept                      LevenbergMarquardt.accept
-//   attempt                     Search.attempt (LevenbergMarquardt.reset at its start)
+//   attempt                     Search.attempt (LevenbergMarquardt.reset at its start;
+//                               the clock read every kClockEvery trials)
 //   unwrap                      Search.unwrap
 //   verify                      result.verify, on PinocchioBackend.verification_poses' FK
 //                               (a Data of its own, never the loop's)
@@ -135,6 +137,11 @@ private:
 // timeout of seconds) releases it after this and runs beside the other threads.
 constexpr auto kGilHold = std::chrono::milliseconds(1);
 
+// The clock is read before every kClockEvery-th trial of an attempt (Search.attempt reads
+// it before every trial): a trial takes about 1.5 us on a 6-7-joint arm, and reading the
+// clock every time cost 2% of a solve, so a deadline may pass by up to 3 trials.
+constexpr long kClockEvery = 4;
+
 VectorXd to_vector(const bp::object & object, Py_ssize_t size, const char * name)
 {
   Buffer buffer(object, size, false, name);
@@ -201,30 +208,36 @@ private:
 // (M joints, N residual rows; 0: the runtime size), so that the compiler unrolls the loops of
 // a 6- or 7-joint arm; the order of every floating-point operation is the same either way.
 
-// Cholesky factor of the symmetric (m, m) column-major matrix a into the lower triangle of l,
-// and the reciprocals of its pivots into inverse_pivots (as Eigen's LLT: false when a pivot
-// is <= 0).
+// The LDL^T factor of the symmetric (m, m) column-major matrix a + diag(shift + penalty)
+// (penalty: m values, or null for none): L's strict lower triangle into l, D into l's
+// diagonal and 1 / D into inverse_pivots (false when a pivot is <= 0, as Eigen's LLT's);
+// scaled (m,): scratch. No square roots: at m <= ~20 plain loops beat Eigen's blocked code.
 template<int M>
-bool cholesky_of(Index size, const double * a, double * l, double * inverse_pivots)
+bool cholesky_of(
+  Index size, const double * a, double shift, const double * penalty, double * l,
+  double * inverse_pivots, double * scaled)
 {
   const Index m = M > 0 ? M : size;
   for (Index j = 0; j < m; ++j) {
     double * column = l + j * m;
-    double pivot = a[j * m + j];
-    for (Index k = 0; k < j; ++k) {
-      pivot -= l[k * m + j] * l[k * m + j];
+    double pivot = a[j * m + j] + shift;
+    if (penalty != nullptr) {
+      pivot += penalty[j];
     }
-    if (pivot <= 0.0) {
+    for (Index k = 0; k < j; ++k) {
+      scaled[k] = l[k * m + j] * l[k * m + k];  // L_jk D_k
+      pivot -= l[k * m + j] * scaled[k];
+    }
+    if (!(pivot > 0.0)) {
       return false;
     }
-    pivot = std::sqrt(pivot);
     column[j] = pivot;
     const double inverse = 1.0 / pivot;
     inverse_pivots[j] = inverse;
     for (Index i = j + 1; i < m; ++i) {
       double value = a[j * m + i];
       for (Index k = 0; k < j; ++k) {
-        value -= l[k * m + i] * l[k * m + j];
+        value -= l[k * m + i] * scaled[k];
       }
       column[i] = value * inverse;
     }
@@ -232,7 +245,7 @@ bool cholesky_of(Index size, const double * a, double * l, double * inverse_pivo
   return true;
 }
 
-// x = (l l^T)^-1 b (m,) for the factor of `cholesky_of`; both passes walk l by columns.
+// x = (L D L^T)^-1 b (m,) for the factor of `cholesky_of`; both passes walk l by columns.
 template<int M>
 void cholesky_solve_of(
   Index size, const double * l, const double * inverse_pivots, const double * b, double * x)
@@ -243,19 +256,18 @@ void cholesky_solve_of(
   }
   for (Index k = 0; k < m; ++k) {
     const double * column = l + k * m;
-    const double value = x[k] * inverse_pivots[k];
-    x[k] = value;
+    const double value = x[k];
     for (Index i = k + 1; i < m; ++i) {
       x[i] -= column[i] * value;
     }
   }
   for (Index i = m - 1; i >= 0; --i) {
     const double * column = l + i * m;
-    double value = x[i];
+    double value = x[i] * inverse_pivots[i];
     for (Index k = i + 1; k < m; ++k) {
       value -= column[k] * x[k];
     }
-    x[i] = value * inverse_pivots[i];
+    x[i] = value;
   }
 }
 
@@ -287,19 +299,24 @@ void normal_equations_of(
   }
 }
 
-// Cholesky factor of the symmetric (m, m) matrix a into the lower triangle of l, and the
-// reciprocals of its pivots into inverse_pivots; false when a pivot is <= 0. Plain loops: at
-// m <= ~20 they beat Eigen's blocked code.
-bool cholesky(const MatrixXd & a, MatrixXd & l, VectorXd & inverse_pivots)
+// The LDL^T factor of the symmetric (m, m) matrix a + diag(shift + penalty) into l and
+// inverse_pivots (`cholesky_of`); penalty: null or m values. False when a pivot is <= 0.
+bool cholesky(
+  const MatrixXd & a, double shift, const double * penalty, MatrixXd & l,
+  VectorXd & inverse_pivots, VectorXd & scaled)
 {
+  const double * values = a.data();
+  double * factor = l.data();
+  double * inverse = inverse_pivots.data();
   switch (a.rows()) {
-    case 6: return cholesky_of<6>(6, a.data(), l.data(), inverse_pivots.data());
-    case 7: return cholesky_of<7>(7, a.data(), l.data(), inverse_pivots.data());
-    default: return cholesky_of<0>(a.rows(), a.data(), l.data(), inverse_pivots.data());
+    case 6: return cholesky_of<6>(6, values, shift, penalty, factor, inverse, scaled.data());
+    case 7: return cholesky_of<7>(7, values, shift, penalty, factor, inverse, scaled.data());
+    default:
+      return cholesky_of<0>(a.rows(), values, shift, penalty, factor, inverse, scaled.data());
   }
 }
 
-// x = (l l^T)^-1 b for the factor of `cholesky`.
+// x = (L D L^T)^-1 b for the factor of `cholesky`.
 void cholesky_solve(
   const MatrixXd & l, const VectorXd & inverse_pivots, const VectorXd & b, VectorXd & x)
 {
@@ -420,7 +437,7 @@ public:
       state->J = MatrixXd::Zero(n_, m_);
     }
     normal_ = MatrixXd::Zero(m_, m_);
-    damped_ = MatrixXd::Zero(m_, m_);
+    scaled_ = VectorXd::Zero(m_);
     gradient_ = VectorXd::Zero(m_);
     step_ = VectorXd::Zero(m_);
     clamped_ = VectorXd::Zero(m_);
@@ -550,9 +567,7 @@ public:
         return false;
       }
       lambda_ = std::max(lambda_, 1e-12 * scale_);
-      damped_ = normal_;
-      damped_.diagonal().array() += lambda_;
-      if (cholesky(damped_, factor_, inverse_pivots_)) {
+      if (cholesky(normal_, lambda_, nullptr, factor_, inverse_pivots_, scaled_)) {
         break;
       }
       lambda_ *= 10.0;
@@ -569,8 +584,7 @@ public:
         any_held = any_held || penalty_[j] != 0.0;
       }
       if (any_held) {
-        damped_.diagonal() += penalty_;
-        cholesky(damped_, factor_, inverse_pivots_);
+        cholesky(normal_, lambda_, penalty_.data(), factor_, inverse_pivots_, scaled_);
         rhs_ = penalty_.cwiseProduct(clamped_ - theta) - gradient_;
         cholesky_solve(factor_, inverse_pivots_, rhs_, step_);
         trial = (theta + step_).cwiseMax(lower_).cwiseMin(upper_);
@@ -617,12 +631,14 @@ public:
       if (iterations >= max_iterations_) {
         return {false, false};
       }
-      Clock::time_point now = Clock::now();
-      if (now >= deadline) {
-        return {false, true};
-      }
-      if (gil_ != nullptr && now >= gil_until_) {
-        gil_->release();
+      if (iterations % kClockEvery == 0) {
+        Clock::time_point now = Clock::now();
+        if (now >= deadline) {
+          return {false, true};
+        }
+        if (gil_ != nullptr && now >= gil_until_) {
+          gil_->release();
+        }
       }
       if (!propose()) {
         return {false, false};
@@ -998,10 +1014,10 @@ private:
   VectorXd q_;
   MatrixXd frame_jacobian_, stacked_;
   State current_, trial_;
-  MatrixXd normal_, damped_;
+  MatrixXd normal_;
   VectorXd gradient_, step_, clamped_, penalty_, rhs_, normal_step_;
   MatrixXd factor_;
-  VectorXd inverse_pivots_;
+  VectorXd inverse_pivots_, scaled_;  // 1 / D of the factor; the factoring's scratch
   double lambda_ = 0.0, nu_ = 2.0, scale_ = 1.0;
   bool normal_valid_ = false;
   // The search: seed, verification scratch, kept solution and best effort.
