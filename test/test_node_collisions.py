@@ -257,7 +257,8 @@ def test_following_and_the_srdf_topic_take_the_scene_and_the_semantics(
         semantic.publish(String(data=open(SRDF).read()))
         assert wait_for(lambda: 'reloaded with the SRDF of the topic' in node.output,
                         timeout=20.0), node.output
-        assert 'the SRDF disables the others' in node.output
+        # the geometry's summary is the next log line: read as it arrives, not at once
+        assert wait_for(lambda: 'the SRDF disables the others' in node.output), node.output
         ball = ApplyObstacles.Request(obstacles=[_obstacle('ball', position=tuple(hand))])
         assert ros_client.call(ApplyObstacles, apply, ball).ids == ['ball']
         target = PoseStamped(pose=matrix_to_pose(tip))
