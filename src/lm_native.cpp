@@ -245,21 +245,20 @@ bool cholesky_of(
   return true;
 }
 
-// x = (L D L^T)^-1 b (m,) for the factor of `cholesky_of`; both passes walk l by columns.
+// x = (L D L^T)^-1 b (m,) for the factor of `cholesky_of`. Both passes sum each x_i in a
+// register (x_i = b_i - L_i0 x_0 - L_i1 x_1 ...): updating x in memory column by column
+// made every vector load wait on the stores before it.
 template<int M>
 void cholesky_solve_of(
   Index size, const double * l, const double * inverse_pivots, const double * b, double * x)
 {
   const Index m = M > 0 ? M : size;
   for (Index i = 0; i < m; ++i) {
-    x[i] = b[i];
-  }
-  for (Index k = 0; k < m; ++k) {
-    const double * column = l + k * m;
-    const double value = x[k];
-    for (Index i = k + 1; i < m; ++i) {
-      x[i] -= column[i] * value;
+    double value = b[i];
+    for (Index k = 0; k < i; ++k) {
+      value -= l[k * m + i] * x[k];
     }
+    x[i] = value;
   }
   for (Index i = m - 1; i >= 0; --i) {
     const double * column = l + i * m;
