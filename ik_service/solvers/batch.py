@@ -131,13 +131,11 @@ def _compiled_rows(solver, search, frame, poses, seeds, workers):
     (whose search is `search`), after the others.
     """
     jobs, theta, errors, outcomes = search.search_many(poses, seeds, workers)
-    if len(jobs) > 1:
-        pool = _THREADS.executor(len(jobs) - 1)
-        futures = [pool.submit(job) for job in jobs[1:]]
+    pool = _THREADS.executor(len(jobs) - 1) if len(jobs) > 1 else None
+    futures = [pool.submit(job) for job in jobs[1:]]
     jobs[0]()
-    if len(jobs) > 1:
-        for future in futures:
-            future.result()
+    for future in futures:
+        future.result()
     found, success, timed_out = (outcomes[flag] != 0 for flag in ('found', 'success', 'timed_out'))
     codes = (4 * found + 2 * success + timed_out).tolist()  # reason_of's, looked up by code:
     reasons = [reason_of(bool(code & 4), bool(code & 2), bool(code & 1)) for code in range(8)]

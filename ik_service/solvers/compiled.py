@@ -165,9 +165,8 @@ class CompiledSearch:
         is empty, and searches each as `run` would, its timeout from its own start. Once
         every job has returned, theta (N, m) [rad | m], errors (N, k, 6) and outcomes (each
         `SearchOutcome` field mapped to its (N,) float column, flags 0 or 1) hold the
-        answers. A target whose search is
-        not complete (it needs more restarts than the kept ones) has complete 0 and its theta
-        and errors unwritten: solve it with `run`.
+        answers. A target whose search is not complete (it needs more restarts than the kept
+        ones) has complete 0 and its theta and errors unwritten: solve it with `run`.
         """
         count, spec = len(poses), self.spec
         theta, errors = np.empty((count, spec.m)), np.empty((count, spec.k, 6))

@@ -59,9 +59,7 @@ class Solver:
         Raises InvalidInputError (malformed targets, seed or options), UnknownFrameError.
         """
         start = time.perf_counter()
-        options = self.options if options is None else options
-        if not isinstance(options, SolverOptions):
-            raise InvalidInputError('options must be a SolverOptions')
+        options = self._options_of(options)
         model = self.model
         targets = as_targets(model, targets)
         if seed is None:
@@ -83,10 +81,15 @@ class Solver:
         `AvoidingSearch` when `collisions` (a CollisionChecker) is given; for paths, tests
         and tools.
         """
+        return self._search(as_targets(self.model, targets), self._options_of(options),
+                            collisions)
+
+    def _options_of(self, options):
+        """Return options (a SolverOptions) or, for None, the solver's; else raise."""
         options = self.options if options is None else options
         if not isinstance(options, SolverOptions):
             raise InvalidInputError('options must be a SolverOptions')
-        return self._search(as_targets(self.model, targets), options, collisions)
+        return options
 
     def _search(self, targets, options, collisions=None):
         """Return the search of these targets and options, avoiding with `collisions`."""
