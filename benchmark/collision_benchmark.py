@@ -30,7 +30,7 @@ from ik_service.collision import CollisionChecker, Obstacle, RobotGeometry, Scen
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot_data_dir
-from ik_service.reference.urdf import parse_urdf
+from ik_service.core.urdf import parse_urdf
 from ik_service.solvers import Solver, SolverOptions
 import numpy as np
 import pinocchio as pin

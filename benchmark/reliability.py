@@ -52,7 +52,7 @@ from ik_service.core import IKError  # noqa: E402
 from ik_service.core.robots import (  # noqa: E402
     example_robot, example_robot_data_dir, EXAMPLE_ROBOTS,
 )
-from ik_service.reference.urdf import read_urdf_file  # noqa: E402
+from ik_service.core.urdf import read_urdf_file  # noqa: E402
 from ik_service.session import RobotSession  # noqa: E402
 from ik_service_interfaces.srv import SolveIK  # noqa: E402
 from ik_testing import judge as checks  # noqa: E402

@@ -3,7 +3,7 @@ A loaded robot, shared by the threads of a node.
 
 A `RobotSession` is immutable once built: swapping robots means building a new session
 and replacing the reference, so work already running on the old one finishes on it.
-Building it reads and checks the URDF once (`ik_service.reference.urdf`), builds the
+Building it reads and checks the URDF once (`ik_service.core.urdf`), builds the
 default model and cross-checks Pinocchio against the reference kinematics on it
 (`ik_service.reference.cross_check`): a robot the two read differently is refused.
 
@@ -28,8 +28,8 @@ from ik_service.core.errors import (
 )
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.urdf import parse_urdf
 from ik_service.reference.cross_check import cross_check
-from ik_service.reference.urdf import parse_urdf
 from ik_service.solvers import IKTarget, Solver
 import numpy as np
 

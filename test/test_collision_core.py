@@ -18,7 +18,7 @@ from ik_service.core.errors import (
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot_data_dir
-from ik_service.reference.urdf import parse_urdf
+from ik_service.core.urdf import parse_urdf
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.result import IN_COLLISION
 import numpy as np

@@ -48,10 +48,10 @@ def test_default_base_and_tip_and_chain_order():
 
 def test_off_chain_joint_is_locked_at_zero_clamped_or_reference():
     assert RobotModel.from_urdf_string(ARM).locked_joints == {'side_joint': 0.2}
-    model = RobotModel.from_urdf_string(ARM, reference={'side_joint': 0.7})
+    model = RobotModel.from_urdf_string(ARM, locked_values={'side_joint': 0.7})
     assert model.locked_joints == {'side_joint': 0.7}
     with pytest.raises(UnknownJointError, match="unknown joint 'nope'; joints are: j1, j2"):
-        RobotModel.from_urdf_string(ARM, reference={'nope': 1.0})
+        RobotModel.from_urdf_string(ARM, locked_values={'nope': 1.0})
 
 
 def test_continuous_joint_maps_to_cos_sin_and_back():
@@ -138,7 +138,7 @@ def test_mimic_joint_on_the_chain_is_rejected_and_off_chain_is_locked():
     model = RobotModel.from_urdf_string(mimic, tip_frames='b')
     assert model.joint_names == ('j1', 'j2')
     assert 'j3' in model.locked_joints
-    panda = load_example_robot('panda', reference={'panda_finger_joint1': 0.03})
+    panda = load_example_robot('panda', locked_values={'panda_finger_joint1': 0.03})
     assert panda.locked_joints['panda_finger_joint1'] == 0.03
     assert panda.locked_joints['panda_finger_joint2'] == 0.03, 'the mimic follows its leader'
 

@@ -14,8 +14,8 @@ from types import SimpleNamespace
 from ik_service.core import InvalidInputError, RobotModel, UnknownFrameError
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import load_example_robot
+from ik_service.core.urdf import parse_urdf
 from ik_service.reference.numpy_backend import NumpyBackend
-from ik_service.reference.urdf import parse_urdf
 from ik_testing.numeric import central_difference
 from ik_testing.robots import TREE
 import numpy as np
@@ -298,9 +298,10 @@ def test_numpy_backend_needs_only_the_choice_of_joints_from_the_model(name):
         np.testing.assert_array_equal(got, expected)
 
 
-@pytest.mark.parametrize('module', ('numpy_backend.py', 'urdf.py', 'cross_check.py'))
+@pytest.mark.parametrize('module', ('reference/numpy_backend.py', 'core/urdf.py',
+                                    'reference/cross_check.py'))
 def test_the_reference_never_imports_pinocchio(module):
-    source = (REPO_ROOT / 'ik_service' / 'reference' / module).read_text(encoding='utf-8')
+    source = (REPO_ROOT / 'ik_service' / module).read_text(encoding='utf-8')
     imported = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -310,5 +311,5 @@ def test_the_reference_never_imports_pinocchio(module):
     assert imported <= {'dataclasses', 'math', 'os', 'stat', 'time', 'typing',
                         'xml.etree.ElementTree', 'numpy', 'ik_service.core.backend',
                         'ik_service.core.errors', 'ik_service.reference.numpy_backend',
-                        'ik_service.reference.urdf'}
+                        'ik_service.core.urdf'}
     assert not any('pinocchio' in name for name in imported)

@@ -9,7 +9,7 @@ from ik_service.core.errors import (
     URDFError,
 )
 from ik_service.core.robots import example_robot, EXAMPLE_ROBOTS, load_example_robot
-from ik_service.reference.urdf import (
+from ik_service.core.urdf import (
     axis_angle_to_matrix,
     parse_urdf,
     parse_urdf_file,

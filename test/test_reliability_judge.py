@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseStamped
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot, example_robot_data_dir
-from ik_service.reference.urdf import read_urdf_file
+from ik_service.core.urdf import read_urdf_file
 from ik_testing.judge import matrix_quaternion, RobotCheck
 from ik_testing.robots import TREE
 import numpy as np

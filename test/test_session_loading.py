@@ -6,8 +6,8 @@ import os
 from ik_service.core import KinematicsMismatchError, RobotModel, URDFError
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.robots import example_robot, example_robot_data_dir, EXAMPLE_ROBOTS
+from ik_service.core.urdf import parse_urdf, read_urdf_file
 from ik_service.reference.cross_check import cross_check, TOLERANCE
-from ik_service.reference.urdf import parse_urdf, read_urdf_file
 from ik_service.session import RobotSession
 from ik_service.solvers import IKTarget
 import numpy as np

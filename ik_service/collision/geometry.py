@@ -117,7 +117,7 @@ class RobotGeometry:
         """
         Load the URDF's collision geometry on `full_model` (Pinocchio's whole-URDF model).
 
-        tree: the URDF as the project's reader parsed it (`ik_service.reference.urdf.parse_urdf`).
+        tree: the URDF as the project's reader parsed it (`ik_service.core.urdf.parse_urdf`).
 
         urdf_path: the URDF's file (for relative meshes and the folders above it), or None;
         package_dirs: folders holding packages, for package:// meshes; srdf_xml: the SRDF

@@ -9,15 +9,15 @@ nq = 2, nv = 1).
 
 Active joints are the union of the chains from the base frame to every tip frame.
 Every other joint (joints above the base, side branches such as Panda's fingers or a
-humanoid's other limbs) is locked at a reference value: 0 clamped to its limits unless
-`reference` says otherwise. Multi-DOF joints (floating, planar) off the chains are locked
+humanoid's other limbs) is locked at a value: 0 clamped to its limits unless
+`locked_values` says otherwise. Multi-DOF joints (floating, planar) off the chains are locked
 at their neutral placement.
 
 Mimic joints: a mimic joint on a base->tip chain is rejected with a `URDFError`, since the
 solver treats every active joint as independent; mimic joints off the chains are locked
 at multiplier * leader + offset from their leader's locked value.
 
-The URDF is read and checked once, by the project's one reader (`ik_service.reference.urdf`:
+The URDF is read and checked once, by the project's one reader (`ik_service.core.urdf`:
 one parent per link, one root, no cycle, finite origins, non-zero axes, ordered limits),
 before Pinocchio builds it; every failure is a `URDFError`.
 """
@@ -32,7 +32,7 @@ from ik_service.core.errors import (
     UnknownJointError,
     URDFError,
 )
-from ik_service.reference.urdf import MAX_FILE_BYTES, parse_urdf, read_urdf_file
+from ik_service.core.urdf import MAX_FILE_BYTES, parse_urdf, read_urdf_file
 import numpy as np
 import pinocchio as pin
 
@@ -89,8 +89,8 @@ def build_full_model(urdf_xml, tree):
 class RobotModel:
     """A URDF reduced to the active joints between a base frame and one or more tip frames."""
 
-    def __init__(self, urdf_xml, base_frame=None, tip_frames=None, reference=None, tree=None,
-                 full=None):
+    def __init__(self, urdf_xml, base_frame=None, tip_frames=None, locked_values=None,
+                 tree=None, full=None):
         """
         Build the model from URDF text; see `from_urdf_string`.
 
@@ -148,11 +148,11 @@ class RobotModel:
                     'continuous and prismatic joints are supported there')
             types.append(_JOINT_TYPES[shortname])
 
-        q_reference, self.locked_joints = self._reference_configuration(
-            full, set(active), reference or {}, mimic)
+        q_locked, self.locked_joints = self._locked_configuration(
+            full, set(active), locked_values or {}, mimic)
         locked_ids = [j for j in range(1, full.njoints) if j not in set(active)]
-        self.pinocchio_model = pin.buildReducedModel(full, locked_ids, q_reference)
-        self._reduction = (full, locked_ids, q_reference)
+        self.pinocchio_model = pin.buildReducedModel(full, locked_ids, q_locked)
+        self._reduction = (full, locked_ids, q_locked)
         self.joint_names = tuple(full.names[j] for j in active)
         self.joint_types = tuple(types)
         self.m = len(active)
@@ -163,23 +163,23 @@ class RobotModel:
         self._index_maps(full, active)
 
     @classmethod
-    def from_urdf_string(cls, urdf_xml, base_frame=None, tip_frames=None, reference=None):
+    def from_urdf_string(cls, urdf_xml, base_frame=None, tip_frames=None, locked_values=None):
         """
         Build a model from URDF XML text (the robot_description case).
 
         base_frame: a link name; None = the URDF's root link.
         tip_frames: a link name or a sequence of them; None = the link at the end of the
             longest chain below the base (most movable joints, then most links).
-        reference: {joint name: value} for locked joints [rad] or [m]; others lock at 0
+        locked_values: {joint name: value} for locked joints [rad] or [m]; others lock at 0
             clamped to their limits.
         """
-        return cls(urdf_xml, base_frame, tip_frames, reference)
+        return cls(urdf_xml, base_frame, tip_frames, locked_values)
 
     @classmethod
-    def from_urdf_file(cls, path, base_frame=None, tip_frames=None, reference=None,
+    def from_urdf_file(cls, path, base_frame=None, tip_frames=None, locked_values=None,
                        max_bytes=MAX_FILE_BYTES):
         """Build a model from a URDF file (see `read_urdf_file`); else as `from_urdf_string`."""
-        return cls(read_urdf_file(path, max_bytes), base_frame, tip_frames, reference)
+        return cls(read_urdf_file(path, max_bytes), base_frame, tip_frames, locked_values)
 
     def _body_id(self, full, frame):
         """Return the Pinocchio frame id of link `frame`, or raise UnknownFrameError."""
@@ -231,21 +231,21 @@ class RobotModel:
         return tuple(link for key, link in ranked if key[0] == ranked[0][0][0])
 
     @staticmethod
-    def _reference_configuration(full, active, reference, mimics):
+    def _locked_configuration(full, active, locked_values, mimics):
         """
         Return Pinocchio's q for the full model and {locked joint: value}.
 
         A locked mimic joint takes multiplier * leader + offset from its leader's locked
-        (or reference) value, unless `reference` names it; multi-DOF joints lock at neutral.
+        (or given) value, unless `locked_values` names it; multi-DOF joints lock at neutral.
         """
         names = list(full.names)
-        for name in reference:
+        for name in locked_values:
             if name not in names[1:]:
                 raise UnknownJointError(name, names[1:])
         q = pin.neutral(full)
         locked = {}
         followers = [j for j in range(1, full.njoints)
-                     if names[j] in mimics and names[j] not in reference]
+                     if names[j] in mimics and names[j] not in locked_values]
         leaders_first = [j for j in range(1, full.njoints) if j not in followers] + followers
         for j in leaders_first:
             if j in active:
@@ -257,11 +257,12 @@ class RobotModel:
                 continue
             if j in followers:
                 leader, multiplier, offset = mimics[name]
-                value = multiplier * float(locked.get(leader, reference.get(leader, 0.0))) + offset
+                value = (multiplier * float(locked.get(leader, locked_values.get(leader, 0.0)))
+                         + offset)
             else:
-                value = float(reference.get(name, 0.0))
+                value = float(locked_values.get(name, 0.0))
             if not np.isfinite(value):
-                raise InvalidInputError(f"reference value of joint '{name}' is not finite")
+                raise InvalidInputError(f"locked value of joint '{name}' is not finite")
             if kind == 'continuous':
                 q[joint.idx_q:joint.idx_q + 2] = np.cos(value), np.sin(value)
             else:
@@ -304,8 +305,8 @@ class RobotModel:
         hang on the joints of `pinocchio_model` (locked joints at their locked values),
         its collision pairs those of geometry_model.
         """
-        full, locked_ids, q_reference = self._reduction
-        _, (reduced,) = pin.buildReducedModel(full, [geometry_model], locked_ids, q_reference)
+        full, locked_ids, q_locked = self._reduction
+        _, (reduced,) = pin.buildReducedModel(full, [geometry_model], locked_ids, q_locked)
         return reduced
 
     def check_joint_vector(self, theta):

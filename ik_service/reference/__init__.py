@@ -1,9 +1,8 @@
 """
-The reference implementation: the project's own URDF reader and numpy kinematics.
+The oracle: the project's own numpy kinematics, and the load-time cross-check against it.
 
-Independent of Pinocchio and urdfdom, and written to be read rather than to be fast:
-- `urdf`: the one URDF reader of the project. Every URDF, from a file, a parameter or a
-  topic, is read and checked here before Pinocchio builds it (`RobotModel` calls it);
+Independent of Pinocchio, and written to be read rather than to be fast. It reads the URDF
+tree of the core's one reader (`ik_service.core.urdf`); the core never imports this package.
 - `numpy_backend`: `NumpyBackend`, forward kinematics and Jacobians by chaining the URDF's
   joint transforms, a `KinematicsBackend` like the production `PinocchioBackend`;
 - `cross_check`: the load-time check that both backends agree on a robot the node loads

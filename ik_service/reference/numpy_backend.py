@@ -1,7 +1,7 @@
 """
 The in-repo kinematics backend: numpy only, on the project's own URDF reader.
 
-It reads ``model.urdf_xml`` with `ik_service.reference.urdf` and never calls Pinocchio. From the
+It reads ``model.urdf_xml`` with `ik_service.core.urdf` and never calls Pinocchio. From the
 `RobotModel` it takes only the choice of the active joints (``joint_names``, also the column
 order), the values of the locked ones (``locked_joints``), ``base_frame`` and ``tip_frames``;
 it is the independent cross-check of `PinocchioBackend`.
@@ -23,7 +23,7 @@ Floating and planar joints off the chains stay at their neutral (identity) place
 
 from ik_service.core.backend import KinematicsBackend
 from ik_service.core.errors import URDFError
-from ik_service.reference.urdf import parse_urdf, SCALAR_JOINT_TYPES
+from ik_service.core.urdf import parse_urdf, SCALAR_JOINT_TYPES
 import numpy as np
 
 _BASE = -1

@@ -38,7 +38,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from ik_service.collision.scene import Scene
 from ik_service.core import IKError, URDFError
-from ik_service.reference.urdf import read_urdf_file
+from ik_service.core.urdf import read_urdf_file
 from ik_service.ros import diagnostics, parameters
 from ik_service.ros.collisions import apply_obstacles, CollisionSettings
 from ik_service.ros.conversions import CODE_NAMES, joint_state_message, RequestError
