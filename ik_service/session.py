@@ -4,7 +4,7 @@ A loaded robot, shared by the threads of a node.
 A `RobotSession` is immutable once built: swapping robots means building a new session
 and replacing the reference, so work already running on the old one finishes on it.
 Building it reads and checks the URDF once (`ik_service.core.urdf`), builds the
-default model and cross-checks Pinocchio against the reference kinematics on it
+default model and cross-checks Pinocchio against the oracle's numpy kinematics on it
 (`ik_service.reference.cross_check`): a robot the two read differently is refused.
 
 Models for other tip frames are built on first use, cross-checked at their tips, and kept
@@ -12,7 +12,7 @@ in a least-recently-used cache of `MODEL_CACHE_SIZE` entries, so that a client n
 new tip combinations cannot grow the node without bound. Backends and solvers hold scratch
 data (Pinocchio Data, cached problems), so each thread gets its own, in a cache of the same
 bound: thread safety by ownership, no lock on the hot path. This module composes the core,
-the reference and the solvers and, like them, never imports ROS.
+the oracle and the solvers and, like them, never imports ROS.
 """
 
 import collections
@@ -21,11 +21,7 @@ import threading
 
 from ik_service.collision.checker import CollisionChecker
 from ik_service.collision.geometry import RobotGeometry
-from ik_service.core.errors import (
-    CollisionGeometryError,
-    CollisionUnavailableError,
-    UnknownFrameError,
-)
+from ik_service.core.errors import CollisionGeometryError, CollisionUnavailableError
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.urdf import parse_urdf
@@ -144,7 +140,8 @@ class RobotSession:
         Return the RobotModel whose tips are `tip_frames` (a tuple), built once if kept.
 
         The default tips are always at hand; others are cross-checked at their tips when
-        built and kept in the LRU cache.
+        built and kept in the LRU cache. The core's errors for tips the robot cannot
+        solve (`RobotModel`); a request's tips are checked before, by the pipeline.
         """
         if tip_frames == self.model.tip_frames:
             return self.model
@@ -152,9 +149,6 @@ class RobotSession:
             model = self._models.get(tip_frames)
         if model is not None:
             return model
-        for tip in tip_frames:
-            if tip not in self.model.frame_names:
-                raise UnknownFrameError(tip, self.model.frame_names)
         model = RobotModel(self.urdf_xml, self.base_frame, tip_frames, tree=self.urdf_tree,
                            full=self._full)
         cross_check(model, PinocchioBackend(model), self.urdf_tree, every_link=False)

@@ -5,7 +5,8 @@ Collision geometry, obstacles and collision checks: the ROS-free core of collisi
   package://, the ament index and the URDF's folders) with the pairs to check (SRDF, or
   every pair but adjacent links);
 - `scene`: `Obstacle`, `Shape` and the immutable `Scene` of the world's obstacles;
-- `checker`: `CollisionChecker`, the exact check (real meshes, at a padding).
+- `checker`: `CollisionChecker`, the exact check (real meshes, at a padding);
+- `store`: `SceneStore`, the node's one current scene, replaced as a whole under a lock.
 The search that uses them is `ik_service.solvers.avoiding.AvoidingSearch`; a
 `RobotSession` builds the geometry once per robot and a checker per thread
 (`RobotSession.checker_for`).

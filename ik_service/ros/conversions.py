@@ -1,8 +1,7 @@
 """
-Conversions between ROS messages and the core's numpy types.
+Conversions between ROS messages and the core's and the pipeline's types.
 
-Every function raises a `RequestError` carrying the SolveIK error code that the failure
-maps to, so the service can answer with it.
+They are shared by the interface modules, which map messages and nothing else.
 """
 
 from array import array
@@ -10,22 +9,13 @@ from array import array
 from geometry_msgs.msg import Pose
 from ik_service.core import InvalidInputError
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
-from ik_service_interfaces.srv import SolveIK
+from ik_service.pipeline.errors import Code, RequestError
+from ik_service.pipeline.requests import StampedPose
 import numpy as np
 from sensor_msgs.msg import JointState
 
-# The name of every SolveIK error code, {value: name}.
-CODE_NAMES = {getattr(SolveIK.Response, name): name for name in dir(SolveIK.Response)
-              if name.isupper() and isinstance(getattr(SolveIK.Response, name), int)}
-
-
-class RequestError(Exception):
-    """A request the node cannot serve: `code` is a SolveIK.Response error code."""
-
-    def __init__(self, code, message):
-        """Keep the error `code` and the human-readable `message`."""
-        super().__init__(message)
-        self.code = code
+# The name of every error code of the interfaces, {value: name}.
+CODE_NAMES = {int(code): code.name for code in Code}
 
 
 def pose_values(pose):
@@ -40,7 +30,12 @@ def pose_to_matrix(pose, what='target'):
     try:
         return pose_matrix(*pose_values(pose))
     except InvalidInputError as exc:
-        raise RequestError(SolveIK.Response.INVALID_REQUEST, f'{what}: {exc}') from None
+        raise RequestError(Code.INVALID_REQUEST, f'{what}: {exc}') from None
+
+
+def stamped_pose(pose_stamped, field):
+    """Return the pipeline's StampedPose of a geometry_msgs/PoseStamped from `field`."""
+    return StampedPose(pose_stamped.header.frame_id, *pose_values(pose_stamped.pose), field)
 
 
 def matrix_to_pose(matrix):
@@ -51,36 +46,6 @@ def matrix_to_pose(matrix):
     pose.orientation.x, pose.orientation.y = float(x), float(y)
     pose.orientation.z, pose.orientation.w = float(z), float(w)
     return pose
-
-
-def seed_from_names(names, positions, model, all_joint_names):
-    """
-    Return theta (m,) from joint names and their positions (two sequences) [rad | m].
-
-    Every active joint of `model` must be named once. Joints of the URDF that are not
-    active (locked, such as grippers) are accepted and ignored; any other name is an error.
-    Raises RequestError(INVALID_ROBOT_STATE) otherwise.
-    """
-    code = SolveIK.Response.INVALID_ROBOT_STATE
-    names, positions = list(names), list(positions)
-    if len(names) != len(positions):
-        raise RequestError(code, f'seed: {len(names)} names but {len(positions)} positions')
-    if len(set(names)) != len(names):
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        raise RequestError(code, f'seed: joints named more than once: {repeated}')
-    unknown = [n for n in names if n not in all_joint_names]
-    if unknown:
-        raise RequestError(code, f'seed: unknown joints {unknown}; joints are: '
-                           f'{", ".join(model.joint_names)}')
-    by_name = dict(zip(names, positions))
-    missing = [n for n in model.joint_names if n not in by_name]
-    if missing:
-        raise RequestError(code, f'seed: missing joints {missing}')
-    theta = np.array([by_name[n] for n in model.joint_names], dtype=np.float64)
-    if not np.all(np.isfinite(theta)):
-        bad = [n for n, value in zip(model.joint_names, theta) if not np.isfinite(value)]
-        raise RequestError(code, f'seed: joint positions must be finite, not at {bad}')
-    return theta
 
 
 def message_to_dict(message):

@@ -1,30 +1,30 @@
 """
 Every parameter of the ik_service node, declared in one place.
 
-The ``solver.*`` parameters are the rows of the core's option table
-(`ik_service.solvers.options.OPTIONS`) whose `parameter` flag is set: their defaults, ranges,
-choices and descriptions come from there, so the descriptor `ros2 param describe` shows,
-the on-set check and `SolverOptions` agree. The node's own parameters are rows of the same
-`Option` type, below. `declare_all` declares them with descriptors; `check` gives the reason
-a value is invalid (or None), and is what the node's on-set callback calls, so a rejected
-`ros2 param set` keeps the old value and says why. An integer is accepted for a float
+The ``solver.*``, ``path.*``, ``batch.*`` and ``collision.*`` parameters are the rows of the
+option tables (`ik_service.pipeline.options.ROWS`: the solver's `OPTIONS` and the planning
+table): their defaults, ranges, choices and descriptions come from there, so the descriptor
+`ros2 param describe` shows, the on-set check, `SolverOptions` and a request's fields
+agree. The node's own parameters are rows of the same `Option` type, below. `declare_all`
+declares them with descriptors; `check` gives the reason a value is invalid (or None), and is
+what the node's on-set callback calls, so a rejected `ros2 param set` keeps the old value and
+says why. An integer is accepted for a float
 parameter (`ros2 param set /ik_service solver.damping 1`) and stored as a float.
 """
 
 import dataclasses
 
 from ik_service.core.errors import IKError
-from ik_service.solvers.options import Option, OPTIONS
+from ik_service.pipeline.options import ROWS, SOLVER_PREFIX
+from ik_service.solvers.options import Option
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
-
-SOLVER_PREFIX = 'solver.'
 
 # The node's defaults where they differ from the option table's: the node restarts until the
 # timeout (TRAC-IK's default; 100000 restarts outlast the default 0.05 s), so that a request
 # without a seed, which starts from the last solution, is solved too.
 RESTARTS_UNTIL_TIMEOUT = 100000
-NODE_DEFAULTS = {'max_restarts': RESTARTS_UNTIL_TIMEOUT}
+NODE_DEFAULTS = {SOLVER_PREFIX + 'max_restarts': RESTARTS_UNTIL_TIMEOUT}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,9 +107,9 @@ SPECS = (
     _node('tip_frame', '',
           'link the solver places on the target; empty = the end of the longest chain that '
           'is not a gripper finger'),
-) + tuple(Spec(SOLVER_PREFIX + option.name, dataclasses.replace(
-    option, default=NODE_DEFAULTS.get(option.name, option.default)))
-    for option in OPTIONS if option.parameter) + (
+) + tuple(Spec(name, dataclasses.replace(
+    option, default=NODE_DEFAULTS.get(name, option.default)))
+    for name, option in ROWS.items()) + (
     _node('following.max_joint_step', 0.0,
           'largest change of a joint per published update when following; 0 = no limit',
           low=0.0, high=100.0, unit='rad or m'),
@@ -121,30 +121,6 @@ SPECS = (
     _node('following.joint_states_input_topic', '',
           'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
           'start from the last solution', read_only=True),
-    _node('path.max_step', 0.01, 'largest tip move between the points of a path',
-          low=1e-6, high=10.0, unit='m'),
-    _node('path.max_rotation_step', 0.05, 'largest tip turn between the points of a path',
-          low=1e-6, high=3.14159, unit='rad'),
-    _node('path.jump_threshold', 0.5,
-          'largest joint change between consecutive points of a path: beyond it the path '
-          'fails there (no branch flip)', low=1e-6, high=6.3, unit='rad or m'),
-    _node('path.velocity_scaling', 1.0,
-          "times the URDF's velocity limits, for a path's time_from_start", low=1e-3,
-          high=1.0),
-    _node('path.max_points', 100000, 'most points a path may be cut into', low=1,
-          high=10 ** 7),
-    _node('batch.max_targets', 100000, 'most targets of one solve_batch request', low=1,
-          high=10 ** 7),
-    _node('collision.avoid', False,
-          "answer only configurations free of collisions (the robot's own links and the "
-          'obstacles); a request may override it'),
-    _node('collision.padding', 0.0,
-          'clearance every pair must keep when avoiding collisions', low=0.0, high=1.0,
-          unit='m'),
-    _node('collision.package_dirs', '',
-          "folders holding the packages of package:// collision meshes, separated by ':' "
-          '(like ROS_PACKAGE_PATH); the ament index and the folders above the URDF file are '
-          'searched too'),
     _node('markers.max_rate', 10.0,
           'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
           'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),

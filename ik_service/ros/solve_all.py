@@ -1,103 +1,73 @@
 """
-The SolveAll service: every closed-form IK solution of one target, nearest the seed first.
+The SolveAll service (~/solve_all): every closed-form solution of one target.
 
-`SolveAllService.handle` never raises for a bad request: each failure maps to an error code
-(SolveIK's values) and a message, and a chain with no closed form answers FAILURE with the
-reason. The closed form of a model is built on its first request and kept (for the current
-session); with locked joints it is built per request, since it depends on their values.
+The solutions come nearest the seed first, through the pipeline's `solve_all`.
+
+`request_of` maps a request to the pipeline's `Request`, `fill` maps AllSolutions into the
+response. A chain with no closed form answers FAILURE with the reason (the error map's
+code of NoClosedFormError). It runs on the solve thread: the closed forms it keeps
+(`ik_service.pipeline.closed_forms`) hold Pinocchio Data of their own.
 """
 
 import time
 
 from builtin_interfaces.msg import Time
-from ik_service.analytic import closed_form_for
-from ik_service.core import InvalidInputError, NoClosedFormError, UnknownJointError
-from ik_service.ros.conversions import joint_state_message, RequestError
-from ik_service.ros.planning import tip_of
-from ik_service.ros.service import error_response, model_for_tips, seed_of, target_of
+from ik_service.pipeline import run
+from ik_service.pipeline.closed_forms import ClosedForms
+from ik_service.pipeline.errors import Code
+from ik_service.pipeline.requests import Request
+from ik_service.ros.boundary import serve
+from ik_service.ros.conversions import joint_state_message, stamped_pose
 from ik_service_interfaces.srv import SolveAll
 
 Response = SolveAll.Response
 
 
 class SolveAllService:
-    """The handler of ~/solve_all, with the closed forms it has built (one thread only)."""
+    """~/solve_all of a host IKServiceNode on `node`, with the closed forms it has built."""
 
-    def __init__(self, session_of):
-        """session_of: a callable returning the node's current RobotSession (or None)."""
-        self._session_of = session_of
-        self._session = None
-        self._closed_forms = {}
+    def __init__(self, host, node, qos):
+        """Create the service on `node` (whose one thread runs it), queue `qos`."""
+        self._host = host
+        self._closed_forms = ClosedForms()
+        node.create_service(SolveAll, host.resolve_service_name('~/solve_all'), self._on_call,
+                            qos_profile=qos)
 
-    def serve(self, node, name, qos_profile):
-        """Create the SolveAll service `name` on `node` (whose executor runs it)."""
-        self._logger = node.get_logger()
-        return node.create_service(SolveAll, name, self._on_call, qos_profile=qos_profile)
-
-    def _on_call(self, request, response):
+    def _on_call(self, message, response):
         """Serve one call; every failure becomes an error code, never an exception."""
-        try:
-            return self.handle(self._session_of(), request, response)
-        except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
-            self._logger.error(f'solve_all failed unexpectedly: {exc!r}')
-            return error_response(Response(), Response.FAILURE, f'internal error: {exc!r}',
-                                  time.perf_counter())
-
-    def handle(self, session, request, response):
-        """Answer one SolveAll request by filling `response` (a fresh SolveAll.Response)."""
         started = time.perf_counter()
-        if session is None:
-            return error_response(response, Response.NO_ROBOT_MODEL,
-                                  'no robot model is loaded yet', started)
-        try:
-            tip = tip_of(session, request)
-            model = model_for_tips(session, (tip,))
-            seed = seed_of(session, model, request, None)
-            target = target_of(session, model, seed, tip, request.target,
-                               'target').target_in_base
-            locked = {name: float(seed[model.joint_index(name)])
-                      for name in request.locked_joints}
-            closed_form = self._closed_form(session, model, locked)
-            solutions = closed_form.solve_all(target, seed=seed)
-        except RequestError as exc:
-            return error_response(response, exc.code, str(exc), started)
-        except NoClosedFormError as exc:
-            return error_response(response, Response.FAILURE, str(exc), started)
-        except (InvalidInputError, UnknownJointError) as exc:
-            return error_response(response, Response.INVALID_REQUEST, str(exc), started)
-        response.family = closed_form.family
-        response.joint_names = list(model.joint_names)
-        response.count = len(solutions)
-        response.solutions = [joint_state_message(model, s.theta, Time()) for s in solutions]
-        response.branches = [str(s.branch) for s in solutions]
-        response.success = bool(solutions)
-        if solutions:
-            response.error_code = Response.SUCCESS
-            singular = sum(s.singular for s in solutions)
-            response.message = (f'{len(solutions)} solutions ({closed_form.family}), nearest '
-                                'the seed first' + (f'; {singular} at a singular pose'
-                                                    if singular else ''))
-        else:
-            response.error_code = Response.NO_IK_SOLUTION
-            outside = len(closed_form.solve_all(target, limits=False))
-            response.message = (f'{outside} solutions, none within the joint limits'
-                                if outside else 'no solution: the target is out of reach')
-        response.solve_time = time.perf_counter() - started
-        return response
+        context = self._host.call_context()
+        return serve(self._host.get_logger(), 'solve_all', Response, lambda: fill(
+            response, run.solve_all(context, request_of(message), self._closed_forms),
+            started))
 
-    def _closed_form(self, session, model, locked):
-        """Return the ClosedForm of `model` (kept when nothing is locked); raise its errors."""
-        if locked:
-            return closed_form_for(model, locked)
-        if session is not self._session:
-            self._session, self._closed_forms = session, {}
-        found = self._closed_forms.get(model.tip_frames)
-        if found is None:
-            try:
-                found = closed_form_for(model)
-            except NoClosedFormError as exc:
-                found = str(exc)
-            self._closed_forms[model.tip_frames] = found
-        if isinstance(found, str):
-            raise NoClosedFormError(found)
-        return found
+
+def request_of(message):
+    """Return the pipeline's Request of a SolveAll request."""
+    return Request(tips=(message.tip_frame,), targets=(stamped_pose(message.target, 'target'),),
+                   seed_names=tuple(message.seed_names),
+                   seed_positions=tuple(message.seed_positions),
+                   locked_joints=tuple(message.locked_joints))
+
+
+def fill(response, found, started):
+    """Fill `response` (a fresh SolveAll.Response) from AllSolutions; return it."""
+    model, closed_form, solutions, outside = found
+    response.family = closed_form.family
+    response.joint_names = list(model.joint_names)
+    response.count = len(solutions)
+    response.solutions = [joint_state_message(model, s.theta, Time()) for s in solutions]
+    response.branches = [str(s.branch) for s in solutions]
+    response.success = bool(solutions)
+    if solutions:
+        response.error_code = int(Code.SUCCESS)
+        singular = sum(s.singular for s in solutions)
+        response.message = (f'{len(solutions)} solutions ({closed_form.family}), nearest '
+                            'the seed first' + (f'; {singular} at a singular pose'
+                                                if singular else ''))
+    else:
+        response.error_code = int(Code.NO_IK_SOLUTION)
+        response.message = (f'{outside} solutions, none within the joint limits'
+                            if outside else 'no solution: the target is out of reach')
+    response.solve_time = time.perf_counter() - started
+    return response

@@ -1,0 +1,123 @@
+"""
+The obstacle interfaces: ~/apply_obstacles (a service) and ~/obstacles (a topic).
+
+Both change the node's one scene (`ik_service.collision.store.SceneStore`).
+
+`scene_after` turns ik_service_interfaces/Obstacle operations into a new core `Scene`, all
+or nothing; a failure is the error map's code (`ik_service.pipeline.errors.error_of`):
+INVALID_OBJECT_NAME for an unknown id, FRAME_TRANSFORM_FAILURE for an unknown frame,
+INVALID_REQUEST for anything else malformed; NO_ROBOT_MODEL before the first robot.
+"""
+
+from ik_service.collision.scene import BOX, CYLINDER, Obstacle, Shape, SPHERE
+from ik_service.core.errors import IKError, InvalidInputError
+from ik_service.pipeline.errors import Code, error_of, RequestError
+from ik_service.pipeline.stages import robot
+from ik_service.ros.boundary import guard, serve
+from ik_service.ros.conversions import pose_to_matrix
+from ik_service_interfaces.msg import Obstacle as ObstacleMessage
+from ik_service_interfaces.msg import Obstacles
+from ik_service_interfaces.srv import ApplyObstacles
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from shape_msgs.msg import SolidPrimitive
+
+#: shape_msgs/SolidPrimitive types the scene takes, by their core kind.
+SHAPE_KINDS = {SolidPrimitive.BOX: BOX, SolidPrimitive.SPHERE: SPHERE,
+               SolidPrimitive.CYLINDER: CYLINDER}
+OPERATIONS = {ObstacleMessage.ADD: 'ADD', ObstacleMessage.REMOVE: 'REMOVE',
+              ObstacleMessage.MOVE: 'MOVE'}
+
+#: The most operations one message or call may carry.
+MAX_OPERATIONS = 10000
+#: Obstacles: every operation, in order, kept for a late node (a publisher's history).
+OBSTACLES_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ObstacleInterfaces:
+    """~/apply_obstacles and ~/obstacles of a host IKServiceNode, onto its SceneStore."""
+
+    def __init__(self, host, store, group):
+        """Create the service and the subscription on `host` in callback `group`."""
+        self._host, self._store = host, store
+        host.create_service(ApplyObstacles, host.resolve_service_name('~/apply_obstacles'),
+                            self._on_call, callback_group=group)
+        host.create_subscription(Obstacles, host.resolve_topic_name('~/obstacles'),
+                                 self._on_message, OBSTACLES_QOS, callback_group=group)
+
+    def _apply(self, messages):
+        """Apply Obstacle operations to the scene as a whole; return its new Scene."""
+        session = robot(self._host.call_context())
+        return self._store.change(lambda scene: scene_after(scene, messages,
+                                                            session.base_frame))
+
+    def _on_call(self, request, response):
+        """Serve ~/apply_obstacles; every failure is an error code, the scene unchanged."""
+        def call():
+            response.ids = list(self._apply(request.obstacles).ids)
+            response.success, response.error_code = True, int(Code.SUCCESS)
+            response.message = f'{len(response.ids)} obstacles'
+            return response
+
+        def refused(answer):
+            answer.ids = self._store.ids
+
+        return serve(self._host.get_logger(), 'apply_obstacles', ApplyObstacles.Response,
+                     call, refused)
+
+    def _on_message(self, message):
+        """Apply the obstacles of the topic; a bad message is logged and changes nothing."""
+        logger = self._host.get_logger()
+        guard(logger, 'obstacles', lambda: self._apply(message.obstacles),
+              lambda code, text: logger.error(f'obstacles from the topic rejected: {text}'))
+
+
+def _shapes(message, what):
+    """Return the Shapes of an ADD message; InvalidInputError if they are malformed."""
+    if len(message.primitive_poses) != len(message.primitives):
+        raise InvalidInputError(f'{what}: {len(message.primitives)} primitives but '
+                                f'{len(message.primitive_poses)} primitive_poses')
+    shapes = []
+    for j, (primitive, pose) in enumerate(zip(message.primitives, message.primitive_poses)):
+        kind = SHAPE_KINDS.get(primitive.type)
+        if kind is None:
+            raise InvalidInputError(
+                f'{what}: primitive {j} has type {primitive.type}; the types are BOX (1), '
+                'SPHERE (2) and CYLINDER (3)')
+        shapes.append(Shape.of(kind, primitive.dimensions,
+                               pose_to_matrix(pose, f'{what} primitive {j}'),
+                               f'{what} primitive {j}'))
+    return shapes
+
+
+def scene_after(scene, messages, base_frame):
+    """
+    Return the Scene after the operations of `messages` (Obstacle messages), in order.
+
+    An empty header.frame_id is `base_frame`. Raises RequestError (the error map's code and
+    what was wrong, naming the entry); the scene given is never changed.
+    """
+    if len(messages) > MAX_OPERATIONS:
+        raise RequestError(Code.INVALID_REQUEST, f'{len(messages)} obstacle operations in one '
+                           f'call; at most {MAX_OPERATIONS}')
+    for i, message in enumerate(messages):
+        what = f"obstacles[{i}] '{message.id}'"
+        frame = message.header.frame_id or base_frame
+        try:
+            if message.operation == ObstacleMessage.REMOVE:
+                scene = scene.remove(message.id) if message.id else scene.clear()
+            elif message.operation == ObstacleMessage.MOVE:
+                scene = scene.move(message.id, frame, pose_to_matrix(message.pose, what))
+            elif message.operation == ObstacleMessage.ADD:
+                scene = scene.add(Obstacle.of(message.id, frame,
+                                              pose_to_matrix(message.pose, what),
+                                              _shapes(message, what)))
+            else:
+                raise InvalidInputError(
+                    f'{what}: unknown operation {message.operation}; operations are: '
+                    + ', '.join(f'{name} ({value})' for value, name in OPERATIONS.items()))
+        except IKError as exc:
+            code, text = error_of(exc)
+            text = text if text.startswith(what) else f'{what}: {text}'
+            raise RequestError(code, text) from None
+    return scene

@@ -1,0 +1,63 @@
+"""
+The SolveBatch service (~/solve_batch): the message onto the pipeline's `batch`.
+
+It runs on the planner companion with ~/solve_path. `request_of` maps a request to the
+pipeline's `Request`; `fill` maps a Batched into the response.
+"""
+
+import time
+
+from ik_service.pipeline import run
+from ik_service.pipeline.errors import Code, code_of_reason
+from ik_service.pipeline.options import SOLVER_FIELDS
+from ik_service.pipeline.requests import Request
+from ik_service.ros.boundary import serve
+from ik_service.ros.conversions import pose_values
+from ik_service_interfaces.srv import SolveBatch
+
+Response = SolveBatch.Response
+
+
+class SolveBatchService:
+    """~/solve_batch of a host IKServiceNode, on `node`."""
+
+    def __init__(self, host, node, qos, group):
+        """Create the service on `node` (the planner companion) in callback `group`."""
+        self._host = host
+        node.create_service(SolveBatch, host.resolve_service_name('~/solve_batch'),
+                            self._on_call, qos_profile=qos, callback_group=group)
+
+    def _on_call(self, message, response):
+        """Serve one call; every failure becomes an error code, never an exception."""
+        started = time.perf_counter()
+        context = self._host.call_context()
+        return serve(self._host.get_logger(), 'solve_batch', Response,
+                     lambda: fill(response, run.batch(context, request_of(message)), started))
+
+
+def request_of(message):
+    """Return the pipeline's Request of a SolveBatch request."""
+    return Request(
+        tips=(message.tip_frame,), poses=tuple(pose_values(pose) for pose in message.targets),
+        frame=message.frame_id, seed_names=tuple(message.seed_names),
+        seed_positions=tuple(message.seed_positions),
+        settings={name: getattr(message, name) for name in SOLVER_FIELDS},
+        collisions=message.collisions)
+
+
+def fill(response, batched, started):
+    """Fill `response` (a fresh SolveBatch.Response) from a Batched; return it."""
+    model, result = batched
+    count = len(result.success)
+    response.joint_names = list(model.joint_names)
+    response.solved = result.success.tolist()
+    response.error_codes = [int(Code.SUCCESS if ok else code_of_reason(reason))
+                            for ok, reason in zip(result.success, result.reasons)]
+    response.positions = result.theta.reshape(-1).tolist()
+    solved = int(result.success.sum())
+    response.success = solved == count
+    response.error_code = int(Code.SUCCESS if response.success else Code.NO_IK_SOLUTION)
+    response.message = (f'{solved} of {count} targets solved by {result.workers} '
+                        f'workers in {result.elapsed:.3g} s')
+    response.solve_time = time.perf_counter() - started
+    return response
