@@ -95,7 +95,7 @@ def test_a_line_out_of_reach_stops_where_it_fails(panda_node, ros_client, panda)
     ({'seed_positions': [0.0]}, SolvePath.Response.INVALID_ROBOT_STATE, ''),
     ({'max_step': -1.0}, SolvePath.Response.INVALID_REQUEST, 'max_step'),
     ({'velocity_scaling': 3.0}, SolvePath.Response.INVALID_REQUEST, 'velocity_scaling'),
-    ({'max_step': 1e-6}, SolvePath.Response.INVALID_REQUEST, 'at most 100000'),
+    ({'max_step': 5e-7}, SolvePath.Response.INVALID_REQUEST, 'the path is 200000 points'),
     ({'nan': True}, SolvePath.Response.INVALID_REQUEST, 'waypoints[0]'),
 ])
 def test_bad_paths_get_their_error_code(panda_node, ros_client, panda, change, code, words):

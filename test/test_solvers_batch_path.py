@@ -164,9 +164,10 @@ def test_a_straight_line_is_followed_within_the_jump_and_velocity_limits():
     steps = np.abs(np.diff(path.theta, axis=0))
     assert steps.max() <= 0.2 and path.max_jump == pytest.approx(steps.max())
     limits = model.pinocchio_model.velocityLimit * scaling
-    speeds = steps / np.diff(path.times)[:, None]
-    assert np.all(speeds <= limits * (1 + 1e-9))
-    assert np.all(np.isclose(speeds, limits).any(axis=1))  # each step as fast as allowed
+    assert np.all(np.diff(path.times) > 0.0)
+    assert np.all(steps / np.diff(path.times)[:, None] <= limits * (1 + 1e-6))
+    assert np.all(np.abs(path.velocities) <= limits * (1 + 1e-6))
+    assert np.abs(path.velocities[[0, -1]]).max() == 0.0  # at rest at both ends
     assert path.max_position_error <= 1e-6
 
 

@@ -327,6 +327,8 @@ class ClosedForm:
         """Return the angles angle + 2 pi k within joint i's limits, ascending."""
         lower, upper = self._lower[i], self._upper[i]
         first = angle + TWO_PI * math.ceil((lower - angle) / TWO_PI)
+        if first - TWO_PI >= lower:  # the ceiling of a ratio a rounding put just above k
+            first -= TWO_PI
         values = []
         while first <= upper:
             if first >= lower:

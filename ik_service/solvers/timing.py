@@ -1,0 +1,186 @@
+"""
+Time-optimal timing of a joint path under velocity and acceleration limits: `time_path`.
+
+The joint path through the points theta (p, m) is the cubic spline q(s) of its joint-space
+arc length s [rad | m] (the points at their cumulative distances). TOPP-RA, from the
+toppra library, finds the fastest path speed sd(s) >= 0 at gridpoints (the points, and
+on a path of at most SHORT points the midpoints between them too) such that every joint's
+velocity q'(s) sd and acceleration q'(s) sdd + q''(s) sd^2 stay within their limits, at
+rest at both ends; the time of each
+point integrates ds / sd at constant sdd between gridpoints. Each point gets its time,
+velocity and acceleration, so a controller can interpolate between points with a quintic.
+
+The limits (`JointLimits`) are the URDF's velocity limits, MoveIt's defaults where a limit
+is missing (DEFAULT_VELOCITY, DEFAULT_ACCELERATION: 1 rad/s and 1 rad/s^2, or m/s and
+m/s^2; the URDF has no acceleration limits), and per joint a MoveIt `joint_limits.yaml`'s
+`max_velocity` and `max_acceleration` where it has them (`joint_limits`). No joint is ever
+timed as if it could move infinitely fast.
+
+toppra is imported on the first call (it pulls in scipy and matplotlib, seconds of start-up
+that a node which never times a path should not pay).
+"""
+
+import logging
+import math
+import typing
+
+from ik_service.core.errors import InvalidInputError
+import numpy as np
+import yaml
+
+_TOPPRA = []
+DEFAULT_VELOCITY = 1.0  # [rad/s | m/s] of a joint without a velocity limit
+DEFAULT_ACCELERATION = 1.0  # [rad/s^2 | m/s^2] of a joint without an acceleration limit
+SHORT = 8  # a path of at most this many points is timed on its midpoints too
+
+
+class JointLimits(typing.NamedTuple):
+    """The limits a path is timed with: velocity (m,) [rad/s | m/s], acceleration (m,)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def scaled(self, velocity_scaling, acceleration_scaling):
+        """Return the limits times the scalings (each in (0, 1])."""
+        return JointLimits(self.velocity * velocity_scaling,
+                           self.acceleration * acceleration_scaling)
+
+
+def read_joint_limits(text):
+    """
+    Return {joint: {'max_velocity': v, 'max_acceleration': a}} of a MoveIt joint_limits.yaml.
+
+    Only the limits a joint has (has_velocity_limits / has_acceleration_limits true, or
+    absent with the value given) are kept; each value is finite and > 0.
+    Raises InvalidInputError naming the joint and key of a bad entry.
+    """
+    try:
+        document = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise InvalidInputError(f'joint limits: not YAML: {exc}') from None
+    entries = document.get('joint_limits', {}) if isinstance(document, dict) else None
+    if not isinstance(entries, dict):
+        raise InvalidInputError("joint limits: expected a mapping 'joint_limits: {joint: "
+                                "{max_velocity: ..., max_acceleration: ...}}'")
+    limits = {}
+    for joint, entry in entries.items():
+        if not isinstance(entry, dict):
+            raise InvalidInputError(f"joint limits: '{joint}' must be a mapping")
+        kept = {}
+        for key, flag in (('max_velocity', 'has_velocity_limits'),
+                          ('max_acceleration', 'has_acceleration_limits')):
+            if key not in entry or entry.get(flag, True) is False:
+                continue
+            value = entry[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not (math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"joint limits: '{joint}' {key} must be a finite "
+                                        f'number > 0, got {value!r}')
+            kept[key] = float(value)
+        limits[str(joint)] = kept
+    return limits
+
+
+def joint_limits(model, acceleration=DEFAULT_ACCELERATION, overrides=None):
+    """
+    Return the `JointLimits` of the model's joints.
+
+    model: a RobotModel (velocity from its URDF, DEFAULT_VELOCITY where it has none);
+    acceleration: [rad/s^2 | m/s^2] of every joint; overrides: None or
+    `read_joint_limits`' mapping, whose values win per joint (names of other joints are
+    ignored: a joint_limits.yaml covers the whole robot).
+    """
+    pin_model = model.pinocchio_model
+    velocity = np.array([pin_model.velocityLimit[pin_model.joints[pin_model.getJointId(
+        name)].idx_v] for name in model.joint_names], dtype=np.float64)
+    velocity = np.where(np.isfinite(velocity) & (velocity > 0), velocity, DEFAULT_VELOCITY)
+    accelerations = np.full(model.m, float(acceleration))
+    for i, name in enumerate(model.joint_names):
+        entry = (overrides or {}).get(name, {})
+        velocity[i] = entry.get('max_velocity', velocity[i])
+        accelerations[i] = entry.get('max_acceleration', accelerations[i])
+    return JointLimits(velocity, accelerations)
+
+
+class Timing(typing.NamedTuple):
+    """
+    The timing of a joint path.
+
+    times: (p,) [s] time_from_start of each point, strictly increasing from 0;
+    velocities: (p, m) [rad/s | m/s]; accelerations: (p, m) [rad/s^2 | m/s^2], the
+    acceleration leaving each point (the last one's, arriving); duration: times[-1] [s].
+    """
+
+    times: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    duration: float
+
+
+def _toppra():
+    """Return (toppra, toppra.algorithm, toppra.constraint), imported once."""
+    if not _TOPPRA:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+        logging.getLogger('toppra').setLevel(logging.ERROR)  # its info lines per path
+        _TOPPRA.append((toppra, toppra.algorithm, toppra.constraint))
+    return _TOPPRA[0]
+
+
+def _limits(name, limits, m):
+    """Return (m,) limits as floats; InvalidInputError unless finite and > 0."""
+    limits = np.asarray(limits, dtype=np.float64).reshape(-1)
+    if limits.shape != (m,) or not np.all(np.isfinite(limits) & (limits > 0.0)):
+        raise InvalidInputError(f'{name} must be {m} finite numbers > 0, got {limits.tolist()}')
+    return limits
+
+
+def time_path(theta, limits):
+    """
+    Return the time-optimal `Timing` of the joint path theta (p, m), rest to rest.
+
+    limits: `JointLimits` (scaled already), each of its (m,) values finite and > 0. A path
+    of one point takes no time.
+    Raises InvalidInputError for bad limits or a path toppra cannot time.
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    p, m = theta.shape
+    velocity_limits = _limits('velocity limits', limits.velocity, m)
+    acceleration_limits = _limits('acceleration limits', limits.acceleration, m)
+    if p == 1:
+        return Timing(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)), 0.0)
+    toppra, algorithm, constraint = _toppra()
+    distances = np.linalg.norm(np.diff(theta, axis=0), axis=1)
+    # a point that repeats the one before (no joint moved) still gets a time after it
+    distances = np.maximum(distances, 1e-12 * (1.0 + distances.sum()))
+    arc = np.concatenate(([0.0], np.cumsum(distances)))
+    # the points are the gridpoints; a short path gets its midpoints too, so that it can
+    # speed up and slow down between two points at rest
+    every = 1 if p > SHORT else 2
+    grid = np.empty(every * (p - 1) + 1)
+    grid[0::every] = arc
+    if every == 2:
+        grid[1::2] = 0.5 * (arc[:-1] + arc[1:])
+    spline = toppra.SplineInterpolator(arc, theta)
+    instance = algorithm.TOPPRA(
+        [constraint.JointVelocityConstraint(velocity_limits),
+         constraint.JointAccelerationConstraint(acceleration_limits)],
+        spline, gridpoints=grid, solver_wrapper='seidel')
+    rate, speed, _ = instance.compute_parameterization(0.0, 0.0)
+    if speed is None or not np.all(np.isfinite(speed)):
+        raise InvalidInputError(f'the path of {p} points cannot be timed within the '
+                                'velocity and acceleration limits')
+    speed = np.maximum(speed, 0.0)
+    steps = 2.0 * np.diff(grid) / (speed[:-1] + speed[1:])
+    if not np.all(np.isfinite(steps)):
+        raise InvalidInputError(f'the path of {p} points stops inside (a joint would '
+                                'need an unbounded speed): it cannot be timed')
+    times = np.concatenate(([0.0], np.cumsum(steps)))[0::every]
+    rate = np.append(rate, rate[-1])[0::every]  # the interval leaving each point
+    first, second = spline(arc, 1), spline(arc, 2)
+    point_speed = speed[0::every, None]
+    velocities = first * point_speed
+    accelerations = first * rate[:, None] + second * point_speed ** 2
+    velocities[[0, -1]] = 0.0
+    return Timing(times, velocities, accelerations, float(times[-1]))
