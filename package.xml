@@ -24,6 +24,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <!-- TOPP-RA path timing (ik_service.solvers.timing): pip's toppra. -->
   <exec_depend>python3-toppra-pip</exec_depend>
+  <!-- Jerk-limited command streams (ik_service.following): pip's ruckig. -->
+  <exec_depend>python3-ruckig-pip</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- Pinocchio: the `pin` wheel in the venv, ros-jazzy-pinocchio on a ROS install. -->
   <exec_depend>pinocchio</exec_depend>

@@ -9,6 +9,7 @@ on the world, and coal's check: nothing of ik_service.collision is used there.
 import os
 
 from ik_service.collision import CollisionChecker, Obstacle, RobotGeometry, Scene, Shape
+from ik_service.collision.scene import MAX_MESH_TRIANGLES, MAX_MESH_VERTICES, MAX_SCENE_TRIANGLES
 from ik_service.core.errors import (
     CollisionGeometryError,
     InvalidInputError,
@@ -163,8 +164,8 @@ def test_bad_obstacles_are_refused_with_the_reason(panda_geometry):
             Shape.of('box', (0.1, size, 0.1))
     with pytest.raises(InvalidInputError, match='a sphere has 1 dimensions'):
         Shape.of('sphere', (0.1, 0.1))
-    with pytest.raises(InvalidInputError, match="unknown kind 'cone'"):
-        Shape.of('cone', (0.1,))
+    with pytest.raises(InvalidInputError, match="unknown kind 'pyramid'"):
+        Shape.of('pyramid', (0.1,))
     with pytest.raises(UnknownFrameError, match="unknown frame 'table_link'"):
         scene.add(Obstacle.of('a', 'table_link', np.eye(4), box))
     scene = scene.add(Obstacle.of('a', 'panda_link0', np.eye(4), box))
@@ -385,3 +386,114 @@ def test_a_batch_keeps_clear_and_changes_only_the_colliding_answers(table_and_bo
             assert clear.success[i] or clear.reasons[i] == IN_COLLISION
             if clear.success[i]:
                 assert not np.array_equal(clear.theta[i], plain.theta[i])
+
+
+def _box_mesh(half):
+    """Return (vertices (8, 3), triangles (12, 3)) of a box of half-extents half (3,) [m]."""
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    return corners, np.array(faces)
+
+
+def _checker(model, geometry, scene):
+    return CollisionChecker(model, geometry.for_model(model), scene, 0.0)
+
+
+@pytest.mark.parametrize('shape', ['cone', 'mesh'])
+def test_cones_and_meshes_collide_where_they_are_and_not_elsewhere(panda_geometry, shape):
+    model, geometry, backend = panda_geometry
+    theta = model.mid_configuration()
+    hand = backend.tip_poses(theta)[0]
+    made = (Shape.of('cone', (0.2, 0.1)) if shape == 'cone'
+            else Shape.mesh(*_box_mesh(np.array([0.1, 0.1, 0.1]))))
+    scene = Scene(model.frame_names).add(Obstacle.of('thing', 'panda_link0', hand, [made]))
+    checker = _checker(model, geometry, scene)
+    assert any("obstacle 'thing'" in checker.describe(p) for p in checker.colliding_pairs(theta))
+    away = hand.copy()
+    away[:3, 3] += [2.0, 0.0, 0.0]
+    assert not _checker(model, geometry, scene.move('thing', 'panda_link0', away)
+                        ).colliding_pairs(theta)
+
+
+def test_bad_meshes_are_refused_with_the_bound_or_the_reason():
+    vertices, triangles = _box_mesh(np.array([0.1, 0.1, 0.1]))
+    with pytest.raises(InvalidInputError, match='a triangle names vertex 8'):
+        Shape.mesh(vertices, np.vstack([triangles, [[0, 1, 8]]]))
+    with pytest.raises(InvalidInputError, match='vertices must be .V, 3.'):
+        Shape.mesh(vertices[:, :2], triangles)
+    with pytest.raises(InvalidInputError, match='finite'):
+        Shape.mesh(np.where(vertices > 0, np.nan, vertices), triangles)
+    many = np.zeros((MAX_MESH_TRIANGLES + 1, 3), dtype=int)
+    with pytest.raises(InvalidInputError, match=f'at most {MAX_MESH_VERTICES} and'):
+        Shape.mesh(vertices, many)
+    big = Shape.mesh(vertices, np.zeros((MAX_MESH_TRIANGLES, 3), dtype=int))
+    scene = Scene(['base']).add(Obstacle.of('a', 'base', np.eye(4), [big]))
+    scene = scene.add(Obstacle.of('b', 'base', np.eye(4), [big]))
+    with pytest.raises(InvalidInputError, match=f'at most {MAX_SCENE_TRIANGLES}'):
+        scene.add(Obstacle.of('c', 'base', np.eye(4), [big]))
+
+
+def test_an_attached_object_may_touch_its_touch_links_and_hits_the_world(panda_geometry):
+    model, geometry, backend = panda_geometry
+    theta = model.mid_configuration()
+    # a ball held in the hand, big enough to reach the links behind the wrist
+    ball = Obstacle.of('ball', 'panda_link0', np.eye(4), [Shape.of('sphere', (0.15,))])
+    scene = Scene(model.frame_names).add(ball)
+    held = scene.attach('ball', 'panda_hand', np.eye(4))
+    checker = _checker(model, geometry, held)
+    touched = {checker.describe(p).split(' vs ')[0] for p in checker.colliding_pairs(theta)}
+    assert touched and 'panda_hand' not in touched  # it moves with the hand, may touch it
+    gripped = scene.attach('ball', 'panda_hand', np.eye(4), touch_links=sorted(touched))
+    assert gripped.obstacle('ball').touch_links == {'panda_hand', *touched}
+    alone = _checker(model, geometry, gripped)
+    assert not alone.colliding_pairs(theta) and alone.pairs < checker.pairs
+    # a small world ball inside the held one (the tool point, 10 cm from the hand's origin)
+    pebble = Obstacle.of('pebble', 'panda_link0', backend.tip_poses(theta)[0],
+                         [Shape.of('sphere', (0.005,))])
+    world = _checker(model, geometry, gripped.add(pebble))
+    pairs = {world.describe(p) for p in world.colliding_pairs(theta)}
+    assert "obstacle 'ball' vs obstacle 'pebble'" in pairs
+    allowed = _checker(model, geometry, gripped.add(pebble).allow('ball', 'pebble'))
+    assert "obstacle 'ball' vs obstacle 'pebble'" not in {
+        allowed.describe(p) for p in allowed.colliding_pairs(theta)}
+    back = gripped.detach('ball', 'panda_link0', np.eye(4))
+    assert back.obstacle('ball').touch_links == frozenset()
+    with pytest.raises(UnknownFrameError):
+        scene.attach('ball', 'panda_hand', np.eye(4), touch_links=['gripper'])
+
+
+def test_allowed_collisions_are_never_checked(panda_geometry):
+    model, geometry, backend = panda_geometry
+    theta = model.mid_configuration()
+    hand = backend.tip_poses(theta)[0]
+    scene = Scene(model.frame_names).add(
+        Obstacle.of('blob', 'panda_link0', hand, [Shape.of('sphere', (0.15,))]))
+    hits = [_checker(model, geometry, scene).describe(p)
+            for p in _checker(model, geometry, scene).colliding_pairs(theta)]
+    assert hits
+    assert not _checker(model, geometry, scene.allow('blob')).colliding_pairs(theta)
+    links = {pair.split(' vs ')[0] for pair in hits}
+    some = scene
+    for link in links:
+        some = some.allow(link, 'blob')
+    assert not _checker(model, geometry, some).colliding_pairs(theta)
+    assert _checker(model, geometry, some.allow(links.pop(), 'blob', allowed=False)
+                    ).colliding_pairs(theta)
+    with pytest.raises(InvalidInputError, match="'ghost' is neither a link nor an obstacle"):
+        scene.allow('ghost')
+    rng = np.random.default_rng(0)
+    folded = next(t for t in (model.random_configuration(rng) for _ in range(500))
+                  if _checker(model, geometry, scene.clear()).colliding_pairs(t))
+    checker = _checker(model, geometry, scene.clear())
+    first, second = checker.describe(checker.colliding_pairs(folded)[0]).split(' vs ')
+    assert checker.pairs > _checker(model, geometry, scene.clear().allow(first, second)).pairs
+
+
+def test_append_adds_shapes_to_an_obstacle():
+    scene = Scene(['base']).add(Obstacle.of('a', 'base', np.eye(4),
+                                            [Shape.of('box', (1, 1, 1))]))
+    scene = scene.append('a', [Shape.of('cone', (0.5, 0.2))])
+    assert [shape.kind for shape in scene.obstacle('a').shapes] == ['box', 'cone']
+    with pytest.raises(UnknownObstacleError):
+        scene.append('b', [Shape.of('cone', (0.5, 0.2))])

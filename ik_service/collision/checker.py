@@ -7,11 +7,13 @@ GeometryData of its own. `colliding_pairs` is coal's boolean check of every pair
 meshes as loaded (through their BVH), at a security margin of `padding` [m] (a pair closer
 than the padding collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
 robot's (`RobotGeometry.for_model`), and every obstacle against every robot geometry that
-the solved joints can move relative to it. One checker per thread, like the backend.
+the solved joints can move relative to it (but the obstacle's touch links), and every two
+obstacles on bodies that move relative to each other (an object in the hand and a table);
+the scene's allowed collisions are never checked. One checker per thread, like the backend.
 """
 
 import coal
-from ik_service.collision.scene import BOX, CYLINDER, SPHERE
+from ik_service.collision.scene import BOX, CONE, CYLINDER, MESH, SPHERE
 import numpy as np
 import pinocchio as pin
 
@@ -25,6 +27,16 @@ def _coal_shape(shape):
     if shape.kind == CYLINDER:
         height, radius = shape.dimensions
         return coal.Cylinder(radius, height)
+    if shape.kind == CONE:
+        height, radius = shape.dimensions
+        return coal.Cone(radius, height)
+    if shape.kind == MESH:
+        mesh = coal.BVHModelOBBRSS()
+        mesh.beginModel(len(shape.triangles), len(shape.vertices))
+        mesh.addVertices(np.array(shape.vertices))
+        mesh.addTriangles(np.array(shape.triangles))
+        mesh.endModel()
+        return mesh
     raise ValueError(f'unknown shape kind {shape.kind!r}')
 
 
@@ -46,7 +58,13 @@ class CollisionChecker:
         self._pin_model = pin_model
         geometry = robot_geometry.copy()
         robot_count = geometry.ngeoms
-        labels = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
+        links = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
+        if scene.allowed:
+            for pair in list(geometry.collisionPairs):
+                if scene.allows(links[pair.first], links[pair.second]):
+                    geometry.removeCollisionPair(pair)
+        labels = list(links)
+        placed = []  # (obstacle, geometry index, its joint) of the obstacles' shapes so far
         for obstacle in scene.obstacles:
             frame_id = pin_model.getFrameId(obstacle.frame, pin.BODY)
             frame = pin_model.frames[frame_id]
@@ -58,8 +76,15 @@ class CollisionChecker:
                     _coal_shape(shape)))
                 labels.append(f"obstacle '{obstacle.name}'")
                 for r in range(robot_count):
-                    if geometry.geometryObjects[r].parentJoint != frame.parentJoint:
+                    if (geometry.geometryObjects[r].parentJoint != frame.parentJoint
+                            and links[r] not in obstacle.touch_links
+                            and not scene.allows(links[r], obstacle.name)):
                         geometry.addCollisionPair(pin.CollisionPair(r, index))
+                for other, other_index, joint in placed:
+                    if (joint != frame.parentJoint and other.name != obstacle.name
+                            and not scene.allows(other.name, obstacle.name)):
+                        geometry.addCollisionPair(pin.CollisionPair(other_index, index))
+                placed.append((obstacle, index, frame.parentJoint))
         self.pairs = len(geometry.collisionPairs)
         self._geometry = geometry
         self._data = pin_model.createData()
