@@ -95,13 +95,16 @@ def test_a_line_out_of_reach_stops_where_it_fails(panda_node, ros_client, panda)
     ({'seed_positions': [0.0]}, SolvePath.Response.INVALID_ROBOT_STATE, ''),
     ({'max_step': -1.0}, SolvePath.Response.INVALID_REQUEST, 'max_step'),
     ({'velocity_scaling': 3.0}, SolvePath.Response.INVALID_REQUEST, 'velocity_scaling'),
-    ({'max_step': 5e-7}, SolvePath.Response.INVALID_REQUEST, 'the path is 200000 points'),
+    # the smallest max_step a request may send is path.max_step's (1e-6): a 0.2 m line
+    ({'max_step': 1e-6, 'length': 0.2}, SolvePath.Response.INVALID_REQUEST,
+     'the path is 200000 points'),
+    ({'max_step': 5e-7}, SolvePath.Response.INVALID_REQUEST, 'in [1e-06, 10] [m], got 5e-07'),
     ({'nan': True}, SolvePath.Response.INVALID_REQUEST, 'waypoints[0]'),
 ])
 def test_bad_paths_get_their_error_code(panda_node, ros_client, panda, change, code, words):
     model, backend = panda
     change = dict(change)
-    request = line_request(model, backend, [0.0, 0.1, 0.0])
+    request = line_request(model, backend, [0.0, change.pop('length', 0.1), 0.0])
     if change.pop('nan', False):
         request.waypoints[0].pose.position.x = math.nan
     for name, value in change.items():
