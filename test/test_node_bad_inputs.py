@@ -3,8 +3,8 @@ Each bad input, sent to every interface it applies to, gets one code and one mes
 
 The table below is the contract of the request pipeline (`ik_service.pipeline`): a bad
 input answers alike on SolveIK, SolvePath (service and action), SolveBatch, SolveAll and
-ApplyObstacles. Where a request names the field that was wrong ("target: ...",
-"waypoints[0]: ..."), the rest of the message is compared.
+ApplyObstacles, and following logs it in the same words. Where a request names the field
+that was wrong ("target: ...", "waypoints[0]: ..."), the rest of the message is compared.
 """
 
 import math
@@ -17,6 +17,7 @@ from ik_service.core.pose import matrix_to_quaternion
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.msg import Obstacle
 from ik_service_interfaces.srv import ApplyObstacles, SolveAll, SolveBatch, SolveIK, SolvePath
+from ik_testing.clients import wait_for
 from ik_testing.processes import example_node, NodeProcess
 import numpy as np
 import pytest
@@ -214,3 +215,27 @@ def test_a_request_field_is_held_to_its_parameter_range(nodes, ros_client, panda
         answer = solve_path(ros_client, PANDA, target, seed, {field: outside})
         assert answer.error_code == Codes.INVALID_REQUEST
         assert f'{field} must be a finite number in [{low:g}, {high:g}]' in answer.message
+
+
+@pytest.mark.parametrize('case, bad, namespace', [
+    ('no robot', {}, BARE),
+    ('unknown frame', {'frame': 'map'}, PANDA),
+    ('NaN pose', {'nan': True}, PANDA),
+])
+def test_following_refuses_a_bad_target_with_the_same_message(
+        nodes, ros_client, panda, case, bad, namespace):
+    """A target on ~/target_pose answers nobody: its refusal is logged in SolveIK's words."""
+    target, seed = _target(namespace, panda)
+    expected = FIELD.sub('', solve_ik(ros_client, namespace, target, seed, bad).message)
+    stamped = _stamped(target, bad)
+    publisher = ros_client.node.create_publisher(
+        PoseStamped, namespace + '/ik_service/target_pose', 10)
+    process = nodes[namespace]
+    line = f'target_pose rejected: {"target_pose: " if bad else ""}{expected}'
+    try:
+        def logged():
+            publisher.publish(stamped)
+            return line in process.output
+        assert wait_for(logged, timeout=20.0, interval=0.3), process.output[-2000:]
+    finally:
+        ros_client.node.destroy_publisher(publisher)

@@ -218,8 +218,9 @@ def test_the_robot_source_prefers_the_parameter_then_the_file_then_the_topic():
 
 def test_a_topic_urdf_is_kept_only_once_it_loads():
     source = RobotSource()
-    with pytest.raises(URDFError):
-        source.from_topic(_values(), '<robot name="broken">')
+    for text in ('<robot name="broken">', ''):
+        with pytest.raises(URDFError):
+            source.from_topic(_values(), text)
     assert source.topic_urdf is None
     session = source.from_topic(_values(), three_link_urdf())
     assert session.model.joint_names == ('a', 'b', 'c')

@@ -52,12 +52,13 @@ def guard(logger, what, call, refused):
     Run call() for a topic or timer; log what it raised, nothing escapes.
 
     refused(code, message): what to do with a request the pipeline refused (log it,
-    count it); an unexpected error is logged as one error line.
+    count it), None for a call that refuses nothing; an unexpected error is logged as one
+    error line.
     """
     try:
         call()
     except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
-        mapped = error_of(exc)
+        mapped = error_of(exc) if refused is not None else None
         if mapped is None:
             logger.error(f'{what} failed unexpectedly: {exc!r}')
         else:

@@ -54,40 +54,47 @@ class RobotSource:
         self.topic_urdf = None
         self.topic_srdf = None
 
-    def choose(self, values, topic_urdf=None):
+    def choose(self, values):
         """
         Return (urdf, source, srdf or None) the parameter values name, or None for no robot.
 
-        topic_urdf: a URDF just taken from the topic (else the last one kept). Files are read
+        The URDF of the parameter, else its file, else the topic's last one. Files are read
         here (IKError if unreadable or larger than robot_description_file_max_bytes).
         """
-        limit = values['robot_description_file_max_bytes']
         urdf, source = values[URDF], 'the robot_description parameter'
-        topic_urdf = topic_urdf if topic_urdf is not None else self.topic_urdf
         if not urdf and values[URDF + '_file']:
             source = resolve_path(values[URDF + '_file'])
-            urdf = read_urdf_file(source, limit)
-        elif not urdf and topic_urdf is not None:
-            urdf, source = topic_urdf, TOPIC_SOURCE
+            urdf = read_urdf_file(source, values['robot_description_file_max_bytes'])
+        elif not urdf and self.topic_urdf is not None:
+            urdf, source = self.topic_urdf, TOPIC_SOURCE
         if not urdf:
             return None
-        srdf = values[SRDF]
-        if not srdf and values[SRDF + '_file']:
-            srdf = read_urdf_file(resolve_path(values[SRDF + '_file']), limit)
-        elif not srdf:
-            srdf = self.topic_srdf
-        return urdf, source, srdf
+        return urdf, source, self.srdf(values)
 
-    def load(self, values, topic_urdf=None):
+    def srdf(self, values):
+        """Return the SRDF the parameter values name (parameter, file, topic), or None."""
+        if values[SRDF]:
+            return values[SRDF]
+        if values[SRDF + '_file']:
+            return read_urdf_file(resolve_path(values[SRDF + '_file']),
+                                  values['robot_description_file_max_bytes'])
+        return self.topic_srdf
+
+    def load(self, values):
         """Return the RobotSession the parameter values name (see `choose`), or None."""
-        chosen = self.choose(values, topic_urdf)
+        chosen = self.choose(values)
         if chosen is None:
             return None
         urdf, source, srdf = chosen
         return load_session(urdf, values, source, srdf)
 
     def from_topic(self, values, urdf):
-        """Return the RobotSession of a URDF from the topic, and keep it (IKError: not kept)."""
-        session = self.load(values, topic_urdf=urdf)
+        """
+        Return the RobotSession of a URDF text from the topic, and keep the text.
+
+        Raises the load's IKError for a text that is not a robot (an empty one too); the
+        text is then not kept, so the last good one stays the topic's.
+        """
+        session = load_session(urdf, values, TOPIC_SOURCE, self.srdf(values))
         self.topic_urdf = urdf
         return session

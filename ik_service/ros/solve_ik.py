@@ -14,7 +14,7 @@ from ik_service.pipeline import run
 from ik_service.pipeline.errors import Code, code_of_reason
 from ik_service.pipeline.options import SOLVER_FIELDS
 from ik_service.pipeline.requests import Request
-from ik_service.ros.boundary import serve
+from ik_service.ros.boundary import guard, serve
 from ik_service.ros.conversions import stamped_pose
 from ik_service_interfaces.srv import SolveIK
 import numpy as np
@@ -50,8 +50,10 @@ class SolveIKService:
                 self._host.remember((solved.model, solved.result.theta))
             return fill(response, solved, started)
 
-        answer = serve(self._host.get_logger(), 'solve', Response, call)
-        self._answered(context.session, message, answer)
+        logger = self._host.get_logger()
+        answer = serve(logger, 'solve', Response, call)
+        guard(logger, 'solve diagnostics',
+              lambda: self._answered(context.session, message, answer), None)
         return answer
 
 
