@@ -58,45 +58,58 @@ class CollisionChecker:
         self._pin_model = pin_model
         geometry = robot_geometry.copy()
         robot_count = geometry.ngeoms
-        links = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
-        if scene.allowed:
-            for pair in list(geometry.collisionPairs):
-                if scene.allows(links[pair.first], links[pair.second]):
-                    geometry.removeCollisionPair(pair)
-        labels = list(links)
-        placed = []  # (obstacle, geometry index, its joint) of the obstacles' shapes so far
+        labels = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
+        links = np.array(labels, dtype=object)
+        joints = [g.parentJoint for g in geometry.geometryObjects]
+        shapes = []  # (name, frame id, frame, placement, shape) of every obstacle shape
         for obstacle in scene.obstacles:
             frame_id = pin_model.getFrameId(obstacle.frame, pin.BODY)
             frame = pin_model.frames[frame_id]
-            for s, shape in enumerate(obstacle.shapes):
-                placement = frame.placement * pin.SE3(
-                    obstacle.obstacle_in_frame @ shape.shape_in_obstacle)
-                index = geometry.addGeometryObject(pin.GeometryObject(
-                    f'obstacle:{obstacle.name}:{s}', frame.parentJoint, frame_id, placement,
-                    _coal_shape(shape)))
-                labels.append(f"obstacle '{obstacle.name}'")
-                for r in range(robot_count):
-                    if (geometry.geometryObjects[r].parentJoint != frame.parentJoint
-                            and links[r] not in obstacle.touch_links
-                            and not scene.allows(links[r], obstacle.name)):
-                        geometry.addCollisionPair(pin.CollisionPair(r, index))
-                for other, other_index, joint in placed:
-                    if (joint != frame.parentJoint and other.name != obstacle.name
-                            and not scene.allows(other.name, obstacle.name)):
-                        geometry.addCollisionPair(pin.CollisionPair(other_index, index))
-                placed.append((obstacle, index, frame.parentJoint))
+            for shape in obstacle.shapes:
+                shapes.append((obstacle, frame_id, frame, shape))
+        size = robot_count + len(shapes)
+        # the pairs as an upper-triangular map, set at once (adding 16,000 pairs one by one
+        # searched the list of pairs each time: seconds for 1,000 obstacles)
+        active = np.zeros((size, size), dtype=bool)
+        for pair in geometry.collisionPairs:
+            first, second = sorted((pair.first, pair.second))
+            active[first, second] = not scene.allows(labels[first], labels[second])
+        joints = np.array(joints + [frame.parentJoint for _, _, frame, _ in shapes], dtype=int)
+        names = np.array([o.name for o, _, _, _ in shapes], dtype=object)
+        for number, (obstacle, frame_id, frame, shape) in enumerate(shapes):
+            index = robot_count + number
+            placement = frame.placement * pin.SE3(obstacle.obstacle_in_frame
+                                                  @ shape.shape_in_obstacle)
+            geometry.addGeometryObject(pin.GeometryObject(
+                f'obstacle:{obstacle.name}:{number}', frame.parentJoint, frame_id, placement,
+                _coal_shape(shape)))
+            labels.append(f"obstacle '{obstacle.name}'")
+            robot = joints[:robot_count] != frame.parentJoint
+            robot &= np.array([link not in obstacle.touch_links for link in links], dtype=bool)
+            # every two obstacles on bodies that move relative to each other
+            others = (joints[robot_count:index] != frame.parentJoint) & (names[:number]
+                                                                         != obstacle.name)
+            if scene.allowed:
+                robot &= np.array([not scene.allows(link, obstacle.name) for link in links],
+                                  dtype=bool)
+                others &= np.array([not scene.allows(name, obstacle.name)
+                                    for name in names[:number]], dtype=bool)
+            active[:robot_count, index] = robot
+            active[robot_count:index, index] = others
+        geometry.setCollisionPairs(active, True)
         self.pairs = len(geometry.collisionPairs)
         self._geometry = geometry
+        self._labels = labels
         self._data = pin_model.createData()
         self._geometry_data = geometry.createData()
-        for request in self._geometry_data.collisionRequests:
-            request.security_margin = self.padding
-        self._pair_labels = [(labels[p.first], labels[p.second]) for p in geometry.collisionPairs]
+        if self.padding:
+            for request in self._geometry_data.collisionRequests:
+                request.security_margin = self.padding
 
     def describe(self, pair):
         """Return the text of collision pair number `pair`, e.g. "panda_link7 vs obstacle 't'"."""
-        first, second = self._pair_labels[pair]
-        return f'{first} vs {second}'
+        pair = self._geometry.collisionPairs[pair]
+        return f'{self._labels[pair.first]} vs {self._labels[pair.second]}'
 
     def colliding_pairs(self, theta, suspects=()):
         """
