@@ -94,3 +94,9 @@ class UnknownObstacleError(UnknownNameError):
     """An obstacle id is not in the scene (on remove or move)."""
 
     kind = 'obstacle'
+
+
+class UnknownGroupError(UnknownNameError):
+    """A planning group name is not one of the SRDF's groups."""
+
+    kind = 'group'
