@@ -33,6 +33,7 @@ from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import pose_error
 from ik_service.core.robots import example_robot, load_example_robot
 from ik_service.solvers import IKTarget, solve_batch, solve_path, Solver, SolverOptions
+from ik_service.solvers.timing import joint_limits, time_path
 import numpy as np
 from solvers_benchmark import stripped_urdf
 
@@ -168,12 +169,18 @@ def path_run(points, rounds=PATH_ROUNDS):
     path_seconds, times, round_medians, poses = [], [], [], None
     cpu = {'path': 0.0, 'single': 0.0}
 
+    limits = joint_limits(model)
+    timing_seconds = []
+
     def path_round():
         start, start_cpu = time.perf_counter(), time.process_time()
         answer = solve_path(solver, waypoints, seed, max_step=0.001, max_rotation_step=0.05,
                             jump_threshold=0.2)
         path_seconds.append(time.perf_counter() - start)
         cpu['path'] += time.process_time() - start_cpu
+        start = time.perf_counter()  # its TOPP-RA timing (part of the path's time), again
+        time_path(answer.theta, limits)
+        timing_seconds.append(time.perf_counter() - start)
         return answer
 
     def single_round():
@@ -200,7 +207,8 @@ def path_run(points, rounds=PATH_ROUNDS):
             'round_ratio_quartiles': np.percentile(ratios, [25, 50, 75]).tolist(),
             'path_cpu_us_per_point': cpu['path'] / (rounds * path.points) * 1e6,
             'single_cpu_us_per_solve': cpu['single'] / len(times) * 1e6,
-            'max_jump_rad': path.max_jump, 'duration_s': float(path.times[-1])}
+            'max_jump_rad': path.max_jump, 'duration_s': float(path.times[-1]),
+            'timing_us_per_point': float(np.median(timing_seconds)) / path.points * 1e6}
 
 
 def main():
@@ -261,7 +269,10 @@ def main():
               f'({path["path_cpu_us_per_point"] / path["single_cpu_us_per_solve"]:.2f}x); '
               f'fraction {path["fraction"]:.3f}, largest joint step '
               f'{path["max_jump_rad"]:.3g} rad, '
-              f'trajectory {path["duration_s"]:.2f} s.', '']
+              f'trajectory {path["duration_s"]:.2f} s. Of the path\'s time per point, its '
+              f'time-optimal timing (TOPP-RA, toppra) takes {path["timing_us_per_point"]:.0f}'
+              f' us ({path["timing_us_per_point"] / path["single_median_us"]:.2f}x the '
+              'single-solve median), timed again on the same points.', '']
     report = '\n'.join(lines)
     print(report)
     os.makedirs(RESULTS, exist_ok=True)
