@@ -13,11 +13,16 @@
   <license>Apache-2.0</license>
 
   <depend>rclpy</depend>
+  <depend>builtin_interfaces</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>std_msgs</depend>
+  <depend>trajectory_msgs</depend>
+  <depend>shape_msgs</depend>
   <depend>visualization_msgs</depend>
   <depend>diagnostic_msgs</depend>
+  <depend>rcl_interfaces</depend>
+  <depend>action_msgs</depend>
   <depend>ik_service_interfaces</depend>
 
   <exec_depend>python3-numpy</exec_depend>
@@ -29,6 +34,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <!-- Pinocchio: the `pin` wheel in the venv, ros-jazzy-pinocchio on a ROS install. -->
   <exec_depend>pinocchio</exec_depend>
+  <!-- coal (hpp-fcl): the collision checks, with Pinocchio (the pin wheel ships it). -->
+  <exec_depend>coal</exec_depend>
   <!-- For launch/ik_service.launch.py. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
@@ -40,6 +47,9 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- The robots of the tests (Panda, UR5, ...): example-robot-data. -->
+  <test_depend>example-robot-data</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -48,9 +48,10 @@ def _nodes(context):
         nodes += [
             Node(package='robot_state_publisher', executable='robot_state_publisher',
                  namespace=plan.namespace, output='screen',
-                 parameters=[{'robot_description': description}]),
+                 parameters=[{'robot_description': description,
+                              'use_sim_time': plan.use_sim_time}]),
             Node(package='rviz2', executable='rviz2', arguments=['-d', plan.rviz_config],
-                 output='screen'),
+                 output='screen', parameters=[{'use_sim_time': plan.use_sim_time}]),
         ]
     return nodes
 

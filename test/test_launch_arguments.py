@@ -39,7 +39,7 @@ def ros_arguments(launch_plan):
     for item in launch_plan.parameters:
         if isinstance(item, dict):
             for name, value in item.items():
-                arguments += ['-p', f'{name}:=' + (value or "''")]
+                arguments += ['-p', f'{name}:=' + (str(value) if value else "''")]
     assert len(files) <= 1
     return (files[0] if files else None), arguments
 
@@ -94,6 +94,29 @@ def test_colours_only_on_a_terminal():
     assert piped.environment['RCUTILS_COLORIZED_OUTPUT'] == '0'
 
 
+def test_use_sim_time_reaches_every_node_only_when_asked():
+    assert not plan().use_sim_time
+    assert all('use_sim_time' not in item for item in plan().parameters if isinstance(item, dict))
+    launch_plan = plan(use_sim_time='true', urdf=example_robot('panda')[0])
+    assert launch_plan.use_sim_time and launch_plan.parameters[-1]['use_sim_time'] is True
+    with pytest.raises(LaunchArgumentError, match="use_sim_time:='sometimes' must be"):
+        plan(use_sim_time='sometimes')
+
+
+def test_a_node_on_sim_time_serves_without_a_clock(ros_client):
+    params_file, ros_args = ros_arguments(plan(namespace='/launch_sim', use_sim_time='true'))
+    node = NodeProcess(ros_args, params_file=params_file)
+    try:
+        response = ros_client.call(GetParameters, '/launch_sim/ik_service/get_parameters',
+                                   GetParameters.Request(names=['use_sim_time']))
+        assert response.values[0].bool_value is True
+        request = SolveIK.Request()
+        request.target.pose.position.x, request.target.pose.position.y = 1.2, 0.5
+        assert ros_client.call(SolveIK, '/launch_sim/ik_service/solve', request).success
+    finally:
+        node.assert_stops_cleanly(signal.SIGINT)
+
+
 def test_rviz_comes_with_the_shipped_config():
     launch_plan = plan(rviz='true')
     assert launch_plan.rviz
@@ -119,7 +142,8 @@ def test_launch_file_declares_the_arguments_and_uses_the_plan():
     assert 'OpaqueFunction(function=_nodes)' in source
     assert 'DeclareLaunchArgument(argument.name' in source
     assert {argument.name for argument in ARGUMENTS} == {
-        'urdf', 'params_file', 'base_frame', 'tip_frame', 'namespace', 'rviz'}
+        'urdf', 'params_file', 'base_frame', 'tip_frame', 'namespace', 'rviz', 'use_sim_time'}
+    assert "'use_sim_time': plan.use_sim_time" in source  # robot_state_publisher and RViz
 
 
 @pytest.mark.parametrize('arguments, namespace, expected', [

@@ -10,7 +10,8 @@ Precedence, lowest first:
    `urdf:=` is given either (a robot given by `urdf:=` alone gets the node's defaults, not
    the 2-link arm's position-only set-up);
 3. the launch arguments `urdf:=` (robot_description_file, and robot_description cleared so
-   that the file is the one read), `base_frame:=` and `tip_frame:=`, each only when given.
+   that the file is the one read), `base_frame:=`, `tip_frame:=` and `use_sim_time:=true`
+   (for every node started: the clock of a simulator on /clock), each only when given.
 """
 
 import collections
@@ -34,10 +35,13 @@ ARGUMENTS = (
     Argument('namespace', '', 'namespace of the node (and of robot_state_publisher)'),
     Argument('rviz', 'false',
              'true: also start robot_state_publisher and RViz with config/ik_service.rviz'),
+    Argument('use_sim_time', 'false',
+             "true: every node started takes the simulator's clock on /clock"),
 )
 
 LaunchPlan = collections.namedtuple(
-    'LaunchPlan', 'parameters namespace robot_file emulate_tty environment rviz rviz_config')
+    'LaunchPlan',
+    'parameters namespace robot_file emulate_tty environment rviz rviz_config use_sim_time')
 LaunchPlan.__doc__ = """\
 What to start.
 
@@ -45,7 +49,8 @@ parameters: the node's `parameters` list: the params file's path (if any), then 
     the launch arguments' overrides; namespace: str;
 robot_file: the URDF path the node will read, or '' if it waits for robot_description;
 emulate_tty, environment: launch_ros Node options (colours only on a terminal);
-rviz: bool, start robot_state_publisher (robot_file) and RViz (rviz_config) too.
+rviz: bool, start robot_state_publisher (robot_file) and RViz (rviz_config) too;
+use_sim_time: bool, the use_sim_time parameter of every node started.
 """
 
 
@@ -109,6 +114,9 @@ def plan_launch(arguments, share, terminal):
     for name in ('base_frame', 'tip_frame'):
         if given[name]:
             overrides[name] = given[name]
+    use_sim_time = _flag('use_sim_time', given['use_sim_time'])
+    if use_sim_time:
+        overrides['use_sim_time'] = True
     if overrides:
         parameters.append(overrides)
     robot = overrides.get('robot_description_file')
@@ -125,4 +133,5 @@ def plan_launch(arguments, share, terminal):
         environment={'PYTHONUNBUFFERED': '1'} if terminal else {
             'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'},
         rviz=rviz,
-        rviz_config=os.path.join(share, 'config', 'ik_service.rviz'))
+        rviz_config=os.path.join(share, 'config', 'ik_service.rviz'),
+        use_sim_time=use_sim_time)
