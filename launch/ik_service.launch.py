@@ -50,8 +50,10 @@ def _nodes(context):
                  namespace=plan.namespace, output='screen',
                  parameters=[{'robot_description': description,
                               'use_sim_time': plan.use_sim_time}]),
+            # in the node's namespace: the config's topics are relative
             Node(package='rviz2', executable='rviz2', arguments=['-d', plan.rviz_config],
-                 output='screen', parameters=[{'use_sim_time': plan.use_sim_time}]),
+                 namespace=plan.namespace, output='screen',
+                 parameters=[{'use_sim_time': plan.use_sim_time}]),
         ]
     return nodes
 

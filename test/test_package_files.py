@@ -255,18 +255,26 @@ def test_generated_solve_ik_type_matches_the_contract():
         assert getattr(SolveIK.Response, name) == value, name
 
 
-def test_rviz_config_shows_the_robot_tf_and_the_markers_of_the_bundled_arm():
+def test_rviz_config_shows_the_robot_tf_the_markers_and_the_obstacles_in_any_namespace():
     config = yaml.safe_load((REPO_ROOT / 'config' / 'ik_service.rviz').read_text())
     manager = config['Visualization Manager']
-    displays = {display['Class']: display for display in manager['Displays']}
+    displays = {display['Name']: display for display in manager['Displays']}
     assert {'rviz_default_plugins/RobotModel', 'rviz_default_plugins/TF',
-            'rviz_default_plugins/MarkerArray'} <= set(displays)
-    robot = displays['rviz_default_plugins/RobotModel']
-    assert robot['Description Topic']['Value'] == '/robot_description'
+            'rviz_default_plugins/MarkerArray'} <= {d['Class'] for d in displays.values()}
+    robot = displays['RobotModel']
+    # relative names: RViz runs in the node's namespace (the launch file puts it there)
+    assert robot['Description Topic']['Value'] == 'robot_description'
     assert robot['Description Topic']['Durability Policy'] == 'Transient Local'
-    markers = displays['rviz_default_plugins/MarkerArray']
-    assert markers['Topic']['Value'] == '/ik_service/markers'
+    markers, obstacles = displays['IK markers'], displays['Obstacles']
+    assert markers['Topic']['Value'] == 'ik_service/markers'
     assert set(markers['Namespaces']) == {'target', 'reached', 'error', 'label'}
+    assert obstacles['Topic']['Value'] == 'ik_service/obstacle_markers'
+    assert obstacles['Topic']['Durability Policy'] == 'Transient Local'
+    launch = ast.parse((REPO_ROOT / 'launch' / 'ik_service.launch.py').read_text())
+    (rviz,) = [call for call in ast.walk(launch) if isinstance(call, ast.Call)
+               and any(k.arg == 'executable' and getattr(k.value, 'value', '') == 'rviz2'
+                       for k in call.keywords)]
+    assert ast.unparse({k.arg: k for k in rviz.keywords}['namespace'].value) == 'plan.namespace'
     root = ET.parse(URDF).getroot()
     children = {joint.find('child').get('link') for joint in root.iter('joint')}
     (base,) = [link.get('name') for link in root.iter('link') if link.get('name') not in children]
