@@ -48,9 +48,12 @@ def _nodes(context):
         nodes += [
             Node(package='robot_state_publisher', executable='robot_state_publisher',
                  namespace=plan.namespace, output='screen',
-                 parameters=[{'robot_description': description}]),
+                 parameters=[{'robot_description': description,
+                              'use_sim_time': plan.use_sim_time}]),
+            # in the node's namespace: the config's topics are relative
             Node(package='rviz2', executable='rviz2', arguments=['-d', plan.rviz_config],
-                 output='screen'),
+                 namespace=plan.namespace, output='screen',
+                 parameters=[{'use_sim_time': plan.use_sim_time}]),
         ]
     return nodes
 
