@@ -5,7 +5,7 @@ import os
 from ik_service.core.errors import SemanticDescriptionError, UnknownGroupError, UnknownNameError
 from ik_service.core.robots import example_robot_data_dir
 from ik_service.core.srdf import parse_srdf
-from ik_service.reference.urdf import parse_urdf
+from ik_service.core.urdf import parse_urdf
 import pytest
 
 ROBOTS = example_robot_data_dir()

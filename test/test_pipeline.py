@@ -14,6 +14,7 @@ from ik_service.core.errors import (
     NoClosedFormError,
     NoMovableJointError,
     UnknownFrameError,
+    UnknownGroupError,
     UnknownJointError,
     UnknownMethodError,
     UnknownObstacleError,
@@ -83,6 +84,7 @@ def test_no_interface_module_imports_another():
 @pytest.mark.parametrize('exc, code', [
     (UnknownMethodError('simplex', ('newton',)), Code.UNKNOWN_METHOD),
     (NoMovableJointError('no joint'), Code.INVALID_LINK_NAME),
+    (UnknownGroupError('legs', ('arm',)), Code.INVALID_GROUP_NAME),
     (UnknownObstacleError('ball', ()), Code.INVALID_OBJECT_NAME),
     (UnknownFrameError('map', ('base',)), Code.FRAME_TRANSFORM_FAILURE),
     (CollisionUnavailableError('no geometry'), Code.COLLISION_CHECKING_UNAVAILABLE),

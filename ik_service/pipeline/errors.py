@@ -16,6 +16,7 @@ from ik_service.core.errors import (
     NoClosedFormError,
     NoMovableJointError,
     UnknownFrameError,
+    UnknownGroupError,
     UnknownMethodError,
     UnknownObstacleError,
 )
@@ -26,8 +27,8 @@ from ik_service.solvers.result import IN_COLLISION, INVALID_INPUT, TIMED_OUT, UN
 #: An interface's error code (the messages' constants of the same name), MoveIt's values.
 Code = enum.IntEnum('Code', [
     ('SUCCESS', 1), ('FAILURE', 99999), ('TIMED_OUT', -6), ('PREEMPTED', -7),
-    ('GOAL_IN_COLLISION', -12), ('INVALID_ROBOT_STATE', -17), ('INVALID_LINK_NAME', -18),
-    ('INVALID_OBJECT_NAME', -19), ('FRAME_TRANSFORM_FAILURE', -21),
+    ('GOAL_IN_COLLISION', -12), ('INVALID_GROUP_NAME', -15), ('INVALID_ROBOT_STATE', -17),
+    ('INVALID_LINK_NAME', -18), ('INVALID_OBJECT_NAME', -19), ('FRAME_TRANSFORM_FAILURE', -21),
     ('COLLISION_CHECKING_UNAVAILABLE', -22), ('NO_IK_SOLUTION', -31),
     ('INVALID_REQUEST', -200), ('UNKNOWN_METHOD', -201), ('NO_ROBOT_MODEL', -202),
 ], module=__name__)
@@ -45,6 +46,7 @@ class RequestError(Exception):
 # The code of each core exception, most specific first; any other IKError is INVALID_REQUEST.
 _CODES = (
     (UnknownMethodError, Code.UNKNOWN_METHOD),
+    (UnknownGroupError, Code.INVALID_GROUP_NAME),
     (NoMovableJointError, Code.INVALID_LINK_NAME),
     (UnknownObstacleError, Code.INVALID_OBJECT_NAME),
     (UnknownFrameError, Code.FRAME_TRANSFORM_FAILURE),
