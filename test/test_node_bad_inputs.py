@@ -191,8 +191,9 @@ def test_a_bad_input_gets_one_code_and_one_message_on_every_interface(
         assert not answer.success, name
         assert answer.error_code == code, f'{name}: {answer.error_code} {answer.message}'
         assert words in answer.message, f'{name}: {answer.message}'
+    # a batch's seeds follow a rule of their own, and it answers a bad target per target
     texts = {name: FIELD.sub('', answer.message) for name, answer in answers.items()
-             if not (name == 'solve_batch' and case == 'wrong seed length')}
+             if not (name == 'solve_batch' and case in ('wrong seed length', 'NaN pose'))}
     assert len(set(texts.values())) == 1, texts
     # the node keeps serving: a good request still answers
     if namespace == PANDA:

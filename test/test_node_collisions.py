@@ -90,6 +90,33 @@ def test_an_obstacle_changes_the_answer_and_removing_it_restores_it(
     assert after.success and after.positions == before.positions
 
 
+def test_a_cone_blocks_the_hand_and_shows_as_triangles(panda_node, ros_client, panda,
+                                                       mid_poses):
+    model = panda[0]
+    theta, tip, hand = mid_poses
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    arrays = []
+    subscription = ros_client.node.create_subscription(
+        MarkerArray, f'{NAMESPACE}/ik_service/obstacle_markers', arrays.append, latched)
+    try:
+        cone = _obstacle('cone', kind=SolidPrimitive.CONE, dimensions=(0.1, 0.05),
+                         position=tuple(hand))
+        assert _apply(ros_client, cone).ids == ['cone']
+        blocked = _solve(ros_client, model, theta, tip, SolveIK.Request.COLLISIONS_AVOID)
+        assert blocked.error_code == SolveIK.Response.GOAL_IN_COLLISION, blocked.message
+        assert "vs obstacle 'cone'" in blocked.message
+        assert wait_for(lambda: any(m.ns == 'obstacle:cone' for a in arrays for m in a.markers),
+                        timeout=10.0)
+        (marker,) = [m for m in arrays[-1].markers if m.ns == 'obstacle:cone']
+        assert marker.type == marker.TRIANGLE_LIST and len(marker.points) % 3 == 0
+        assert max(abs(p.z) for p in marker.points) == pytest.approx(0.05)
+        assert max(math.hypot(p.x, p.y) for p in marker.points) == pytest.approx(0.05)
+    finally:
+        ros_client.node.destroy_subscription(subscription)
+        _apply(ros_client, _obstacle('', Obstacle.REMOVE))
+
+
 def test_a_moved_obstacle_follows_its_new_pose(panda_node, ros_client, panda, mid_poses):
     model = panda[0]
     theta, tip, hand = mid_poses

@@ -3,18 +3,22 @@
 import math
 import signal
 import threading
+import time
 
+from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolveBatch, SolvePath
+from ik_testing.clients import wait_for
 from ik_testing.processes import example_node
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
+from rclpy.qos import QoSProfile
 
 NODE = '/planning/ik_service'
 START = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
@@ -163,6 +167,105 @@ def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_cli
     client.destroy()
 
 
+def test_a_burst_of_canceled_goals_is_answered_and_every_ending_is_honest(panda_node,
+                                                                          ros_client, panda):
+    """30 goals at once, each canceled once accepted: all answered, status as result says."""
+    model, backend = panda
+    client = ActionClient(ros_client.node, SolvePathAction, NODE + '/solve_path',
+                          goal_service_qos_profile=QoSProfile(depth=100),
+                          result_service_qos_profile=QoSProfile(depth=100),
+                          cancel_service_qos_profile=QoSProfile(depth=100))
+    assert client.wait_for_server(timeout_sec=20.0)
+    goal = line_request(model, backend, [0.0, 0.2, 0.0], request=SolvePathAction.Goal(),
+                        max_step=1e-3)
+    lock, endings, answered = threading.Lock(), [], threading.Semaphore(0)
+
+    def on_result(future):
+        with lock:
+            endings.append((future.result().status, future.result().result))
+        answered.release()
+
+    def on_accepted(future):
+        handle = future.result()
+        assert handle.accepted
+        handle.cancel_goal_async()
+        handle.get_result_async().add_done_callback(on_result)
+
+    for _ in range(30):
+        client.send_goal_async(goal).add_done_callback(on_accepted)
+    assert all(answered.acquire(timeout=60.0) for _ in range(30)), len(endings)
+    for status, result in endings:
+        if status == GoalStatus.STATUS_CANCELED:
+            assert result.error_code == result.PREEMPTED and not result.success
+            assert len(result.trajectory.points) - 1 < 200 and 'canceled' in result.message
+        else:
+            assert status == GoalStatus.STATUS_SUCCEEDED and result.success
+            assert result.error_code == result.SUCCESS and result.fraction == 1.0
+    client.destroy()
+
+
+def test_cancels_and_small_requests_never_wait_behind_long_goals(
+        panda_node, ros_client, panda):
+    """Two long goals: the cancel of each is answered at once, a small batch too."""
+    model, backend = panda
+    client = ActionClient(ros_client.node, SolvePathAction, NODE + '/solve_path')
+    assert client.wait_for_server(timeout_sec=20.0)
+    # 50,000 points each: tens of seconds of work, were they not canceled
+    goal = line_request(model, backend, [0.0, 0.25, 0.0], request=SolvePathAction.Goal(),
+                        max_step=5e-6)
+    handles = []
+    for _ in range(2):
+        sent = client.send_goal_async(goal)
+        assert wait_for(lambda: sent.done(), timeout=20.0) and sent.result().accepted
+        handles.append(sent.result())
+    time.sleep(0.5)  # the first is running, the second waits in the long lane
+    pose = backend.tip_poses(np.array(START))[0]
+    started = time.perf_counter()
+    small = ros_client.call(SolveBatch, NODE + '/solve_batch',
+                            SolveBatch.Request(targets=[stamped(Pose(), pose)]))
+    small_seconds = time.perf_counter() - started
+    assert small.success, small.message
+    waits = []
+    for handle in handles:
+        started = time.perf_counter()
+        canceling = handle.cancel_goal_async()
+        assert wait_for(lambda: canceling.done(), timeout=20.0)
+        waits.append(time.perf_counter() - started)
+        assert canceling.result().goals_canceling
+    results = [handle.get_result_async() for handle in handles]
+    assert wait_for(lambda: all(r.done() for r in results), timeout=30.0)
+    for result in results:
+        assert result.result().status == GoalStatus.STATUS_CANCELED
+        answer = result.result().result
+        assert answer.error_code == answer.PREEMPTED and answer.fraction < 1.0
+    # answered while the goals ran, not after them (the bound is loose for a busy machine)
+    assert small_seconds < 2.0 and max(waits) < 1.0, (small_seconds, waits)
+    client.destroy()
+
+
+def test_a_trajectory_is_what_a_controller_accepts(panda_node, ros_client, panda):
+    """Positions, velocities and accelerations at every point; times strictly increasing."""
+    model, backend = panda
+    response = ros_client.call(SolvePath, NODE + '/solve_path',
+                               line_request(model, backend, [0.0, 0.2, 0.1],
+                                            velocity_scaling=0.5, acceleration_scaling=0.25))
+    assert response.success, response.message
+    points = response.trajectory.points
+    times = np.array([seconds(point.time_from_start) for point in points])
+    assert np.all(np.diff(times) > 0.0) and times[0] == 0.0
+    assert all(0 <= point.time_from_start.nanosec < 10 ** 9 for point in points)
+    velocities = np.array([point.velocities for point in points])
+    accelerations = np.array([point.accelerations for point in points])
+    assert velocities.shape == accelerations.shape == (len(points), model.m)
+    limits = model.pinocchio_model.velocityLimit * 0.5
+    assert np.all(np.abs(velocities) <= limits * (1 + 1e-6))
+    assert np.all(np.abs(accelerations) <= 1.0 * 0.25 * (1 + 1e-6))  # path.max_acceleration
+    assert not np.any(velocities[[0, -1]])
+    thetas = np.array([point.positions for point in points])
+    assert np.all(np.abs(np.diff(thetas, axis=0)) / np.diff(times)[:, None]
+                  <= limits * (1 + 1e-6))
+
+
 def test_a_batch_gives_the_core_answers_per_target(panda_node, ros_client, panda):
     model, backend = panda
     rng = np.random.default_rng(4)
@@ -192,13 +295,18 @@ def _through_quaternion(pose):
     return pose_matrix(pose[:3, 3], matrix_to_quaternion(pose[:3, :3]))
 
 
-def test_an_oversize_batch_is_refused_with_the_limit(panda_node, ros_client, panda):
-    model, backend = panda
+def set_max_targets(ros_client, count):
+    """Set the node's batch.max_targets parameter to count."""
     set_request = SetParameters.Request(parameters=[Parameter(
         name='batch.max_targets', value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
-                                                       integer_value=10))])
+                                                       integer_value=count))])
     assert ros_client.call(SetParameters, NODE + '/set_parameters',
                            set_request).results[0].successful
+
+
+def test_an_oversize_batch_is_refused_with_the_limit(panda_node, ros_client, panda):
+    model, backend = panda
+    set_max_targets(ros_client, 10)
     pose = backend.tip_poses(model.mid_configuration())[0]
     request = SolveBatch.Request(targets=[stamped(Pose(), pose) for _ in range(11)])
     response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
@@ -214,3 +322,36 @@ def test_an_oversize_batch_is_refused_with_the_limit(panda_node, ros_client, pan
     response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
     assert response.error_code == SolveBatch.Response.INVALID_REQUEST
     assert 'quaternion' in response.message
+    assert response.error_codes[1] == SolveBatch.Response.INVALID_REQUEST
+    assert 'targets[1]' in response.message
+
+
+def test_bad_targets_get_their_own_codes_and_the_good_ones_are_solved(panda_node, ros_client,
+                                                                      panda):
+    """36 good targets and 4 bad ones (NaN, zero quaternion, inf): per-target codes."""
+    model, backend = panda
+    set_max_targets(ros_client, 1000)
+    rng = np.random.default_rng(7)
+    poses = [backend.tip_poses(model.random_configuration(rng))[0] for _ in range(40)]
+    request = SolveBatch.Request(targets=[stamped(Pose(), pose) for pose in poses])
+    request.timeout = 5.0
+    request.targets[3].position.x = math.nan
+    quaternion = request.targets[17].orientation
+    quaternion.x = quaternion.y = quaternion.z = quaternion.w = 0.0
+    request.targets[25].position.z = math.inf
+    request.targets[39].orientation.w = math.nan
+    bad = {3, 17, 25, 39}
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request, timeout=60.0)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert '4 bad targets not solved' in response.message
+    assert all(f'targets[{i}]' in response.message for i in bad)
+    thetas = np.array(response.positions).reshape(40, model.m)
+    for i, pose in enumerate(poses):
+        if i in bad:
+            assert not response.solved[i]
+            assert response.error_codes[i] == SolveBatch.Response.INVALID_REQUEST
+        elif response.solved[i]:
+            assert response.error_codes[i] == SolveBatch.Response.SUCCESS
+            reached = backend.tip_poses(thetas[i])[0]
+            assert np.linalg.norm(reached[:3, 3] - pose[:3, 3]) <= 1e-5
+    assert sum(response.solved) >= 34

@@ -7,7 +7,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from ik_service_interfaces.srv import SolveIK
+from ik_service_interfaces.srv import SolveIK, SolvePath
 from ik_testing.clients import CallingClient, get_parameter, set_parameter, wait_for
 from ik_testing.processes import NodeProcess
 from ik_testing.robots import three_link_urdf, TWO_LINK_URDF
@@ -327,6 +327,36 @@ def test_beside_a_real_robot_the_output_is_remapped_and_warm_started(ros_client)
         for entity in (robot, target):
             ros_client.node.destroy_publisher(entity)
         ros_client.node.destroy_subscription(subscription)
+        process.assert_stops_cleanly(signal.SIGINT)
+
+
+def test_an_empty_seed_takes_the_robots_measured_joints(ros_client):
+    """With a joint-state input, every request without a seed starts where the robot is."""
+    process = NodeProcess(['-r', '__ns:=/measured',
+                           '-p', 'following.joint_states_output_topic:=ik_joint_command',
+                           '-p', 'following.joint_states_input_topic:=joint_states'])
+    robot = ros_client.node.create_publisher(JointState, '/measured/joint_states', 10)
+    try:
+        assert wait_for(lambda: robot.get_subscription_count() > 0)
+        robot.publish(JointState(name=['joint1', 'joint2'], position=[0.2, -1.0]))  # elbow down
+        elbow_up = SolveIK.Request(seed_names=['joint1', 'joint2'], seed_positions=[0.0, 1.0])
+        elbow_up.target.pose.position.x, elbow_up.target.pose.position.y = 1.0, 0.6
+        first = ros_client.call(SolveIK, '/measured/ik_service/solve', elbow_up)
+        assert first.success and first.positions[1] > 0  # the last solution: elbow up
+
+        def from_the_robot():
+            answer = solve_at(ros_client, '/measured/ik_service/solve', 1.0, 0.6)
+            return answer if answer.success and answer.positions[1] < 0 else None
+        answer = wait_for(from_the_robot, timeout=10.0)  # the joint state may come late
+        assert answer, 'an empty seed started from the last solution, not the robot'
+        assert math.dist(two_link_reach(answer.positions), (1.0, 0.6)) < 1e-5
+        path = SolvePath.Request()
+        path.waypoints = [PoseStamped()]
+        path.waypoints[0].pose.position.x, path.waypoints[0].pose.position.y = 1.0, 0.6
+        planned = ros_client.call(SolvePath, '/measured/ik_service/solve_path', path)
+        assert list(planned.trajectory.points[0].positions) == [0.2, -1.0], planned.message
+    finally:
+        ros_client.node.destroy_publisher(robot)
         process.assert_stops_cleanly(signal.SIGINT)
 
 

@@ -34,8 +34,9 @@ PACKAGE = pathlib.Path(__file__).resolve().parent.parent / 'ik_service'
 INTERFACE_MODULES = ('solve_ik', 'solve_path', 'solve_batch', 'solve_all', 'apply_obstacles',
                      'target_pose')
 VALUES = {'path.max_step': 0.01, 'path.max_rotation_step': 0.05, 'path.jump_threshold': 0.5,
-          'path.velocity_scaling': 1.0, 'path.max_points': 100000, 'batch.max_targets': 10,
-          'collision.avoid': False, 'collision.padding': 0.0}
+          'path.velocity_scaling': 1.0, 'path.acceleration_scaling': 1.0,
+          'path.max_acceleration': 1.0, 'path.joint_limits_file': '', 'path.max_points': 100000,
+          'batch.max_targets': 10, 'collision.avoid': False, 'collision.padding': 0.0}
 
 
 def _imports(path):

@@ -31,8 +31,19 @@ PLANNING_OPTIONS = (
                      'the path fails there (no branch flip)', low=1e-6, high=6.3,
                      unit='rad or m')),
     ('path.', Option('velocity_scaling', float, 1.0,
-                     "times the URDF's velocity limits, for a path's time_from_start",
-                     low=1e-3, high=1.0)),
+                     "times the joints' velocity limits, for a path's timing", low=1e-3,
+                     high=1.0)),
+    ('path.', Option('acceleration_scaling', float, 1.0,
+                     "times the joints' acceleration limits, for a path's timing", low=1e-3,
+                     high=1.0)),
+    ('path.', Option('max_acceleration', float, 1.0,
+                     "every joint's acceleration limit for a path's timing, where "
+                     'path.joint_limits_file gives none (the URDF has none; 1 is '
+                     "MoveIt's default)", low=1e-3, high=1e4, unit='rad/s^2 or m/s^2')),
+    ('path.', Option('joint_limits_file', str, '',
+                     "a MoveIt joint_limits.yaml: its joints' max_velocity and "
+                     'max_acceleration win over the URDF and path.max_acceleration; "" = '
+                     'none')),
     ('path.', Option('max_points', int, 100000, 'most points a path may be cut into', low=1,
                      high=10 ** 7)),
     ('batch.', Option('max_targets', int, 100000, 'most targets of one solve_batch request',
@@ -89,10 +100,12 @@ FIELDS = {field.name: field for field in (
     Field('max_rotation_step', 'path.max_rotation_step', 0.0),
     Field('jump_threshold', 'path.jump_threshold', 0.0),
     Field('velocity_scaling', 'path.velocity_scaling', 0.0),
+    Field('acceleration_scaling', 'path.acceleration_scaling', 0.0),
 )}
 #: The fields of the solver's options, and of a path's steps.
 SOLVER_FIELDS = ('method', 'damping', 'timeout', 'orientation_weight')
-PATH_FIELDS = ('max_step', 'max_rotation_step', 'jump_threshold', 'velocity_scaling')
+PATH_FIELDS = ('max_step', 'max_rotation_step', 'jump_threshold', 'velocity_scaling',
+               'acceleration_scaling')
 
 
 def overrides(names, settings):

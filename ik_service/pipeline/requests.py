@@ -9,9 +9,12 @@ import collections
 import dataclasses
 
 #: The node's state for one call, taken once at its start: the RobotSession (or None), the
-#: parameter values {name: value}, their SolverOptions, the obstacle Scene (or None) and the
-#: last solution (model, theta (m,)) or None.
-Context = collections.namedtuple('Context', 'session values options scene last_solution')
+#: parameter values {name: value}, their SolverOptions, the obstacle Scene (or None), the
+#: last solution (model, theta (m,)) or None, and the real robot's measured joints
+#: {name: [rad | m]} (following.joint_states_input_topic) or None.
+Context = collections.namedtuple('Context',
+                                 'session values options scene last_solution robot_joints',
+                                 defaults=(None,))
 
 #: A request's `collisions`: take collision.avoid, avoid, or ignore (the messages' values).
 COLLISIONS_PARAMETER, COLLISIONS_AVOID, COLLISIONS_IGNORE = 0, 1, 2

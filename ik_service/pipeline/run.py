@@ -16,7 +16,9 @@ from ik_service.pipeline.stages import (
     batch_seeds,
     checker,
     frame_in_base,
+    measured,
     model_for_tips,
+    path_limits,
     path_steps,
     place,
     robot,
@@ -24,17 +26,21 @@ from ik_service.pipeline.stages import (
     solver_options,
 )
 from ik_service.solvers import solve_batch, solve_path
+from ik_service.solvers.batch import BatchResult
 import numpy as np
 
 #: A solve: the model solved, the SolverOptions it ran with and its IKResult.
 Solved = collections.namedtuple('Solved', 'model options result')
 #: A path: the model and its PathResult.
 Planned = collections.namedtuple('Planned', 'model path')
-#: A batch: the model and its BatchResult.
-Batched = collections.namedtuple('Batched', 'model result')
+#: A batch: the model, its BatchResult (one row per target, bad ones unsolved) and
+#: {index: why} of the targets that were bad (not finite, a zero quaternion).
+Batched = collections.namedtuple('Batched', 'model result invalid')
 #: Every closed-form solution: the model, its ClosedForm, the in-limit Solutions nearest the
 #: seed first, and how many solutions lie outside the limits when none is inside.
 AllSolutions = collections.namedtuple('AllSolutions', 'model closed_form solutions outside')
+#: The reason of a batch target that was not solved because it was bad.
+INVALID_TARGET = 'invalid_target'
 #: A followed target: its IKResult and the joints (m,) to publish, or None.
 Followed = collections.namedtuple('Followed', 'model result theta')
 
@@ -47,7 +53,7 @@ def solve(context, request):
                            f'{len(request.targets)} targets for {len(request.tips)} tip frames: '
                            'extra_tip_frames and extra_targets pair one to one')
     model = model_for_tips(session, request.tips)
-    theta = seed(session, model, request, context.last_solution)
+    theta = seed(session, model, request, context.last_solution, context.robot_joints)
     targets = [place(session, model, theta, tip, target)
                for tip, target in zip(model.tip_frames, request.targets)]
     options = solver_options(context, request)
@@ -69,15 +75,16 @@ def path(context, request, progress=None):
         raise RequestError(Code.INVALID_REQUEST, 'waypoints is empty: give at least one pose')
     model = model_for_tips(session, request.tips[:1])
     tip = model.tip_frames[0]
-    theta = seed(session, model, request, context.last_solution)
+    theta = seed(session, model, request, context.last_solution, context.robot_joints)
     poses = [place(session, model, theta, tip, waypoint).target_in_base
              for waypoint in request.targets]
     steps = path_steps(context, request)
     options = solver_options(context, request)
     collisions = checker(session, model, context, request.collisions)
     result = solve_path(session.solver_for(model), poses, theta, options, tip,
-                        progress=progress, max_points=context.values['path.max_points'],
-                        collisions=collisions, **steps)
+                        limits=path_limits(context, model), progress=progress,
+                        max_points=context.values['path.max_points'], collisions=collisions,
+                        **steps)
     return Planned(model, result)
 
 
@@ -92,16 +99,44 @@ def batch(context, request):
                            f'{limit} (parameter batch.max_targets)')
     model = model_for_tips(session, request.tips[:1])
     seeds = batch_seeds(session, model, request, count)
-    poses = batch_poses(request)
+    if seeds is None:  # no seed given: the robot's measured joints, if known
+        seeds = measured(model, context.robot_joints)
+    poses, invalid = batch_poses(request)
     at = model.mid_configuration() if seeds is None else np.atleast_2d(seeds)[0]
     placed = frame_in_base(session, model, at, request.frame, 'frame_id')
     if placed is not None:
         poses = np.einsum('ij,njk->nik', placed, poses)
     options = solver_options(context, request)
     collisions = checker(session, model, context, request.collisions)
-    result = solve_batch(session.solver_for(model), poses, seeds, options,
-                         model.tip_frames[0], collisions=collisions)
-    return Batched(model, result)
+    good = np.array([i not in invalid for i in range(count)])
+    rows = np.tile(at, (count, 1)) if seeds is None or np.ndim(seeds) == 1 else seeds
+    if not good.any():
+        return Batched(model, _unsolved(rows, count), invalid)
+    result = solve_batch(session.solver_for(model), poses[good],
+                         seeds if seeds is None or np.ndim(seeds) == 1 else seeds[good],
+                         options, model.tip_frames[0], collisions=collisions)
+    return Batched(model, _with_unsolved(result, good, rows), invalid)
+
+
+def _unsolved(rows, count):
+    """Return the BatchResult of `count` targets none of which was solved (seeds `rows`)."""
+    return BatchResult(np.zeros(count, dtype=bool), np.array(rows, dtype=float),
+                       np.full(count, np.inf), np.full(count, np.inf),
+                       (INVALID_TARGET,) * count, np.zeros(count, dtype=int),
+                       np.zeros(count, dtype=int), 0.0, 0)
+
+
+def _with_unsolved(result, good, rows):
+    """Return `result` (of the targets where good (N,) is True) spread over all N rows."""
+    full = _unsolved(rows, len(good))
+    for name in ('success', 'theta', 'position_error', 'orientation_error', 'iterations',
+                 'restarts'):
+        getattr(full, name)[good] = getattr(result, name)
+    reasons = list(full.reasons)
+    for index, reason in zip(np.flatnonzero(good), result.reasons):
+        reasons[index] = reason
+    return full._replace(reasons=tuple(reasons), elapsed=result.elapsed,
+                         workers=result.workers)
 
 
 def solve_all(context, request, closed_forms):
@@ -113,7 +148,7 @@ def solve_all(context, request, closed_forms):
     """
     session = robot(context)
     model = model_for_tips(session, request.tips[:1])
-    theta = seed(session, model, request)
+    theta = seed(session, model, request, robot_joints=context.robot_joints)
     target = place(session, model, theta, model.tip_frames[0],
                    request.targets[0]).target_in_base
     locked = {name: float(theta[model.joint_index(name)]) for name in request.locked_joints}

@@ -7,12 +7,15 @@ The stages of the request pipeline, in the order `ik_service.pipeline.run` calls
 3. `seed`, `batch_seeds`: the seed by joint name (locked joints keep the model's values);
    `place`: each target pose in the base frame (its frame checked here);
 4. `solver_options`, `path_steps`: the request's overrides by the one rule of
-   `ik_service.pipeline.options`;
+   `ik_service.pipeline.options`; `path_limits`: the joint limits a path is timed with;
 5. `checker`: the collision checker the request asks for, or None.
 
 Every stage raises RequestError (a code and the reason) or the core's own exceptions, which
 `ik_service.pipeline.errors.error_of` maps; none imports ROS.
 """
+
+import functools
+import os
 
 from ik_service.core.errors import InvalidInputError
 from ik_service.core.pose import pose_matrix
@@ -24,6 +27,7 @@ from ik_service.pipeline.requests import (
     COLLISIONS_PARAMETER,
 )
 from ik_service.solvers import IKTarget
+from ik_service.solvers.timing import joint_limits, read_joint_limits
 import numpy as np
 
 #: The one answer of every interface while no robot is loaded.
@@ -87,16 +91,33 @@ def seed_from_names(names, positions, model, all_joint_names):
     return theta
 
 
-def seed(session, model, request, last_solution=None):
-    """
-    Return the seed theta (m,): the request's, else the last solution, else mid-range.
+def measured(model, robot_joints):
+    """Return the robot's measured joints (m,) of model, clamped to the limits, or None."""
+    if not robot_joints:
+        return None
+    try:
+        theta = np.array([robot_joints[name] for name in model.joint_names], dtype=float)
+    except KeyError:  # a joint state that does not cover the model's joints
+        return None
+    return model.clamp(model.reduce_turns(theta)) if np.all(np.isfinite(theta)) else None
 
-    last_solution: (model, theta) of the previous success, used only for the same model. A
-    continuous joint's seed beyond +-1e6 rad is reduced modulo 2 pi (RobotModel.reduce_turns).
+
+def seed(session, model, request, last_solution=None, robot_joints=None):
+    """
+    Return the seed theta (m,): the request's, else the robot's, last solution or mid-range.
+
+    The robot's measured joints come before the last solution, mid-range last.
+
+    last_solution: (model, theta) of the previous success, used only for the same model;
+    robot_joints: {name: value} of the real robot (see `measured`), or None. A continuous
+    joint's seed beyond +-1e6 rad is reduced modulo 2 pi (RobotModel.reduce_turns).
     """
     if request.seed_names or request.seed_positions:
         return model.reduce_turns(seed_from_names(request.seed_names, request.seed_positions,
                                                   model, session.all_joint_names))
+    robot_theta = measured(model, robot_joints)
+    if robot_theta is not None:
+        return robot_theta
     if last_solution is not None and last_solution[0] is model:
         return last_solution[1]
     return model.mid_configuration()
@@ -161,9 +182,19 @@ def place(session, model, theta, tip, stamped):
 
 
 def batch_poses(request):
-    """Return the (N, 4, 4) poses of a batch request in its own frame; RequestError if bad."""
-    return np.array([_matrix(position, quaternion, f'targets[{i}]')
-                     for i, (position, quaternion) in enumerate(request.poses)])
+    """
+    Return (poses (N, 4, 4) of a batch request in its own frame, {index: why} of bad ones).
+
+    A target that is not finite or has a zero quaternion is bad: its row is the identity
+    (never solved) and its reason names it, so one bad target never refuses the others.
+    """
+    poses, bad = np.empty((len(request.poses), 4, 4)), {}
+    for i, (position, quaternion) in enumerate(request.poses):
+        try:
+            poses[i] = _matrix(position, quaternion, f'targets[{i}]')
+        except RequestError as exc:
+            poses[i], bad[i] = np.eye(4), str(exc)
+    return poses, bad
 
 
 def solver_options(context, request):
@@ -173,8 +204,36 @@ def solver_options(context, request):
 
 
 def path_steps(context, request):
-    """Return {max_step, max_rotation_step, jump_threshold, velocity_scaling} of a path."""
+    """Return {max_step, max_rotation_step, jump_threshold, *_scaling} of a path."""
     return with_parameters(PATH_FIELDS, request.settings, context.values)
+
+
+@functools.lru_cache(maxsize=8)
+def _limits_file(path, modified):
+    """Return read_joint_limits of the file at path (cached while `modified` holds)."""
+    with open(path, encoding='utf-8') as stream:
+        return read_joint_limits(stream.read())
+
+
+def path_limits(context, model):
+    """
+    Return the JointLimits a path is timed with.
+
+    The URDF's velocities and path.max_acceleration, and path.joint_limits_file's entries
+    over both (read again when the file changes).
+    """
+    name = context.values['path.joint_limits_file']
+    entries = None
+    if name:
+        try:
+            entries = _limits_file(name, os.stat(name).st_mtime_ns)
+        except OSError as exc:
+            raise RequestError(Code.INVALID_REQUEST, f"path.joint_limits_file '{name}' cannot "
+                               f'be read: {exc.strerror}') from None
+        except InvalidInputError as exc:
+            raise RequestError(Code.INVALID_REQUEST,
+                               f"path.joint_limits_file '{name}': {exc}") from None
+    return joint_limits(model, context.values['path.max_acceleration'], entries)
 
 
 def checker(session, model, context, collisions):

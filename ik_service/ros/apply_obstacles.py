@@ -9,7 +9,7 @@ INVALID_OBJECT_NAME for an unknown id, FRAME_TRANSFORM_FAILURE for an unknown fr
 INVALID_REQUEST for anything else malformed; NO_ROBOT_MODEL before the first robot.
 """
 
-from ik_service.collision.scene import BOX, CYLINDER, Obstacle, Shape, SPHERE
+from ik_service.collision.scene import BOX, CONE, CYLINDER, Obstacle, Shape, SPHERE
 from ik_service.core.errors import IKError, InvalidInputError
 from ik_service.pipeline.errors import Code, error_of, RequestError
 from ik_service.pipeline.stages import robot
@@ -23,7 +23,7 @@ from shape_msgs.msg import SolidPrimitive
 
 #: shape_msgs/SolidPrimitive types the scene takes, by their core kind.
 SHAPE_KINDS = {SolidPrimitive.BOX: BOX, SolidPrimitive.SPHERE: SPHERE,
-               SolidPrimitive.CYLINDER: CYLINDER}
+               SolidPrimitive.CYLINDER: CYLINDER, SolidPrimitive.CONE: CONE}
 OPERATIONS = {ObstacleMessage.ADD: 'ADD', ObstacleMessage.REMOVE: 'REMOVE',
               ObstacleMessage.MOVE: 'MOVE'}
 
@@ -83,7 +83,7 @@ def _shapes(message, what):
         if kind is None:
             raise InvalidInputError(
                 f'{what}: primitive {j} has type {primitive.type}; the types are BOX (1), '
-                'SPHERE (2) and CYLINDER (3)')
+                'SPHERE (2), CYLINDER (3) and CONE (4)')
         shapes.append(Shape.of(kind, primitive.dimensions,
                                pose_to_matrix(pose, f'{what} primitive {j}'),
                                f'{what} primitive {j}'))

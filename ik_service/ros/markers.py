@@ -146,8 +146,23 @@ class MarkerPublisher:
         self._publisher.publish(marker_array(header, reached, targets, success, labels))
 
 
-_SHAPE_MARKERS = {'box': Marker.CUBE, 'sphere': Marker.SPHERE, 'cylinder': Marker.CYLINDER}
+_SHAPE_MARKERS = {'box': Marker.CUBE, 'sphere': Marker.SPHERE, 'cylinder': Marker.CYLINDER,
+                  'cone': Marker.TRIANGLE_LIST, 'mesh': Marker.TRIANGLE_LIST}
 OBSTACLE_COLOUR = (0.6, 0.45, 0.2)
+CONE_SIDES = 24  # the facets of a cone's marker
+
+
+def _triangles(shape):
+    """Return (T * 3, 3) the corners of a cone's or mesh's triangles, in the shape's frame."""
+    if shape.kind == 'mesh':
+        return shape.vertices[shape.triangles.reshape(-1)]
+    height, radius = shape.dimensions  # apex at +height / 2, base at -height / 2 (coal's)
+    angles = np.linspace(0.0, 2.0 * np.pi, CONE_SIDES + 1)
+    rim = np.stack([radius * np.cos(angles), radius * np.sin(angles),
+                    np.full(CONE_SIDES + 1, -height / 2)], axis=1)
+    apex, centre = np.array([0.0, 0.0, height / 2]), np.array([0.0, 0.0, -height / 2])
+    return np.array([corner for i in range(CONE_SIDES)
+                     for corner in (apex, rim[i], rim[i + 1], centre, rim[i + 1], rim[i])])
 
 
 def obstacle_markers(scene, stamp):
@@ -166,7 +181,10 @@ def obstacle_markers(scene, stamp):
             marker.header.frame_id = obstacle.frame
             marker.header.stamp = stamp
             marker.pose = matrix_to_pose(obstacle.obstacle_in_frame @ shape.shape_in_obstacle)
-            if shape.kind == 'box':
+            if shape.kind in ('cone', 'mesh'):
+                marker.points = [_point(corner) for corner in _triangles(shape)]
+                size = (1.0, 1.0, 1.0)
+            elif shape.kind == 'box':
                 size = shape.dimensions
             elif shape.kind == 'sphere':
                 size = (2 * shape.dimensions[0],) * 3

@@ -52,6 +52,7 @@ from ik_service.pipeline.requests import Context
 from ik_service.ros import diagnostics, parameters
 from ik_service.ros.apply_obstacles import ObstacleInterfaces
 from ik_service.ros.boundary import StartupError
+from ik_service.ros.lanes import Lanes
 from ik_service.ros.monitor import Monitor
 from ik_service.ros.robot_source import named_by_parameters, RobotSource, SRDF, URDF
 from ik_service.ros.solve_all import SolveAllService
@@ -101,6 +102,7 @@ class IKServiceNode(Node):
         self._session = None
         self._pending = None
         self._last_solution = None
+        self._following = None
         self._solution_lock = threading.Lock()
         self._source = RobotSource()
         try:
@@ -123,9 +125,10 @@ class IKServiceNode(Node):
         # ~/solve_all on the same thread: its closed forms hold Pinocchio Data of their own
         SolveAllService(self, solver, SERVICE_QOS)
         planning = ReentrantCallbackGroup()
-        SolvePathInterfaces(self, planner, SERVICE_QOS, planning)
-        SolveBatchService(self, planner, SERVICE_QOS, planning)
-        TargetFollowing(self, follower, values, input_group, self._monitor)
+        self._lanes = Lanes()
+        SolvePathInterfaces(self, planner, SERVICE_QOS, planning, self._lanes)
+        SolveBatchService(self, planner, SERVICE_QOS, planning, self._lanes)
+        self._following = TargetFollowing(self, follower, values, input_group, self._monitor)
         ObstacleInterfaces(self, self._scene, input_group)
         self.create_subscription(String, values[URDF + '_topic'], self._on_robot_description,
                                  LATCHED_QOS, callback_group=input_group)
@@ -167,8 +170,9 @@ class IKServiceNode(Node):
         with self._solution_lock:
             last = self._last_solution
         settings = self._settings
+        following = self._following  # None while the node is being built
         return Context(self._session, settings.values, settings.options, self._scene.scene,
-                       last)
+                       last, None if following is None else following.robot_joints)
 
     def remember(self, solution):
         """Keep (model, theta) as the last solution, the seed of a call without one."""
@@ -304,7 +308,8 @@ class IKServiceNode(Node):
         self._model_loaded('reloaded with the SRDF of the topic:')
 
     def destroy_node(self):
-        """Stop the companion threads and destroy their nodes, then destroy the node."""
+        """Stop the lanes and the companion threads, destroy their nodes, then the node."""
+        self._lanes.shutdown()
         for _, executor, _ in self._companions:
             executor.shutdown(timeout_sec=1.0)
         for node, _, thread in self._companions:

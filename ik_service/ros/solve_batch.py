@@ -13,6 +13,7 @@ from ik_service.pipeline.options import SOLVER_FIELDS
 from ik_service.pipeline.requests import Request
 from ik_service.ros.boundary import serve
 from ik_service.ros.conversions import pose_values
+from ik_service.ros.lanes import LONG_BATCH
 from ik_service_interfaces.srv import SolveBatch
 
 Response = SolveBatch.Response
@@ -21,18 +22,28 @@ Response = SolveBatch.Response
 class SolveBatchService:
     """~/solve_batch of a host IKServiceNode, on `node`."""
 
-    def __init__(self, host, node, qos, group):
-        """Create the service on `node` (the planner companion) in callback `group`."""
-        self._host = host
+    def __init__(self, host, node, qos, group, lanes):
+        """
+        Create the service on `node` (the planner companion) in callback `group`.
+
+        lanes: the node's `Lanes`: a batch of more than LONG_BATCH targets runs on the long
+        lane, a smaller one on the short.
+        """
+        self._host, self._node, self._lanes = host, node, lanes
         node.create_service(SolveBatch, host.resolve_service_name('~/solve_batch'),
                             self._on_call, qos_profile=qos, callback_group=group)
 
-    def _on_call(self, message, response):
-        """Serve one call; every failure becomes an error code, never an exception."""
+    async def _on_call(self, message, response):
+        """Serve one call on its lane; every failure becomes an error code, never raised."""
         started = time.perf_counter()
-        context = self._host.call_context()
-        return serve(self._host.get_logger(), 'solve_batch', Response,
-                     lambda: fill(response, run.batch(context, request_of(message)), started))
+
+        def call():
+            context = self._host.call_context()
+            return serve(self._host.get_logger(), 'solve_batch', Response,
+                         lambda: fill(response, run.batch(context, request_of(message)),
+                                      started))
+
+        return await self._lanes.run(self._node, call, long=len(message.targets) > LONG_BATCH)
 
 
 def request_of(message):
@@ -46,18 +57,32 @@ def request_of(message):
 
 
 def fill(response, batched, started):
-    """Fill `response` (a fresh SolveBatch.Response) from a Batched; return it."""
-    model, result = batched
+    """
+    Fill `response` (a fresh SolveBatch.Response) from a Batched; return it.
+
+    A bad target's code is INVALID_REQUEST (and so is the answer's), and the message names
+    the first bad ones; the good targets are solved all the same.
+    """
+    model, result, invalid = batched
     count = len(result.success)
     response.joint_names = list(model.joint_names)
     response.solved = result.success.tolist()
-    response.error_codes = [int(Code.SUCCESS if ok else code_of_reason(reason))
-                            for ok, reason in zip(result.success, result.reasons)]
+    codes = [int(Code.SUCCESS if ok else code_of_reason(reason))
+             for ok, reason in zip(result.success, result.reasons)]
+    for index in invalid:
+        codes[index] = int(Code.INVALID_REQUEST)
+    response.error_codes = codes
     response.positions = result.theta.reshape(-1).tolist()
     solved = int(result.success.sum())
     response.success = solved == count
-    response.error_code = int(Code.SUCCESS if response.success else Code.NO_IK_SOLUTION)
+    # a bad target makes the whole answer INVALID_REQUEST, though the good ones are solved
+    response.error_code = int(Code.SUCCESS if response.success else
+                              Code.INVALID_REQUEST if invalid else Code.NO_IK_SOLUTION)
     response.message = (f'{solved} of {count} targets solved by {result.workers} '
                         f'workers in {result.elapsed:.3g} s')
+    if invalid:
+        shown = '; '.join(invalid[i] for i in sorted(invalid)[:5])
+        more = f' (and {len(invalid) - 5} more)' if len(invalid) > 5 else ''
+        response.message += f'; {len(invalid)} bad targets not solved: {shown}{more}'
     response.solve_time = time.perf_counter() - started
     return response

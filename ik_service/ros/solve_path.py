@@ -26,16 +26,24 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 class SolvePathInterfaces:
     """The ~/solve_path service and action of a host IKServiceNode, on `node`."""
 
-    def __init__(self, host, node, qos, group):
-        """Create both on `node` (the planner companion) in callback `group`, queue `qos`."""
-        self._host = host
+    def __init__(self, host, node, qos, group, lanes):
+        """
+        Create both on `node` (the planner companion) in callback `group`, queue `qos`.
+
+        lanes: the node's `Lanes`: a goal runs on the long lane, a service call on the short.
+        """
+        self._host, self._node, self._lanes = host, node, lanes
         name = host.resolve_service_name('~/solve_path')
         node.create_service(SolvePath, name, self._on_call, qos_profile=qos,
                             callback_group=group)
+        # the action's own services and topics queue as deep as the node's services (the
+        # default depth 10 dropped the goals of a burst: 11 of 50 were answered)
         self._action = ActionServer(
             node, SolvePathAction, name, self._execute, callback_group=group,
             goal_callback=lambda goal: GoalResponse.ACCEPT,
-            cancel_callback=lambda goal: CancelResponse.ACCEPT)
+            cancel_callback=lambda goal: CancelResponse.ACCEPT,
+            goal_service_qos_profile=qos, result_service_qos_profile=qos,
+            cancel_service_qos_profile=qos)
 
     def _answer(self, message, response, progress=None):
         """Answer a request or goal `message` into `response`, keeping its last point."""
@@ -50,23 +58,33 @@ class SolvePathInterfaces:
 
         return serve(self._host.get_logger(), 'solve_path', type(response), call)
 
-    def _on_call(self, message, response):
-        """Serve the solve_path service."""
-        return self._answer(message, response)
+    async def _on_call(self, message, response):
+        """Serve the solve_path service, on the short lane."""
+        stopping = self._lanes.stopping
+        return await self._lanes.run(
+            self._node, lambda: self._answer(message, response,
+                                             lambda done, total: not stopping.is_set()),
+            long=False)
 
-    def _execute(self, goal):
-        """Run a path goal: feedback after every point, stop within one when canceled."""
+    async def _execute(self, goal):
+        """Run a path goal on the long lane: feedback after every point, stop when canceled."""
         feedback = SolvePathAction.Feedback()
+        stopping = self._lanes.stopping
 
         def progress(done, total):
-            if goal.is_cancel_requested:
+            if goal.is_cancel_requested or stopping.is_set():
                 return False
             feedback.fraction, feedback.points_done, feedback.points = done / total, done, total
             goal.publish_feedback(feedback)
             return True
 
-        answer = self._answer(goal.request, SolvePathAction.Result(), progress)
-        if goal.is_cancel_requested:
+        answer = await self._lanes.run(
+            self._node, lambda: self._answer(goal.request, SolvePathAction.Result(), progress),
+            long=True)
+        # the status says what the result says: a path stopped by the cancel is CANCELED
+        # with PREEMPTED and its points so far; one that ended before the cancel took
+        # effect keeps its own ending (succeeded, or aborted with its code)
+        if answer.error_code == answer.PREEMPTED:
             goal.canceled()
         elif answer.success:
             goal.succeed()
@@ -87,9 +105,9 @@ def request_of(message):
 
 
 def _duration(seconds):
-    """Return the builtin_interfaces/Duration of a time [s] >= 0."""
-    whole = int(seconds)
-    return Duration(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
+    """Return the builtin_interfaces/Duration of a time [s] >= 0 (nanosec < 1e9)."""
+    whole, nanoseconds = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+    return Duration(sec=whole, nanosec=nanoseconds)
 
 
 def fill(response, planned, started):
@@ -97,9 +115,12 @@ def fill(response, planned, started):
     model, path = planned
     trajectory = response.trajectory
     trajectory.joint_names = list(model.joint_names)
-    trajectory.points = [JointTrajectoryPoint(positions=theta.tolist(),
-                                              time_from_start=_duration(seconds))
-                         for theta, seconds in zip(path.theta, path.times)]
+    trajectory.points = [
+        JointTrajectoryPoint(positions=theta.tolist(), velocities=velocity.tolist(),
+                             accelerations=acceleration.tolist(),
+                             time_from_start=_duration(seconds))
+        for theta, velocity, acceleration, seconds
+        in zip(path.theta, path.velocities, path.accelerations, path.times)]
     response.success = path.reason == SUCCESS
     response.error_code = int(code_of_reason(path.reason))
     response.message = path.message

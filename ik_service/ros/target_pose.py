@@ -56,6 +56,11 @@ class TargetFollowing:
         """Keep the newest joint states of the real robot, by joint name."""
         self._robot_joints = dict(zip(message.name, message.position))
 
+    @property
+    def robot_joints(self):
+        """Return the real robot's newest joints {name: value}, or None (none yet, or no input)."""
+        return self._robot_joints
+
     def _robot_theta(self, session):
         """Return the real robot's joints (m,) for `session`, or None if unknown."""
         joints = self._robot_joints

@@ -10,5 +10,5 @@ std_msgs/Header header
 string id
 uint8 operation
 geometry_msgs/Pose pose                   # the obstacle in header.frame_id
-shape_msgs/SolidPrimitive[] primitives    # BOX, SPHERE or CYLINDER, sizes in [m] (ADD)
+shape_msgs/SolidPrimitive[] primitives    # BOX, SPHERE, CYLINDER or CONE, sizes in [m] (ADD)
 geometry_msgs/Pose[] primitive_poses      # one per primitive, in the obstacle's frame (ADD)
