@@ -1,4 +1,4 @@
-"""ament_python build of the ik_service package, with its compiled LM loop."""
+"""ament_python build of the ik_service package, with its compiled search and closed form."""
 
 from glob import glob
 import importlib.util
@@ -8,7 +8,9 @@ import sys
 from setuptools import Extension, find_packages, setup
 
 package_name = 'ik_service'
-NATIVE_SOURCE = os.path.join('src', 'lm_native.cpp')
+SEARCH_SOURCES = [os.path.join('src', 'compiled_search.cpp'),
+                  os.path.join('src', 'compiled_search_bindings.cpp')]
+SEARCH_HEADERS = [os.path.join('src', 'compiled_search.hpp')]
 
 
 def cmeel_prefix():
@@ -35,14 +37,15 @@ def cmeel_prefix():
     return prefix
 
 
-def native_extension():
-    """Return the Extension of ik_service.solvers._lm_native (src/lm_native.cpp)."""
+def search_extension():
+    """Return the Extension of ik_service.solvers._compiled (src/compiled_search*.cpp)."""
     prefix = cmeel_prefix()
     library_dir = os.path.join(prefix, 'lib')
     boost_python = 'boost_python%d%d' % sys.version_info[:2]
     return Extension(
-        'ik_service.solvers._lm_native',
-        sources=[NATIVE_SOURCE],
+        'ik_service.solvers._compiled',
+        sources=SEARCH_SOURCES,
+        depends=SEARCH_HEADERS,
         include_dirs=[os.path.join(prefix, 'include'), os.path.join(prefix, 'include', 'eigen3')],
         # The compile definitions of Pinocchio's CMake config (pinocchio_headers and
         # pinocchio_default targets): the copied model must have the wheel's layout.
@@ -61,9 +64,9 @@ def native_extension():
 
 
 def analytic_extension():
-    """Return the Extension of ik_service.analytic._native (plain CPython API, no deps)."""
-    return Extension('ik_service.analytic._native',
-                     sources=[os.path.join('src', 'analytic_native.cpp')],
+    """Return the Extension of ik_service.analytic._compiled (plain CPython API, no deps)."""
+    return Extension('ik_service.analytic._compiled',
+                     sources=[os.path.join('src', 'analytic_compiled.cpp')],
                      extra_compile_args=['-std=c++17', '-O3'], language='c++')
 
 
@@ -72,7 +75,7 @@ setup(
     version='0.1.0',
     # ik_testing is the support code of test/ and benchmark/: never installed
     packages=find_packages(exclude=['test', 'test.*', 'ik_testing', 'ik_testing.*']),
-    ext_modules=[native_extension(), analytic_extension()],
+    ext_modules=[search_extension(), analytic_extension()],
     data_files=[
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),

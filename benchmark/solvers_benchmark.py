@@ -7,10 +7,13 @@ target pose; every solver starts from the mid-range seed (the midpoint of the li
 below 1e-5 (weighted axes: position only on the planar 2-link arm) and every joint within its
 limits; strict success: the position and rotation error norms below 1e-5. Both are checked
 here, on the returned joints, with a fresh Pinocchio FK: no solver's own verdict is trusted.
-Time is wall-clock around each call, median and p95 over all queries. The compiled
-levenberg_marquardt and the peers take turns, chunk by chunk of 100 targets, in a rotating
+Time is wall-clock around each call, median and p95 over all queries. Our methods (each on
+the compiled search) and the peers take turns, chunk by chunk of 100 targets, in a rotating
 order (`measure`), so that the load of a shared machine falls on all of them alike and
-their ratios hold within one run; the pure-Python searches do the same among themselves.
+their ratios hold within one run; the pure-Python levenberg_marquardt runs after them.
+Every method runs with the options' defaults but for the protocol's timeout, tolerances
+and unbounded restarts (jacobian_transpose's attempts take up to 50 x max_iterations
+trials, 5000, by the method's own rule).
 
 Peers, same targets in the same run: pytracik (TRAC-IK, Speed mode, eps 1e-5, 5 ms) and
 roboticstoolbox-python's C++ ik_LM (Chan's damping, its default 30 iterations x 100 searches,
@@ -44,7 +47,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 TOLERANCE = 1e-5
 TIMEOUT = 0.005
-# levenberg_marquardt runs its compiled loop; this row is the same method in pure Python
+# levenberg_marquardt's reference search: the same method in pure Python
 PYTHON_LM = 'levenberg_marquardt (python)'
 
 
@@ -108,11 +111,12 @@ def summarise(times, successes, stricts, iterations):
     }
 
 
-def ours(backend, seed, method, position_only, native=True):
-    """Return solve(target) -> (theta, iterations) of one of our methods (native: compiled)."""
+def ours(backend, seed, method, position_only, compiled=True):
+    """Return solve(target) -> (theta, iterations) of one of our methods (compiled or not)."""
     options = SolverOptions(method=method, timeout=TIMEOUT, max_restarts=10 ** 6,
                             position_tolerance=TOLERANCE, orientation_tolerance=TOLERANCE,
-                            orientation_weight=0.0 if position_only else 1.0, native=native)
+                            orientation_weight=0.0 if position_only else 1.0,
+                            compiled=compiled)
     solver = Solver(backend, options)
     frame = backend.model.tip_frames[0]
 
@@ -210,7 +214,7 @@ def convergence_traces(robot='panda', seed=3):
     target = backend.tip_poses(model.random_configuration(np.random.default_rng(seed)))[0]
     traces = {}
     for method in STEP_METHODS:  # the closed form has no iterations
-        solver = Solver(backend, SolverOptions(method=method, max_restarts=0, native=False,
+        solver = Solver(backend, SolverOptions(method=method, max_restarts=0, compiled=False,
                                                max_iterations=300, timeout=10.0))
         target_of = IKTarget(model.tip_frames[0], target)
         search = solver.search_for(target_of)
@@ -260,12 +264,13 @@ def markdown(results, args):
              f'Machine: {platform.machine()}, {os.cpu_count()} cores, '
              f'Python {platform.python_version()}; load average at the end '
              f'{os.getloadavg()[0]:.2f} (the machine is shared: times are noisy); '
-             'levenberg_marquardt runs its whole search in C++ (src/lm_native.cpp, against '
-             'the pin wheel: attempts, unwrapping, verification by a fresh FK on its own '
-             'Data), one call per solve from Python (validation, restart draws by numpy, the '
-             'result); `levenberg_marquardt (python)` is the same '
-             'method on its pure-Python loop (`SolverOptions(native=False)`); the other '
-             'methods are pure Python (numpy + Pinocchio calls); the peers are C++. '
+             'every iterative method runs its whole search in C++ (src/compiled_search.cpp, '
+             'against the pin wheel: attempts, the step, unwrapping, verification by a fresh '
+             'FK on its own Data), one call per solve from Python (validation, restart draws '
+             'by numpy, the result); `levenberg_marquardt (python)` is the same '
+             'method on its pure-Python loop (`SolverOptions(compiled=False)`); analytic is '
+             'the closed form where the arm has one (else levenberg_marquardt); the peers are '
+             'C++. '
              'Command: `.venv/bin/python benchmark/solvers_benchmark.py --n '
              f'{args.n}`.', '',
              '| robot | solver | success | strict | median [us] | p95 [us] | mean iterations |',
@@ -294,6 +299,8 @@ def main():
     parser.add_argument('--methods', nargs='+', default=list(METHOD_NAMES),
                         choices=METHOD_NAMES)
     parser.add_argument('--no-peers', action='store_true', help='skip TRAC-IK and ik_LM')
+    parser.add_argument('--no-python', action='store_true',
+                        help='skip the pure-Python levenberg_marquardt')
     parser.add_argument('--seed', type=int, default=0, help='seed of the target sampling')
     parser.add_argument('--output', default=RESULTS, help='results directory')
     args = parser.parse_args()
@@ -311,14 +318,13 @@ def main():
         def checker(theta, target, checking=checking, position_only=position_only):
             return check(checking, theta, target, position_only)
 
-        # compared with the peers: the compiled LM search, taking turns with them; the
-        # pure-Python searches (up to 5 ms of Python each) take turns among themselves
+        # compared with the peers: every method (compiled), taking turns with them; the
+        # pure-Python levenberg_marquardt (up to 5 ms of Python each) after them
         compared, python = {}, {}
         for method in args.methods:
-            group = compared if method == 'levenberg_marquardt' else python
-            group[method] = ours(backend, seed, method, position_only)
-            if method == 'levenberg_marquardt':
-                python[PYTHON_LM] = ours(backend, seed, method, position_only, native=False)
+            compared[method] = ours(backend, seed, method, position_only)
+            if method == 'levenberg_marquardt' and not args.no_python:
+                python[PYTHON_LM] = ours(backend, seed, method, position_only, compiled=False)
         errors = {}
         if not args.no_peers:
             plain = stripped_urdf(urdf, directory)

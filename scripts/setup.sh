@@ -4,8 +4,8 @@
 #   2. pip install requirements.txt (skipped while requirements.txt is unchanged);
 #   3. build interfaces/ik_service_interfaces with plain cmake against the venv
 #      and install it into the venv (skipped while its sources are unchanged);
-#   4. pip install -e ., which compiles src/lm_native.cpp and src/analytic_native.cpp
-#      (skipped while setup.py, setup.cfg, package.xml and src/*.cpp are unchanged).
+#   4. pip install -e ., which compiles src/compiled_search*.cpp and src/analytic_compiled.cpp
+#      (skipped while setup.py, setup.cfg, package.xml and the src/ files are unchanged).
 # Works as any user: nothing is written outside the repository.
 set -euo pipefail
 
@@ -101,20 +101,21 @@ fi
 
 # 4. ik_service itself, in develop mode.
 pkg_digest="$(digest "$req_digest" "$ROOT/setup.py" "$ROOT/setup.cfg" "$ROOT/package.xml" \
-  "$ROOT/src/lm_native.cpp" "$ROOT/src/analytic_native.cpp")"
-native_ok() {
-  "$PY" -c 'from ik_service.solvers import _lm_native; from ik_service.analytic import _native' \
+  "$ROOT/src/compiled_search.hpp" "$ROOT/src/compiled_search.cpp" \
+  "$ROOT/src/compiled_search_bindings.cpp" "$ROOT/src/analytic_compiled.cpp")"
+compiled_ok() {
+  "$PY" -c 'from ik_service.solvers import _compiled; from ik_service.analytic import _compiled' \
     >/dev/null 2>&1
 }
-if stamp_is package "$pkg_digest" && [[ -x "$VENV/bin/ik_node" ]] && native_ok; then
+if stamp_is package "$pkg_digest" && [[ -x "$VENV/bin/ik_node" ]] && compiled_ok; then
   log "ik_service (editable) unchanged"
 else
-  log "installing ik_service in develop mode (compiles src/lm_native.cpp, about 20 s)"
+  log "installing ik_service in develop mode (compiles src/*.cpp, about a minute)"
   "$PY" -m pip install --disable-pip-version-check --no-build-isolation --no-deps \
     -e "$ROOT" > "$PIP_LOG" 2>&1 ||
     { tail -n 40 "$PIP_LOG" >&2; die "pip install -e . failed (see $PIP_LOG)"; }
   [[ -x "$VENV/bin/ik_node" ]] || die "pip install -e . did not install $VENV/bin/ik_node"
-  native_ok || die "pip install -e . did not build ik_service.solvers._lm_native and ik_service.analytic._native"
+  compiled_ok || die "pip install -e . did not build ik_service.solvers._compiled and ik_service.analytic._compiled"
   write_stamp package "$pkg_digest"
 fi
 log "ready: $VENV"

@@ -262,7 +262,7 @@ def test_position_only_and_per_axis_tolerances():
     ('solution_choice', 'best', 'first, closest'),
     ('rest_weight', -1.0, 'in [0, 1e+06]'),
     ('rest_posture', [0.0, float('nan')], 'finite'),
-    ('native', 1, 'True or False'),
+    ('compiled', 1, 'True or False'),
 ])
 def test_bad_options_raise_invalid_input(field, value, words):
     with pytest.raises(InvalidInputError, match=re.escape(words)):

@@ -9,7 +9,7 @@ import itertools
 import math
 from typing import NamedTuple
 
-from ik_service.analytic import _native
+from ik_service.analytic import _compiled
 from ik_service.analytic.chain import Chain
 from ik_service.analytic.families import (
     classify,
@@ -56,7 +56,7 @@ class Branch(NamedTuple):
 
 
 # Every Branch, made once, in the order solve_all gives them: + before 0 before -, shoulder
-# first; a branch's index here is its rank (src/analytic_native.cpp computes the same).
+# first; a branch's index here is its rank (src/analytic_compiled.cpp computes the same).
 BRANCHES = tuple(Branch(*signs) for signs in itertools.product((1, 0, -1), repeat=3))
 _RANK = {tuple(branch): rank for rank, branch in enumerate(BRANCHES)}
 
@@ -87,7 +87,7 @@ class ClosedForm:
     An instance holds scratch data (its own PinocchioBackend): use one per thread.
     """
 
-    def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE, native=True):
+    def __init__(self, model, locked=None, tolerance=GEOMETRY_TOLERANCE, compiled=True):
         """Read and classify the chain; see `closed_form_for`."""
         self.model = model
         self._backend = PinocchioBackend(model)
@@ -110,15 +110,15 @@ class ClosedForm:
                 f'solve 6 revolute joints; lock {full.n - 6} with locked={{joint: value}}, '
                 f'one of {list(full.names)}')
         self._solver, self._inverted = classify(chain, tolerance)
-        self._native = None
+        self._compiled = None
         self.family = FAMILY_NAMES[type(self._solver), self._inverted]
         order = chain.names[::-1] if self._inverted else chain.names
         self.solved_joints = tuple(chain.names)
         self._columns = [model.joint_index(name) for name in order]
         self._in_order = self._columns == list(range(model.m))
-        if native and isinstance(self._solver, ThreeParallel) and self._in_order:
-            self._native = _native.three_parallel(
-                self._solver.native_constants(chain, model.lower, model.upper))
+        if compiled and isinstance(self._solver, ThreeParallel) and self._in_order:
+            self._compiled = _compiled.three_parallel(
+                self._solver.compiled_spec(chain, model.lower, model.upper))
         self._free = [i for i in range(model.m) if model.joint_names[i] not in self.locked]
         home = chain.inverted().home if self._inverted else chain.home
         self._home_inverse = np.linalg.inv(home).tolist()
@@ -185,8 +185,8 @@ class ClosedForm:
         solution is within the limits (`solve_all(target, limits=False)` tells which).
         """
         target, seed = self._check(target_in_base, seed)
-        if self._native is not None:
-            ranked = _native.ranked(self._native, target, seed)
+        if self._compiled is not None:
+            ranked = _compiled.ranked(self._compiled, target, seed)
         else:
             ranked = []
             thetas, meta, _ = self._candidates(target, seed)
@@ -243,8 +243,8 @@ class ClosedForm:
         """
         columns = self._columns
         hint = [0.0] * 6 if seed is None else [seed[c] for c in columns]
-        if self._native is not None:
-            thetas, meta, worst = _native.candidates(self._native, target, hint)
+        if self._compiled is not None:
+            thetas, meta, worst = _compiled.candidates(self._compiled, target, hint)
             return np.frombuffer(thetas).reshape(-1, 6), meta, worst
         if self._inverted:
             target = _rigid_inverse(target)
@@ -353,17 +353,17 @@ class ClosedForm:
         return nearest
 
 
-def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE, native=True):
+def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE, compiled=True):
     """
     Return the `ClosedForm` of a one-tip RobotModel, or raise NoClosedFormError saying why.
 
     locked: {joint name: value [rad]} held fixed (one joint of a 7-DOF arm), within its
     limits; the solutions still give it, at that value. tolerance: how far from parallel
-    [1] or from meeting [m] axes may be and count as parallel or meeting. native: whether
-    the three_parallel family runs its compiled hot path (src/analytic_native.cpp, the
+    [1] or from meeting [m] axes may be and count as parallel or meeting. compiled: whether
+    the three_parallel family runs its compiled hot path (src/analytic_compiled.cpp, the
     default); False runs the Python reference (same candidates, see the parity test).
     """
-    return ClosedForm(model, locked, tolerance, native)
+    return ClosedForm(model, locked, tolerance, compiled)
 
 
 def _product(a, b):

@@ -23,6 +23,7 @@ Families (with the tolerances of `classify`):
   (base_in_tip), e.g. axes 1, 2, 3 meeting in a point.
 """
 
+import dataclasses
 import math
 
 from ik_service.analytic.chain import meeting_point, parallel, unit_normal
@@ -60,6 +61,67 @@ def _roots(found, free):
     if found is None:
         return ((free, 0),), True
     return found, False
+
+
+# The constants of ThreeParallel that its compiled spec carries, by attribute name.
+THREE_PARALLEL_CONSTANTS = (
+    'w0', 'w4', 'w5', 'u', 'v', 'q', 'p0', 'sign2', 'sign3', 'omega_along0', 'omega_normal0',
+    'w0_x_omega', 'height', 'p0_u', 'p0_v', 'cos4', 'sin4', 'const4', 'omega_along4',
+    'omega_normal4', 'w4_x_omega', 'p1_2d', 'upper', 'lower', 'wrist_2d', 'elbow_cos',
+    'elbow_sin', 'elbow_const')
+
+
+def _rows(pose):
+    """Return the first 3 rows of a (4, 4) pose as 12 floats, row by row."""
+    return tuple(float(x) for x in np.asarray(pose)[:3].ravel())
+
+
+@dataclasses.dataclass(frozen=True)
+class ThreeParallelSpec:
+    """
+    What the compiled three_parallel closed form reads, by field name (src/analytic_compiled.cpp).
+
+    The `ThreeParallel` constants of THREE_PARALLEL_CONSTANTS (3-tuples, 2-tuples of the
+    planar arm, floats), then home_inverse and home (12 floats: 3 rows of 4 of the chain's
+    home^-1 and home), axes and points (18 floats: the 6 screws' unit axes and points, in
+    chain order, base frame [m]) and low, high (6 floats: the joint limits [rad], +-inf for
+    continuous joints).
+    """
+
+    w0: tuple
+    w4: tuple
+    w5: tuple
+    u: tuple
+    v: tuple
+    q: tuple
+    p0: tuple
+    sign2: float
+    sign3: float
+    omega_along0: float
+    omega_normal0: tuple
+    w0_x_omega: tuple
+    height: float
+    p0_u: float
+    p0_v: float
+    cos4: float
+    sin4: float
+    const4: float
+    omega_along4: float
+    omega_normal4: tuple
+    w4_x_omega: tuple
+    p1_2d: tuple
+    upper: tuple
+    lower: tuple
+    wrist_2d: tuple
+    elbow_cos: float
+    elbow_sin: float
+    elbow_const: float
+    home_inverse: tuple
+    home: tuple
+    axes: tuple
+    points: tuple
+    low: tuple
+    high: tuple
 
 
 class ThreeParallel:
@@ -112,27 +174,22 @@ class ThreeParallel:
         self.elbow_sin = b[1] * a[0] - b[0] * a[1]
         self.elbow_const = 0.5 * (a[0] * a[0] + a[1] * a[1] + b[0] * b[0] + b[1] * b[1])
 
-    def native_constants(self, chain, lower, upper):
+    def compiled_spec(self, chain, lower, upper):
         """
-        Return the flat tuple of floats src/analytic_native.cpp's `three_parallel` reads.
+        Return the `ThreeParallelSpec` src/analytic_compiled.cpp's `three_parallel` reads.
 
-        This family's constants, then home^-1 and home (3 rows of 4 each) and the 6 screws
-        (axis, point) of `chain`, the chain it was built on (the compiled FK checks on it),
-        then the joint limits (lower, upper) [rad] (6,) each, +-inf for continuous joints.
+        This family's constants, home^-1 and home of `chain`, the chain it was built on (the
+        compiled FK checks on it), its screws, and the joint limits lower, upper (6,) [rad]
+        (+-inf for continuous joints).
         """
-        values = [*self.w0, *self.w4, *self.w5, *self.u, *self.v, *self.q, *self.p0,
-                  self.sign2, self.sign3, self.omega_along0, *self.omega_normal0,
-                  *self.w0_x_omega, self.height, self.p0_u, self.p0_v, self.cos4, self.sin4,
-                  self.const4, self.omega_along4, *self.omega_normal4, *self.w4_x_omega,
-                  *self.p1_2d, *self.upper, *self.lower, *self.wrist_2d, self.elbow_cos,
-                  self.elbow_sin, self.elbow_const]
-        for pose in (np.linalg.inv(chain.home), chain.home):
-            values += pose[:3].ravel().tolist()
-        for axis, point in zip(chain.axes, chain.points):
-            values += [*axis.tolist(), *point.tolist()]
-        for low, high in zip(lower, upper):
-            values += [low, high]
-        return tuple(float(value) for value in values)
+        fields = {name: getattr(self, name) for name in THREE_PARALLEL_CONSTANTS}
+        fields = {name: tuple(float(x) for x in value) if isinstance(value, tuple)
+                  else float(value) for name, value in fields.items()}
+        return ThreeParallelSpec(
+            **fields, home_inverse=_rows(np.linalg.inv(chain.home)), home=_rows(chain.home),
+            axes=tuple(float(x) for axis in chain.axes for x in axis),
+            points=tuple(float(x) for point in chain.points for x in point),
+            low=tuple(float(x) for x in lower), high=tuple(float(x) for x in upper))
 
     @staticmethod
     def matches(chain, tolerance):

@@ -21,8 +21,8 @@ step.py and the methods     `Step`: what one iteration proposes and accepts, per
 problem.py                  `Problem`: the stacked weighted residual and its Jacobian
 result.py                   `verify` (success, by the backend's verification FK) and
                             `IKResult`
-compiled.py                 `CompiledSearch`: the same search with the LM step in C++
-                            (src/lm_native.cpp), from a `CompiledSearchSpec`
+compiled.py                 `CompiledSearch`: the same search with every method's step
+                            in C++ (src/compiled_search.cpp), from a `CompiledSearchSpec`
 options.py                  `OPTIONS`, the one table of options, and `SolverOptions`
 batch.py, path.py           `solve_batch` (many targets, over worker threads) and
                             `solve_path` (a Cartesian path into a joint trajectory)
@@ -38,8 +38,9 @@ and accepts only steps that decrease E. What `damping` (the one knob) means per 
 ====================  ==================================================================
 method                damping
 ====================  ==================================================================
-jacobian_transpose    mu of the step alpha = |g|^2 / (|J g|^2 + mu |g|^2) along -g
-                      (then Armijo backtracking); bounds alpha by 1 / mu
+jacobian_transpose    mu of the first step length alpha = |g|^2 / (|J g|^2 + mu |g|^2)
+                      along -g (bounding it by 1 / mu); later lengths are
+                      Barzilai-Borwein, with a nonmonotone Armijo backtracking
 gauss_newton          not used: the undamped pseudo-inverse step -J^+ e (SVD, cut-off
                       at machine precision, rank-robust)
 damped_least_squares  fixed lambda of d = -(J^T J + lambda^2 I)^-1 J^T e
@@ -53,8 +54,8 @@ mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weigh
 damped_least_squares' lambda in their square root, and levenberg_marquardt's damping is
 relative to its matrix's scale.
 
-levenberg_marquardt runs the compiled search by default (`SolverOptions(native=False)` or a
-rest-posture pull run the reference search); the other methods run the reference search.
+Every iterative method runs the compiled search by default (`SolverOptions(compiled=False)`
+or a rest-posture pull run the reference search, with the same step).
 Either way, success is decided by `verify`'s rule on a fresh forward-kinematics pass on
 scratch data no iteration uses: in Python (`ik_service.solvers.result.verify`) or, for the
 compiled search, in C++ on a Pinocchio Data of its own, which the tests hold to `verify`.

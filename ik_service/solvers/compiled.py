@@ -1,41 +1,95 @@
 """
-The compiled search: `Search` with the `LevenbergMarquardt` step, in C++ (src/lm_native.cpp).
+The compiled search: `Search` with any iterative method's step, in C++ (src/compiled_search*).
 
-A second implementation of the reference search of `ik_service.solvers.search`, for
-levenberg_marquardt without a rest pull (`CompiledSearch.supports`): the attempts, the LM
-step, the stall rule, the unwrapping of continuous joints toward the seed, the verification
-of every candidate by a fresh FK on a Pinocchio Data of its own (`verify`'s rule) and the
-solution choice all run in one C++ call per solve, on a copy of the backend's reduced
-Pinocchio model. Python draws the restarts (the same `RestartSequence`: the first
-`KEPT_RESTARTS` are handed over together, later ones one at a time through `resume`) and
-builds the `IKResult`. The search holds the GIL for its first millisecond, then releases it,
-so a long search runs beside other threads. `search_many` prepares the search of many
-targets by worker threads (the jobs `ik_service.solvers.batch` runs). test/test_solvers_native.py
-holds it to the reference search.
+A second implementation of the reference search of `ik_service.solvers.search`, for the five
+iterative methods without a rest pull (`CompiledSearch.supports`): the attempts, the
+method's step (src/compiled_search.cpp mirrors each named Python step), the stall rule, the
+unwrapping of continuous joints toward the seed, the verification of every candidate by a
+fresh FK on a Pinocchio Data of its own (`verify`'s rule) and the solution choice all run in
+one C++ call per solve, on a copy of the backend's reduced Pinocchio model. Python draws the
+restarts (the same `RestartSequence`: the first `KEPT_RESTARTS` are handed over together,
+later ones one at a time through `resume`) and builds the `IKResult`. The search holds the
+GIL for its first millisecond, then releases it, so a long search runs beside other threads.
+`search_many` prepares the search of many targets by worker threads (the jobs
+`ik_service.solvers.batch` runs). test/test_solvers_compiled.py holds it to the reference.
 
-Its interface is named on both sides: it is built from a `CompiledSearchSpec` (read by
-field name in C++) and answers with a `SearchOutcome` (named, read-only fields); a batch
-answers with one row of those fields per target, read by their names (`OUTCOME_FIELDS`).
+Its interface is named on both sides: the C++ kernel (src/compiled_search.hpp, no Python in
+it) runs on a plain spec struct, which the bindings (src/compiled_search_bindings.cpp) fill
+field by field from a `CompiledSearchSpec`; the answer is a `SearchOutcome` (named,
+read-only fields); a batch answers with one row of those fields per target, read by their
+names (`OUTCOME_FIELDS`). Every constant of a step (`StepConstants`) is read from the
+Python step classes, so each is written once.
 """
 
 import dataclasses
 import functools
 import time
 
+from ik_service.solvers.jacobian_transpose import JacobianTranspose
 from ik_service.solvers.levenberg_marquardt import LevenbergMarquardt
+from ik_service.solvers.line_search import BacktrackingMethod
+from ik_service.solvers.newton import Newton
+from ik_service.solvers.registry import method_class
 from ik_service.solvers.result import search_result
 from ik_service.solvers.search import Criterion, RestartSequence
+from ik_service.solvers.step import attempt_budget
 import numpy as np
 
 try:
-    from ik_service.solvers import _lm_native
+    from ik_service.solvers import _compiled
 except ImportError:  # not built (a source tree without `pip install -e .`): Python search
-    _lm_native = None
+    _compiled = None
 
 
 def _floats(values):
     """Return values as a C-contiguous float64 array (what the C++ side reads)."""
     return np.ascontiguousarray(values, dtype=np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepConstants:
+    """
+    The constants of the steps, read from the Python step classes (written there only).
+
+    hold_penalty, lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor,
+    nu_initial, nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step,
+    backtrack_factor: `BacktrackingMethod`'s (`JacobianTranspose` uses the same);
+    shift_floor, shift_ceiling, shift_up, shift_down: `Newton`'s; memory, bb_floor,
+    bb_ceiling, tiny: `JacobianTranspose`'s.
+    """
+
+    hold_penalty: float
+    lambda_floor: float
+    lambda_ceiling: float
+    lambda_least_factor: float
+    lambda_failed_factor: float
+    nu_initial: float
+    nu_growth: float
+    armijo_c: float
+    smallest_step: float
+    backtrack_factor: float
+    shift_floor: float
+    shift_ceiling: float
+    shift_up: float
+    shift_down: float
+    memory: int
+    bb_floor: float
+    bb_ceiling: float
+    tiny: float
+
+    @classmethod
+    def of_steps(cls):
+        """Return the constants of the step classes."""
+        lm, line, newton, jt = LevenbergMarquardt, BacktrackingMethod, Newton, JacobianTranspose
+        return cls(hold_penalty=lm.hold_penalty, lambda_floor=lm.lambda_floor,
+                   lambda_ceiling=lm.lambda_ceiling, lambda_least_factor=lm.lambda_least_factor,
+                   lambda_failed_factor=lm.lambda_failed_factor, nu_initial=lm.nu_initial,
+                   nu_growth=lm.nu_growth, armijo_c=line.armijo_c,
+                   smallest_step=line.smallest_step, backtrack_factor=line.backtrack_factor,
+                   shift_floor=newton.shift_floor, shift_ceiling=newton.shift_ceiling,
+                   shift_up=newton.shift_up, shift_down=newton.shift_down,
+                   memory=int(jt.memory), bb_floor=jt.bb_floor, bb_ceiling=jt.bb_ceiling,
+                   tiny=jt.tiny)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,9 +104,10 @@ class CompiledSearchSpec:
     supports (k, m): 1 where a joint moves target t's tip. has_rotation (k,): 1 where target
     t has a rotation weight. unit_weights: every weight is 1; rows (n,) the weighted rows of
     the stacked (6k,) error, row_scale (n,) their square-root weights. mask (6k,),
-    norm_tolerance (k, 2), axis_tolerance (6k,): the `Criterion`. damping, max_iterations,
-    stall_window, stall_ratio: the step's and the search's; closest: solution_choice is
-    'closest'. Arrays are C-contiguous float64; index tuples are ints.
+    norm_tolerance (k, 2), axis_tolerance (6k,): the `Criterion`. method: the step's
+    registry name; damping: the options'; max_iterations: the attempt's budget of trials
+    (`attempt_budget`); stall_window, stall_ratio: the method's step class's; closest: solution_choice is 'closest'; constants: the
+    `StepConstants`. Arrays are C-contiguous float64; index tuples are ints.
     """
 
     m: int
@@ -72,11 +127,13 @@ class CompiledSearchSpec:
     mask: np.ndarray
     norm_tolerance: np.ndarray
     axis_tolerance: np.ndarray
+    method: str
     damping: float
     max_iterations: int
     stall_window: int
     stall_ratio: float
     closest: bool
+    constants: StepConstants
 
     @classmethod
     def of(cls, problem, options, criterion):
@@ -84,6 +141,7 @@ class CompiledSearchSpec:
         backend, model = problem.backend, problem.model
         pin_model = backend.pinocchio_model
         world_in_base = backend.world_in_base
+        step = method_class(options.method)
         return cls(
             m=model.m, k=problem.k, n=int(problem.n),
             frame_ids=tuple(backend.tip_frame_ids[i] for i in problem.tip_index),
@@ -97,10 +155,10 @@ class CompiledSearchSpec:
             row_scale=_floats(problem.row_scale), mask=_floats(criterion.mask),
             norm_tolerance=_floats(criterion.norm_tolerance),
             axis_tolerance=_floats(criterion.axis_tolerance),
-            damping=float(options.damping), max_iterations=int(options.max_iterations),
-            stall_window=int(LevenbergMarquardt.stall_window),
-            stall_ratio=float(LevenbergMarquardt.stall_ratio),
-            closest=options.solution_choice == 'closest')
+            method=options.method, damping=float(options.damping),
+            max_iterations=int(attempt_budget(step, options)),
+            stall_window=int(step.stall_window), stall_ratio=float(step.stall_ratio),
+            closest=options.solution_choice == 'closest', constants=StepConstants.of_steps())
 
 
 class CompiledSearch:
@@ -109,18 +167,16 @@ class CompiledSearch:
 
     Attributes: problem, options, spec (the `CompiledSearchSpec`), restarts (the
     `RestartSequence`), kept_starts (its first rows, handed over to every search),
-    native (the C++ `LMSearch`, whose `check`, `stacked_kinematics` and
-    `frame_kinematics` the tests call). One per thread, like its backend (`search_many`
-    makes the C++ searches of its other threads).
+    kernel (the C++ search, whose `check`, `stacked_kinematics` and `frame_kinematics`
+    the tests call), name (the method's). One per thread, like its backend
+    (`search_many` makes the C++ searches of its other threads).
     """
-
-    name = LevenbergMarquardt.name
 
     @staticmethod
     def supports(backend, options):
         """Return whether the compiled search can run `options` on `backend`."""
-        return (_lm_native is not None and options.native and backend.compiled
-                and options.method == LevenbergMarquardt.name and options.rest_weight == 0)
+        return (_compiled is not None and options.compiled and backend.compiled
+                and options.method in _compiled.METHODS and options.rest_weight == 0)
 
     def __init__(self, problem, options):
         """Build the spec and the C++ search on a copy of the reduced Pinocchio model."""
@@ -128,7 +184,8 @@ class CompiledSearch:
         self.options = options
         self.spec = CompiledSearchSpec.of(problem, options, Criterion(problem, options))
         self.restarts = RestartSequence(problem.model, options.random_seed)
-        self.native = _lm_native.LMSearch(problem.backend.pinocchio_model, self.spec)
+        self.name = options.method
+        self.kernel = _compiled.Search(problem.backend.pinocchio_model, self.spec)
         self.kept_starts = self.restarts.first(options.max_restarts)  # drawn once, here
         self._copies = []  # search_many's searches of its other threads
 
@@ -140,16 +197,16 @@ class CompiledSearch:
         deadline = start_time + options.timeout
         theta, errors = np.empty(self.spec.m), np.empty((len(targets), 6))
         clock = time.perf_counter
-        native = self.native
+        kernel = self.kernel
         try:
-            outcome = native.search(poses, seed, self.kept_starts, options.max_restarts + 1,
+            outcome = kernel.search(poses, seed, self.kept_starts, options.max_restarts + 1,
                                     deadline - clock(), theta, errors)
         except ValueError:
             self.problem.model.check_joint_vector(seed)  # InvalidInputError for a NaN seed
             raise
         while not outcome.complete:  # past the kept rows: one restart at a time
             row = self.restarts.row(outcome.attempts_started - 1).reshape(1, -1)
-            outcome = native.resume(row, deadline - clock(), theta, errors)
+            outcome = kernel.resume(row, deadline - clock(), theta, errors)
         checked = (outcome.success, outcome.position_error, outcome.orientation_error, errors)
         return search_result(start_time, theta, checked, outcome.found, outcome.timed_out,
                              outcome.iterations, outcome.attempts_started - 1, self.name)
@@ -159,7 +216,7 @@ class CompiledSearch:
         Prepare the search of each of poses (N, 4, 4) from its seed (N, m) by `workers` threads.
 
         Returns (jobs, theta, errors, outcomes). jobs: `workers` callables without arguments,
-        to run at once, one per thread (the first on `native`, the others each on a copy of
+        to run at once, one per thread (the first on `kernel`, the others each on a copy of
         it: their own Pinocchio model and Data, kept for later calls); each takes the
         targets one at a time from a queue they share, with the GIL released until the queue
         is empty, and searches each as `run` would, its timeout from its own start. Once
@@ -170,12 +227,12 @@ class CompiledSearch:
         """
         count, spec = len(poses), self.spec
         theta, errors = np.empty((count, spec.m)), np.empty((count, spec.k, 6))
-        rows = np.empty((count, len(_lm_native.OUTCOME_FIELDS)))
-        arguments = (_lm_native.TargetQueue(), _floats(poses), _floats(seeds), self.kept_starts,
+        rows = np.empty((count, len(_compiled.OUTCOME_FIELDS)))
+        arguments = (_compiled.TargetQueue(), _floats(poses), _floats(seeds), self.kept_starts,
                      self.options.max_restarts + 1, self.options.timeout, theta, errors, rows)
         model = self.problem.backend.pinocchio_model
         while len(self._copies) < workers - 1:  # kept for the next batch
-            self._copies.append(_lm_native.LMSearch(model, spec))
-        natives = [self.native] + self._copies[:workers - 1]
-        jobs = [functools.partial(native.search_many, *arguments) for native in natives]
-        return jobs, theta, errors, dict(zip(_lm_native.OUTCOME_FIELDS, rows.T))
+            self._copies.append(_compiled.Search(model, spec))
+        kernels = [self.kernel] + self._copies[:workers - 1]
+        jobs = [functools.partial(kernel.search_many, *arguments) for kernel in kernels]
+        return jobs, theta, errors, dict(zip(_compiled.OUTCOME_FIELDS, rows.T))

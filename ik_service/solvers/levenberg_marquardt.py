@@ -20,8 +20,9 @@ Reference: K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least 
 problems", 2004, section 3.2.
 
 Two implementations: this step inside the reference search (`ik_service.solvers.search`),
-and the compiled search of src/lm_native.cpp (`ik_service.solvers.compiled`), which runs the
-same search with this step in C++ and is used by default; see those modules.
+and `LevenbergMarquardtStep` of the compiled search (src/compiled_search.cpp, through
+`ik_service.solvers.compiled`), which runs the same search with this step in C++ and is
+used by default; the constants below are read by both (`compiled.StepConstants`).
 """
 
 import eigenpy
@@ -29,7 +30,6 @@ from ik_service.solvers.step import Step
 import numpy as np
 
 _SUCCESS = eigenpy.ComputationInfo.Success
-_HOLD = 1e10
 
 
 class LevenbergMarquardt(Step):
@@ -47,6 +47,19 @@ class LevenbergMarquardt(Step):
     # iterations per solve by a third against 1% over 10, at the same success.
     stall_window = 3
     stall_ratio = 0.9
+    # a joint held on its limit: penalty hold_penalty (1 + max diag A) on its diagonal
+    hold_penalty = 1e10
+    # lambda >= lambda_floor (1 + max diag A); the attempt gives up once lambda > lambda_ceiling
+    lambda_floor = 1e-12
+    lambda_ceiling = 1e12
+    # an accepted step shrinks lambda by at most this factor (Nielsen's 1/3)
+    lambda_least_factor = 1.0 / 3.0
+    # lambda's factor while J^T J + lambda I cannot be factored
+    lambda_failed_factor = 10.0
+    # nu: lambda's factor on a rejected step, nu_initial at first and after an accepted
+    # step, times nu_growth after each rejected one
+    nu_initial = 2.0
+    nu_growth = 2.0
 
     def __init__(self, problem, options):
         """Prepare the Cholesky solver."""
@@ -58,7 +71,7 @@ class LevenbergMarquardt(Step):
         """Start at `state` with lambda = damping (1 + max diag J^T J), nu = 2."""
         self._normal_equations(state)
         self._lambda = self.damping * self._diagonal_scale
-        self._nu = 2.0
+        self._nu = self.nu_initial
 
     def _normal_equations(self, state):
         """Compute A = J^T J, g = J^T e and the scale 1 + max diag A of `state` (kept)."""
@@ -74,21 +87,21 @@ class LevenbergMarquardt(Step):
             self._normal_equations(state)
         normal, gradient, llt = self._normal, self._gradient, self._llt
         while True:
-            if self._lambda > 1e12:
+            if self._lambda > self.lambda_ceiling:
                 return None
-            self._lambda = max(self._lambda, 1e-12 * self._diagonal_scale)
+            self._lambda = max(self._lambda, self.lambda_floor * self._diagonal_scale)
             damped = normal + self._lambda * self._eye
             llt.compute(damped)
             if llt.info() == _SUCCESS:
                 break
-            self._lambda *= 10.0
+            self._lambda *= self.lambda_failed_factor
         theta = state.theta
         trial = theta - llt.solve(gradient).reshape(-1)  # eigenpy gives (1, 1) at m = 1
         if self._has_limits:
             clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
             held = clamped != trial
             if held.any():
-                penalty = held * (_HOLD * self._diagonal_scale)
+                penalty = held * (self.hold_penalty * self._diagonal_scale)
                 damped.flat[::self.model.m + 1] += penalty
                 llt.compute(damped)
                 trial = theta + llt.solve(penalty * (clamped - theta) - gradient).reshape(-1)
@@ -104,11 +117,11 @@ class LevenbergMarquardt(Step):
             predicted = -(float(self._gradient @ step) + 0.5 * float(step @ self._normal @ step))
             if predicted > 0.0:
                 rho = actual / predicted
-                self._lambda *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                self._lambda *= max(self.lambda_least_factor, 1.0 - (2.0 * rho - 1.0) ** 3)
             else:
-                self._lambda /= 3.0
-            self._nu = 2.0
+                self._lambda *= self.lambda_least_factor
+            self._nu = self.nu_initial
             return True
         self._lambda *= self._nu
-        self._nu *= 2.0
+        self._nu *= self.nu_growth
         return False

@@ -4,21 +4,24 @@ Backtracking (Armijo) line search over a direction: shared by the first-order me
 At a new state the method computes a direction d (m,). If theta + d leaves the limits, the
 joints it pushes out are held on their limit and the method may solve for the others again
 (`held_direction`; kept only if it still descends, g^T d < 0). The loop then tries
-    theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ...
+    theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ... (backtrack_factor 1/2)
 accepting the first trial with E(theta_trial) <= E(theta) + c g^T (theta_trial - theta),
-c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state starts
-again from s = 1; the attempt gives up when s falls below 1e-10 (no decrease along d).
+c = armijo_c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state
+starts again from s = 1; the attempt gives up when s falls below smallest_step = 1e-10 (no
+decrease along d). The compiled search's `BacktrackingStep` (src/compiled_search.cpp) is
+the same rule, with these constants.
 """
 
 from ik_service.solvers.step import Step
 import numpy as np
 
-ARMIJO_C = 1e-4
-SMALLEST_STEP = 1e-10
-
 
 class BacktrackingMethod(Step):
     """A Step whose proposal is a direction with Armijo backtracking; see the module."""
+
+    armijo_c = 1e-4
+    smallest_step = 1e-10
+    backtrack_factor = 0.5
 
     def direction(self, state, gradient):
         """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
@@ -48,7 +51,7 @@ class BacktrackingMethod(Step):
                 return None
             if self._has_limits:
                 self._hold_limits(state)
-        if self._step_length < SMALLEST_STEP:
+        if self._step_length < self.smallest_step:
             return None
         trial = self.project(state.theta + self._step_length * self._direction)
         self._step = trial - state.theta
@@ -69,10 +72,10 @@ class BacktrackingMethod(Step):
 
     def accept(self, state, trial):
         """Accept on the Armijo condition, else halve s."""
-        bound = state.energy + ARMIJO_C * float(self._gradient @ self._step)
+        bound = state.energy + self.armijo_c * float(self._gradient @ self._step)
         if trial.energy <= bound and trial.energy < state.energy:
             return True
-        self._step_length *= 0.5
+        self._step_length *= self.backtrack_factor
         return False
 
 

@@ -14,14 +14,21 @@ class Newton(Step):
 
     For each state: starting from the current r, solve (H + r I) d = -g by Cholesky; while
     the factorisation fails (H + r I not positive definite) or g^T d >= 0, raise r
-    (r <- max(4 r, 1e-9 (1 + max |diag H|))). The trial clamp(theta + d) is accepted if E
-    decreases (then r <- r / 3); otherwise r <- 4 r and the step is recomputed, so the
-    step tends to -g / r (gradient descent) until it decreases E. The rest pull's Hessian
-    is r_rest I (already in J^T J through the rest rows). The attempt gives up when r > 1e12.
+    (r <- max(shift_up r, shift_floor (1 + max |diag H|))). The trial clamp(theta + d) is
+    accepted if E decreases (then r <- r / shift_down); otherwise r is raised the same way
+    and the step is recomputed, so the step tends to -g / r (gradient descent) until it
+    decreases E. The rest pull's Hessian is r_rest I (already in J^T J through the rest
+    rows). The attempt gives up when r > shift_ceiling.
     damping: >= 0, the initial r of every attempt, in the units of J^T J.
+    The compiled search's `NewtonStep` (src/compiled_search.cpp) is this step, with these
+    constants and the same Hessian.
     """
 
     name = 'newton'
+    shift_floor = 1e-9
+    shift_ceiling = 1e12
+    shift_up = 4.0
+    shift_down = 3.0
 
     def reset(self, state):
         """Start with r = damping and forget the cached Hessian."""
@@ -36,7 +43,7 @@ class Newton(Step):
             u = problem.weights.reshape(-1) * state.raw
             hessian = state.J.T @ state.J + energy_hessian_term(problem, state.theta, u)
             self._hessian = (hessian, state.J.T @ state.e)
-            self._floor = 1e-9 * (1.0 + float(np.abs(hessian.diagonal()).max()))
+            self._floor = self.shift_floor * (1.0 + float(np.abs(hessian.diagonal()).max()))
             self._hessian_state = state
         return self._hessian
 
@@ -44,12 +51,12 @@ class Newton(Step):
         """
         Return (d (m,), r): the regularised Newton step and the shift that made it descend.
 
-        Returns (None, r) when r exceeds 1e12 or g = 0.
+        Returns (None, r) when r exceeds shift_ceiling or g = 0.
         """
         hessian, gradient = self.hessian(state)
         if not np.any(gradient):
             return None, self._shift
-        while self._shift <= 1e12:
+        while self._shift <= self.shift_ceiling:
             shifted = hessian.copy()
             shifted.flat[::self.model.m + 1] += self._shift
             self._llt.compute(shifted)
@@ -57,7 +64,7 @@ class Newton(Step):
                 step = -self._llt.solve(gradient).reshape(-1)  # (1, 1) at m = 1
                 if np.all(np.isfinite(step)) and float(gradient @ step) < 0.0:
                     return step, self._shift
-            self._shift = max(4.0 * self._shift, self._floor)
+            self._shift = max(self.shift_up * self._shift, self._floor)
         return None, self._shift
 
     def propose(self, state):
@@ -70,7 +77,7 @@ class Newton(Step):
     def accept(self, state, trial):
         """Accept a decrease of E (r <- r / 3), else raise r (r <- 4 r)."""
         if trial.energy < state.energy:
-            self._shift /= 3.0
+            self._shift /= self.shift_down
             return True
-        self._shift = max(4.0 * self._shift, self._floor)
+        self._shift = max(self.shift_up * self._shift, self._floor)
         return False

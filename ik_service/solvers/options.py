@@ -116,11 +116,12 @@ OPTIONS = (
     Option('damping', float, 0.01,
            "the method's one knob: the fixed lambda of damped_least_squares [m/rad], the "
            'initial lambda of levenberg_marquardt over 1 + max diag J^T J (dimensionless), '
-           'the initial shift r of newton (units of J^T J, m^2/rad^2), mu of the step '
-           '1 / (|J g|^2 / |g|^2 + mu) of '
-           'jacobian_transpose; gauss_newton does not use it', low=0.0, high=1e6),
+           'the initial shift r of newton (units of J^T J, m^2/rad^2), mu of the first '
+           'step length 1 / (|J g|^2 / |g|^2 + mu) of jacobian_transpose (later steps are '
+           'Barzilai-Borwein); gauss_newton does not use it', low=0.0, high=1e6),
     Option('max_iterations', int, 100,
-           'trial evaluations (kinematics passes) per attempt', low=1, high=100000),
+           'trial evaluations (kinematics passes) per attempt; jacobian_transpose, whose '
+           'gradient steps converge linearly, gets 50 times as many', low=1, high=100000),
     Option('position_tolerance', float, 1e-6,
            'largest position error norm of a tip at success', low=1e-12, high=1.0, unit='m'),
     Option('orientation_tolerance', float, 1e-6,
@@ -149,9 +150,10 @@ OPTIONS = (
     Option('rest_posture', tuple, None,
            'the posture the rest pull goes toward, (m,) [rad | m]; None = the seed (its '
            'length is checked against the model at solve time)', parameter=False),
-    Option('native', bool, True,
-           'whether levenberg_marquardt may run the compiled search (the default); False '
-           'forces the Python reference search (the same algorithm)', parameter=False),
+    Option('compiled', bool, True,
+           'whether an iterative method runs the compiled search (the default; not with a '
+           'rest pull); False forces the Python reference search (the same algorithm)',
+           parameter=False),
 )
 
 BY_NAME = {option.name: option for option in OPTIONS}

@@ -2,8 +2,9 @@
 The search of a solve: attempts, restarts, convergence, unwrapping, verification, the result.
 
 This is the reference implementation; the compiled search (`ik_service.solvers.compiled`,
-src/lm_native.cpp) is a second implementation of the same search for levenberg_marquardt,
-and the parity tests (test/test_solvers_native.py) hold it to this one.
+src/compiled_search.cpp) is a second implementation of the same search, with a compiled
+mirror of every method's step, and the parity tests (test/test_solvers_compiled.py) hold it
+to this one.
 
 A solve runs attempts: the first from the seed (clamped to the limits), then up to
 `max_restarts` from random configurations (`RestartSequence`: uniform within the limits,
@@ -15,7 +16,8 @@ where the rest term is present only while `rest_weight` r > 0 and is dropped (th
 goes on from where it is) once the attempt stalls with it. One iteration = one trial
 evaluation (one kinematics pass): the step proposes a trial theta from the current state,
 projected onto the joint limits, and accepts or rejects it. An attempt stops when the
-`Criterion` holds on its raw error, after `max_iterations` trials, when it stalls (the step
+`Criterion` holds on its raw error, after its budget of trials (`attempt_budget`: the
+options' max_iterations times the step's iteration_factor), when it stalls (the step
 gives up, or the energy fell by less than the step's `stall_ratio` over `stall_window`
 iterations), or at the timeout. A converged attempt's theta is unwrapped (continuous joints
 within pi of the seed) and verified by `ik_service.solvers.result.verify` (a fresh FK)
@@ -28,6 +30,7 @@ import math
 import time
 
 from ik_service.solvers.result import search_result, verify
+from ik_service.solvers.step import attempt_budget
 import numpy as np
 
 _PI = math.pi
@@ -197,7 +200,7 @@ class Search:
         self._rest_active = self._rest_weight > 0
         state = self.evaluate(theta)
         step.reset(state)
-        max_iterations = self.options.max_iterations
+        max_iterations = attempt_budget(type(step), self.options)
         window, ratio = step.stall_window, step.stall_ratio
         iterations = 0
         window_energy = state.energy

@@ -11,6 +11,11 @@ is the search's: `ik_service.solvers.search.Search`.
 import numpy as np
 
 
+def attempt_budget(step_class, options):
+    """Return the trials one attempt of `step_class` may take under `options`."""
+    return step_class.iteration_factor * options.max_iterations
+
+
 class Step:
     """
     Base class of the methods' steps.
@@ -19,6 +24,8 @@ class Step:
     (m,) within the limits, or None to give up) and `accept(state, trial)`. `stall_window`
     and `stall_ratio` tune the search's stall rule for the method: an attempt whose energy
     fell by less than a factor stall_ratio over stall_window trials is abandoned.
+    `iteration_factor`: an attempt's budget is iteration_factor * the options'
+    max_iterations trials (`attempt_budget`).
     States are `ik_service.solvers.search.State`: theta (m,), e (n',) and J (n', m) the
     weighted residual and its Jacobian (rest rows included while the pull is on), energy E.
     """
@@ -26,6 +33,7 @@ class Step:
     name = None
     stall_window = 10
     stall_ratio = 0.99
+    iteration_factor = 1
 
     def __init__(self, problem, options):
         """Prepare steps on `problem` (a `Problem`) with `options` (its damping)."""

@@ -12,10 +12,10 @@
 // See the License for the specific language governing permissions and
 // limitations under the License.
 
-// ik_service.analytic._native: the compiled hot path of the three_parallel family.
+// ik_service.analytic._compiled: the compiled hot path of the three_parallel family.
 //
 // A port of ThreeParallel.solve (ik_service/analytic/families.py), which stays the
-// reference (test/test_analytic_native.py checks that both give the same candidates), and
+// reference (test/test_analytic_compiled.py checks that both give the same candidates), and
 // of the check of every candidate: a product-of-exponentials FK of the 6 joints and its
 // position and orientation errors (closed_form.py's `_pose_errors`). Python builds the
 // constants once (ThreeParallel.native_constants) and keeps the polishing, the limits and
@@ -34,7 +34,7 @@ namespace
 constexpr double kRootTolerance = 1e-9;     // subproblems.ROOT_TOLERANCE
 constexpr double kDegenerate = 1e-12;       // subproblems.DEGENERATE
 constexpr double kPi = 3.14159265358979323846;
-constexpr char kCapsule[] = "ik_service.analytic._native.ThreeParallel";
+constexpr char kCapsule[] = "ik_service.analytic._compiled.ThreeParallel";
 
 struct V3
 {
@@ -344,65 +344,94 @@ void destroy(PyObject * capsule)
 
 V3 v3(const double * values) {return {values[0], values[1], values[2]};}
 
-constexpr Py_ssize_t kConstants =
-  3 * 7 + 2 + 1 + 3 + 3 + 6 + 1 + 3 + 3 + 8 + 3 + 12 + 12 + 36 + 12;
+// Read the attribute `name` of spec into out: n floats (a sequence), or one (n = 0: a
+// number). False with an exception set otherwise.
+bool read_field(PyObject * spec, const char * name, double * out, Py_ssize_t n = 0)
+{
+  PyObject * value = PyObject_GetAttrString(spec, name);
+  if (value == nullptr) {
+    return false;
+  }
+  bool ok;
+  if (n == 0) {
+    *out = PyFloat_AsDouble(value);
+    ok = !(*out == -1.0 && PyErr_Occurred());
+  } else {
+    ok = read_floats(value, out, n, name);
+  }
+  Py_DECREF(value);
+  return ok;
+}
 
-// three_parallel(constants) -> capsule; the order is ThreeParallel.native_constants'.
+bool read_field(PyObject * spec, const char * name, V3 & out)
+{
+  double values[3];
+  if (!read_field(spec, name, values, 3)) {
+    return false;
+  }
+  out = v3(values);
+  return true;
+}
+
+bool read_field(PyObject * spec, const char * name, Rigid & pose)
+{
+  double values[12];  // 3 rows of 4
+  if (!read_field(spec, name, values, 12)) {
+    return false;
+  }
+  for (int i = 0; i < 3; ++i) {
+    pose.r[i][0] = values[4 * i];
+    pose.r[i][1] = values[4 * i + 1];
+    pose.r[i][2] = values[4 * i + 2];
+    pose.t[i] = values[4 * i + 3];
+  }
+  return true;
+}
+
+// ThreeParallel from a ThreeParallelSpec (ik_service/analytic/families.py), field by field
+// (the struct's members have the spec's names); false with an exception set otherwise.
+bool read_spec(PyObject * spec, ThreeParallel & f)
+{
+  double axes[18], points[18];
+  bool ok = read_field(spec, "w0", f.w0) && read_field(spec, "w4", f.w4) &&
+    read_field(spec, "w5", f.w5) && read_field(spec, "u", f.u) &&
+    read_field(spec, "v", f.v) && read_field(spec, "q", f.q) &&
+    read_field(spec, "p0", f.p0) && read_field(spec, "sign2", &f.sign2) &&
+    read_field(spec, "sign3", &f.sign3) && read_field(spec, "omega_along0", &f.omega_along0) &&
+    read_field(spec, "omega_normal0", f.omega_normal0) &&
+    read_field(spec, "w0_x_omega", f.w0_x_omega) && read_field(spec, "height", &f.height) &&
+    read_field(spec, "p0_u", &f.p0_u) && read_field(spec, "p0_v", &f.p0_v) &&
+    read_field(spec, "cos4", &f.cos4) && read_field(spec, "sin4", &f.sin4) &&
+    read_field(spec, "const4", &f.const4) && read_field(spec, "omega_along4", &f.omega_along4) &&
+    read_field(spec, "omega_normal4", f.omega_normal4) &&
+    read_field(spec, "w4_x_omega", f.w4_x_omega) && read_field(spec, "p1_2d", f.p1_2d, 2) &&
+    read_field(spec, "upper", f.upper, 2) && read_field(spec, "lower", f.lower, 2) &&
+    read_field(spec, "wrist_2d", f.wrist_2d, 2) && read_field(spec, "elbow_cos", &f.elbow_cos) &&
+    read_field(spec, "elbow_sin", &f.elbow_sin) &&
+    read_field(spec, "elbow_const", &f.elbow_const) &&
+    read_field(spec, "home_inverse", f.home_inverse) && read_field(spec, "home", f.home) &&
+    read_field(spec, "axes", axes, 18) && read_field(spec, "points", points, 18) &&
+    read_field(spec, "low", f.low, 6) && read_field(spec, "high", f.high, 6);
+  if (ok) {
+    for (int j = 0; j < 6; ++j) {
+      f.axes[j] = v3(axes + 3 * j);
+      f.points[j] = v3(points + 3 * j);
+    }
+  }
+  return ok;
+}
+
+// three_parallel(spec) -> capsule, spec a ThreeParallelSpec.
 PyObject * make(PyObject *, PyObject * args)
 {
-  PyObject * sequence;
-  if (!PyArg_ParseTuple(args, "O", &sequence)) {
-    return nullptr;
-  }
-  std::vector<double> c(kConstants);
-  if (!read_floats(sequence, c.data(), kConstants, "the three_parallel constants")) {
+  PyObject * spec;
+  if (!PyArg_ParseTuple(args, "O", &spec)) {
     return nullptr;
   }
   auto * family = new ThreeParallel();
-  const double * x = c.data();
-  family->w0 = v3(x); x += 3;
-  family->w4 = v3(x); x += 3;
-  family->w5 = v3(x); x += 3;
-  family->u = v3(x); x += 3;
-  family->v = v3(x); x += 3;
-  family->q = v3(x); x += 3;
-  family->p0 = v3(x); x += 3;
-  family->sign2 = *x++;
-  family->sign3 = *x++;
-  family->omega_along0 = *x++;
-  family->omega_normal0 = v3(x); x += 3;
-  family->w0_x_omega = v3(x); x += 3;
-  family->height = *x++;
-  family->p0_u = *x++;
-  family->p0_v = *x++;
-  family->cos4 = *x++;
-  family->sin4 = *x++;
-  family->const4 = *x++;
-  family->omega_along4 = *x++;
-  family->omega_normal4 = v3(x); x += 3;
-  family->w4_x_omega = v3(x); x += 3;
-  for (double * pair : {family->p1_2d, family->upper, family->lower, family->wrist_2d}) {
-    pair[0] = *x++;
-    pair[1] = *x++;
-  }
-  family->elbow_cos = *x++;
-  family->elbow_sin = *x++;
-  family->elbow_const = *x++;
-  for (Rigid * pose : {&family->home_inverse, &family->home}) {
-    for (int i = 0; i < 3; ++i) {
-      pose->r[i][0] = *x++;
-      pose->r[i][1] = *x++;
-      pose->r[i][2] = *x++;
-      pose->t[i] = *x++;
-    }
-  }
-  for (int j = 0; j < 6; ++j) {
-    family->axes[j] = v3(x); x += 3;
-    family->points[j] = v3(x); x += 3;
-  }
-  for (int j = 0; j < 6; ++j) {
-    family->low[j] = *x++;
-    family->high[j] = *x++;
+  if (!read_spec(spec, *family)) {
+    delete family;
+    return nullptr;
   }
   PyObject * capsule = PyCapsule_New(family, kCapsule, destroy);
   if (capsule == nullptr) {
@@ -570,7 +599,7 @@ PyObject * ranked(PyObject *, PyObject * args)
 
 PyMethodDef kMethods[] = {
   {"three_parallel", make, METH_VARARGS,
-    "three_parallel(constants) -> capsule of ThreeParallel.native_constants()."},
+    "three_parallel(spec) -> capsule of a ThreeParallelSpec (ThreeParallel.compiled_spec())."},
   {"candidates", candidates, METH_VARARGS,
     "candidates(capsule, target_rows, hint) -> (k x 6 float64 bytes, ((branch rank, "
     "singular, position_error, orientation_error), ...), largest error), FK-checked."},
@@ -579,10 +608,10 @@ PyMethodDef kMethods[] = {
     "nearest the seed, nearest first."},
   {nullptr, nullptr, 0, nullptr}};
 
-PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_native",
-  "The compiled hot path of the three_parallel closed form (see src/analytic_native.cpp).", -1,
+PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_compiled",
+  "The compiled hot path of the three_parallel closed form (see src/analytic_compiled.cpp).", -1,
   kMethods, nullptr, nullptr, nullptr, nullptr};
 
 }  // namespace
 
-PyMODINIT_FUNC PyInit__native(void) {return PyModule_Create(&kModule);}
+PyMODINIT_FUNC PyInit__compiled(void) {return PyModule_Create(&kModule);}

@@ -1,13 +1,14 @@
 """
-The compiled search (src/lm_native.cpp) against the reference search it mirrors.
+The compiled search (src/compiled_search.cpp) against the reference search it mirrors.
 
-The reference is the Python search, `ik_service.solvers.search.Search` with the
-`ik_service.solvers.levenberg_marquardt` step; the compiled search
-(`ik_service.solvers.compiled.CompiledSearch`) is held to it: on single attempts with no
-timeout cut they must agree on theta (to 1e-9) and on the iteration count, over many solves
-on the success sets, and its verification must be `verify` exactly. The compiled module
-must be built (`pip install -e .`): a missing module fails these tests, it does not skip
-them.
+The reference is the Python search, `ik_service.solvers.search.Search` with each method's
+step (`ik_service.solvers.levenberg_marquardt` and the others); the compiled search
+(`ik_service.solvers.compiled.CompiledSearch`) is held to it: for every method, the
+iterates of a bounded number of iterations agree to rounding and whole solves give the same
+answers; on single attempts with no timeout cut they must agree on theta (to 1e-9) and on
+the iteration count, over many solves on the success sets, and its verification must be
+`verify` exactly. The compiled module must be built (`pip install -e .`): a missing module
+fails these tests, it does not skip them.
 """
 
 import json
@@ -23,6 +24,7 @@ from ik_service.solvers import compiled
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.problem import Problem
+from ik_service.solvers.registry import method_class, STEP_METHODS
 from ik_service.solvers.result import verify
 from ik_service.solvers.targets import as_targets
 from ik_testing.robots import backend_of, TWO_LINK_URDF
@@ -41,9 +43,9 @@ def targets_at(backend, theta, position_only=False, weights=None):
 
 
 def pair(backend, **changes):
-    """Return (native Solver, Python Solver) with the same options."""
+    """Return (compiled Solver, Python Solver) with the same options."""
     options = SolverOptions(**changes)
-    return (Solver(backend, options), Solver(backend, options.replace(native=False)))
+    return (Solver(backend, options), Solver(backend, options.replace(compiled=False)))
 
 
 def search_of(solver, targets):
@@ -56,14 +58,106 @@ def is_compiled(solver, targets):
     return isinstance(search_of(solver, targets), CompiledSearch)
 
 
-def test_the_compiled_module_is_built_and_used_by_default():
-    assert compiled._lm_native is not None, (
-        'ik_service.solvers._lm_native is not built: run scripts/setup.sh (pip install -e .)')
+@pytest.mark.parametrize('method', STEP_METHODS)
+def test_the_compiled_module_is_built_and_used_by_default(method):
+    assert compiled._compiled is not None, (
+        'ik_service.solvers._compiled is not built: run scripts/setup.sh (pip install -e .)')
+    assert set(compiled._compiled.METHODS) == set(STEP_METHODS)
     backend = backend_of('ur5')
-    native, python = pair(backend)
+    native, python = pair(backend, method=method)
     target = targets_at(backend, backend.model.mid_configuration() + 0.1)
     assert is_compiled(native, target)
+    assert search_of(native, target).spec.method == method
     assert not is_compiled(python, target)
+    assert search_of(python, target).step.name == method
+
+
+# the methods whose whole solves take the very same path on both loops here
+EXACT_METHODS = ('gauss_newton', 'levenberg_marquardt', 'newton')
+# (robot, position_only, weights): a 6-joint arm, a redundant one, a tree with two tips
+# (talos_arms), a continuous joint (kinova), position only, uneven weights
+PARITY_CASES = [('ur5', False, None), ('panda', False, None), ('kinova', False, None),
+                ('two_link', True, None), ('talos_arms', False, None),
+                ('xarm7', False, [1.0, 0.5, 2.0, 0.3, 0.0, 1.0])]
+
+
+@pytest.mark.parametrize('method', STEP_METHODS)
+@pytest.mark.parametrize('robot,position_only,weights', PARITY_CASES)
+def test_each_method_iterates_as_its_python_step(method, robot, position_only, weights,
+                                                 monkeypatch):
+    """
+    The first 1, 2, 5 and 15 iterates of the compiled step are the Python step's, to rounding.
+
+    jacobian_transpose's attempts take iteration_factor (50) times max_iterations: here the
+    factor is 1 (both loops read it from the step class), so its first iterates are compared
+    too; past some tens of Barzilai-Borwein steps its rounding has grown beyond 1e-8.
+
+    A single attempt (no restarts) that cannot converge (tolerances of 1e-12) runs exactly
+    max_iterations trials unless its step gives up; it returns its last state, so theta after
+    K trials is the K-th iterate. Both loops must count the same trials and land on the same
+    theta (the rounding of BLAS against Eigen, 1e-16, amplified by a few steps: 1e-8).
+    """
+    monkeypatch.setattr(method_class(method), 'iteration_factor', 1)
+    backend = backend_of(robot)
+    model = backend.model
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        targets = targets_at(backend, model.random_configuration(rng), position_only, weights)
+        seed = model.random_configuration(rng)
+        for count in (1, 2, 5, 15):
+            native, python = pair(backend, method=method, max_restarts=0, timeout=60.0,
+                                  max_iterations=count, position_tolerance=1e-12,
+                                  orientation_tolerance=1e-12,
+                                  orientation_weight=0.0 if position_only else 1.0)
+            assert is_compiled(native, targets) and not is_compiled(python, targets)
+            a, b = native.solve(targets, seed), python.solve(targets, seed)
+            assert a.iterations == b.iterations <= count
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize('method', STEP_METHODS)
+@pytest.mark.parametrize('robot', ['ur5', 'panda', 'talos_arms'])
+def test_each_method_answers_as_the_python_search(method, robot):
+    """
+    Whole solves with restarts: the same successes, and the same answers.
+
+    Rounding (1e-16) can still tip a decision late in a long attempt (a stall-window test or
+    a backtracking test on the edge), after which the loops go different ways to a verified
+    answer; damped_least_squares' slow linear tail (50-trial stall windows) meets such edges
+    most. jacobian_transpose's Barzilai-Borwein length is a ratio of differences of nearly
+    equal gradients, so its rounding grows along the path: past a hundred iterations its two
+    loops agree on success, not on the last digits (its iterates are held exactly by
+    test_each_method_iterates_as_its_python_step). The answers must be the same where the
+    two loops took the same number of trials: to 1e-8 for the methods that take the same
+    path (EXACT_METHODS), to the tolerance's order (1e-5) for damped_least_squares; for
+    jacobian_transpose only the successes are compared.
+    """
+    backend = backend_of(robot)
+    model = backend.model
+    native, python = pair(backend, method=method, max_restarts=5, timeout=60.0,
+                          max_iterations=20 if method == 'jacobian_transpose' else 100,
+                          position_tolerance=1e-5, orientation_tolerance=1e-5)
+    rng = np.random.default_rng(12)
+    count = 6 if robot == 'talos_arms' else 12
+    successes = same = 0
+    for _ in range(count):
+        targets = targets_at(backend, model.random_configuration(rng))
+        a, b = native.solve(targets), python.solve(targets)
+        assert a.success == b.success
+        assert model.within_limits(a.theta)
+        if not a.success:
+            continue
+        successes += 1
+        if (a.iterations == b.iterations and a.restarts == b.restarts
+                and method != 'jacobian_transpose'):
+            same += 1
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0,
+                                       atol=1e-8 if method in EXACT_METHODS else 1e-5)
+    assert successes >= count // 2
+    if method in EXACT_METHODS:
+        assert same == successes
+    elif method == 'damped_least_squares':
+        assert same >= successes // 3
 
 
 def test_features_not_ported_run_in_python():
@@ -76,14 +170,11 @@ def test_features_not_ported_run_in_python():
     numpy_solver = Solver(NumpyBackend(model), SolverOptions())
     assert numpy_solver.solve(target).success
     assert not is_compiled(numpy_solver, target)
-    other = Solver(backend, SolverOptions(method='gauss_newton'))
-    assert other.solve(target).success
-    assert not is_compiled(other, target)
 
 
 @pytest.mark.parametrize('robot', ['two_link', 'ur5', 'panda', 'kinova', 'allegro',
                                    'talos_arms', 'panda_from_link2'])
-def test_native_model_kinematics_equal_pinocchio_python(robot):
+def test_compiled_model_kinematics_equal_pinocchio_python(robot):
     backend = backend_of(robot)
     model = backend.model
     position_only = robot == 'two_link'
@@ -92,7 +183,7 @@ def test_native_model_kinematics_equal_pinocchio_python(robot):
                                            position_only))
     solver = Solver(backend, SolverOptions(orientation_weight=0.0 if position_only else 1.0))
     solver.solve(targets)  # aims the compiled search at the targets
-    native = search_of(solver, targets).native
+    native = search_of(solver, targets).kernel
     pin_model = model.pinocchio_model
     data = pin_model.createData()
     k = len(targets)
@@ -311,7 +402,7 @@ def test_timeout_is_honoured_and_the_gil_released():
 def test_bad_buffers_raise_value_error():
     backend = backend_of('ur5')
     solver = Solver(backend, SolverOptions())
-    native = search_of(solver, targets_at(backend, backend.model.mid_configuration())).native
+    native = search_of(solver, targets_at(backend, backend.model.mid_configuration())).kernel
     m = backend.model.m
     pose, good, rows = np.eye(4), np.zeros(m), np.zeros((2, m))
     theta, errors = np.empty(m), np.empty(6)
@@ -363,7 +454,7 @@ def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
     base = targets_at(backend, model.mid_configuration(), weights=weights)
     targets = [IKTarget(t.frame, t.target_in_base, t.weights, tolerances) for t in base]
     search = search_of(solver, targets)
-    native = search.native
+    native = search.kernel
     outcomes = set()
     for case in range(120):
         theta = model.random_configuration(rng)
@@ -413,7 +504,7 @@ def test_results_carry_the_errors_of_their_own_theta():
     assert not result.success and result.position_error > 0.5
 
 
-@pytest.mark.parametrize('method', ['levenberg_marquardt', 'damped_least_squares', 'newton'])
+@pytest.mark.parametrize('method', STEP_METHODS)
 def test_a_one_joint_chain_solves_on_both_loops(method):
     model = RobotModel.from_urdf_file(TWO_LINK_URDF, 'base_link', 'link1')
     backend = PinocchioBackend(model)

@@ -13,7 +13,7 @@ POSES = 200
 def pair(request):
     """Return (compiled, Python) closed forms of one arm and its backend."""
     model = load_example_robot(request.param)
-    compiled, python = closed_form_for(model), closed_form_for(model, native=False)
+    compiled, python = closed_form_for(model), closed_form_for(model, compiled=False)
     return compiled, python, PinocchioBackend(model)
 
 
@@ -27,7 +27,7 @@ def assert_same(compiled, python):
 
 def test_the_compiled_path_is_used_on_three_parallel_arms(pair):
     compiled, python, _ = pair
-    assert compiled._native is not None and python._native is None
+    assert compiled._compiled is not None and python._compiled is None
 
 
 def test_every_solution_is_the_same(pair):
@@ -51,7 +51,7 @@ def test_every_solution_is_the_same(pair):
                                    [0.3, -1.0, 0.0, 0.4, 0.9, 0.5]])    # arm stretched
 def test_singular_poses_are_the_same(theta):
     model = load_example_robot('ur5')
-    compiled, python = closed_form_for(model), closed_form_for(model, native=False)
+    compiled, python = closed_form_for(model), closed_form_for(model, compiled=False)
     target = PinocchioBackend(model).tip_poses(np.array(theta))[0]
     assert_same(compiled.solve_all(target, seed=theta), python.solve_all(target, seed=theta))
     assert_same(compiled.solve_all(target, limits=False), python.solve_all(target, limits=False))
