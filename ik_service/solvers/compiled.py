@@ -106,8 +106,9 @@ class CompiledSearchSpec:
     the stacked (6k,) error, row_scale (n,) their square-root weights. mask (6k,),
     norm_tolerance (k, 2), axis_tolerance (6k,): the `Criterion`. method: the step's
     registry name; damping: the options'; max_iterations: the attempt's budget of trials
-    (`attempt_budget`); stall_window, stall_ratio: the method's step class's; closest: solution_choice is 'closest'; constants: the
-    `StepConstants`. Arrays are C-contiguous float64; index tuples are ints.
+    (`attempt_budget`); stall_window, stall_ratio: the method's step class's; closest:
+    solution_choice is 'closest'; constants: the `StepConstants`. Arrays are C-contiguous
+    float64; index tuples are ints.
     """
 
     m: int
