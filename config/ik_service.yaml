@@ -35,10 +35,12 @@
       # levenberg_marquardt | newton | analytic (closed form where the chain has one)
       method: levenberg_marquardt
       # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt over
-      # 1 + max diag J^T J, the fixed lambda of damped_least_squares, the initial shift r of newton, the step bound mu
-      # of jacobian_transpose; gauss_newton ignores it.
+      # 1 + max diag J^T J, the fixed lambda of damped_least_squares, the initial shift r of
+      # newton, the bound mu of jacobian_transpose's first step length; gauss_newton
+      # ignores it (docs/solvers.md).
       damping: 0.01
-      # Iterations (kinematics passes) per attempt, in [1, 100000].
+      # Iterations (kinematics passes) per attempt, in [1, 100000]; jacobian_transpose
+      # takes 50 times as many.
       max_iterations: 100
       # Success: every tip's position error norm below this [m], in [1e-12, 1].
       position_tolerance: 1.0e-6

@@ -26,7 +26,7 @@
 //   LevenbergMarquardtStep      levenberg_marquardt.py (its Cholesky as L D L^T)
 //   BacktrackingStep            line_search.py (BacktrackingMethod, LeastSquaresMethod)
 //   JacobianTransposeStep       jacobian_transpose.py
-//   GaussNewtonStep             gauss_newton.py (numpy's lstsq as an SVD with its cut-off)
+//   GaussNewtonStep             gauss_newton.py (a QR; numpy's lstsq as an SVD with its cut-off)
 //   DampedLeastSquaresStep      damped_least_squares.py
 //   NewtonStep                  newton.py, its Hessian second_order.py's
 //                               energy_hessian_term and backend.py's
@@ -40,6 +40,7 @@
 #include <pinocchio/spatial.hpp>
 
 #include <Eigen/Geometry>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 
 #include <algorithm>
@@ -223,6 +224,34 @@ VectorXd least_squares(const MatrixXd & a, const VectorXd & b)
   svd.setThreshold(
     std::numeric_limits<double>::epsilon() * static_cast<double>(std::max(a.rows(), a.cols())));
   return svd.solve(b);
+}
+
+// gauss_newton.py's minimum_norm_solution: the minimal-norm least-squares solution of
+// a (n, m) x = rhs by a Householder QR (of a^T for n <= m, of a for n > m) where R's
+// diagonal stays above rcond times its largest entry, else by `least_squares`.
+VectorXd minimum_norm_solution(
+  Eigen::HouseholderQR<MatrixXd> & qr, const MatrixXd & a, const VectorXd & rhs, double rcond)
+{
+  const Index rows = a.rows(), columns = a.cols();
+  const bool wide = rows <= columns;
+  if (wide) {
+    qr.compute(a.transpose());
+  } else {
+    qr.compute(a);
+  }
+  const Index k = std::min(rows, columns);
+  const auto r = qr.matrixQR().topLeftCorner(k, k);
+  const VectorXd diagonal = r.diagonal().cwiseAbs();
+  if (k > 0 && diagonal.minCoeff() > rcond * diagonal.maxCoeff()) {
+    if (wide) {
+      VectorXd x = VectorXd::Zero(columns);
+      x.head(k) = r.transpose().template triangularView<Eigen::Lower>().solve(rhs);
+      return qr.householderQ() * x;
+    }
+    VectorXd turned = qr.householderQ().transpose() * rhs;
+    return r.template triangularView<Eigen::Upper>().solve(turned.head(k));
+  }
+  return least_squares(a, rhs);
 }
 
 // Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
@@ -570,13 +599,16 @@ public:
 protected:
   void direction(const State & state, const VectorXd &, VectorXd & d) override
   {
-    d = -least_squares(state.J, state.e);
+    d = -minimum_norm_solution(qr_, state.J, state.e, spec_.constants.qr_rcond);
   }
 
   VectorXd free_step(const MatrixXd & block, const VectorXd & residual) override
   {
-    return least_squares(block, -residual);
+    return minimum_norm_solution(qr_, block, -residual, spec_.constants.qr_rcond);
   }
+
+private:
+  Eigen::HouseholderQR<MatrixXd> qr_;
 };
 
 // A fixed damping lambda: DampedLeastSquares (damped_least_squares.py).
@@ -605,7 +637,14 @@ protected:
   {
     MatrixXd damped = block.transpose() * block;
     damped.diagonal().array() += spec_.damping * spec_.damping;
-    return least_squares(damped, -(block.transpose() * residual));
+    VectorXd rhs = block.transpose() * residual;
+    Cholesky cholesky(damped.rows());
+    if (cholesky.compute(damped, 0.0)) {
+      VectorXd solved(damped.rows());
+      cholesky.solve(rhs, solved);
+      return -solved;
+    }
+    return least_squares(damped, -rhs);
   }
 
 private:

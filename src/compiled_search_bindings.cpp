@@ -185,6 +185,7 @@ SearchSpec spec_of(const bp::object & spec)
   c.armijo_c = field<double>(constants, "armijo_c");
   c.smallest_step = field<double>(constants, "smallest_step");
   c.backtrack_factor = field<double>(constants, "backtrack_factor");
+  c.qr_rcond = field<double>(constants, "qr_rcond");
   c.shift_floor = field<double>(constants, "shift_floor");
   c.shift_ceiling = field<double>(constants, "shift_ceiling");
   c.shift_up = field<double>(constants, "shift_up");

@@ -13,19 +13,21 @@ class DampedLeastSquares(LeastSquaresMethod):
 
     This is the m x m form; it equals J^T (J J^T + lambda^2 I)^-1 e (the n x n form of the
     same step), and is used because the rest pull appends m rows to J. Cholesky solves it;
-    with lambda = 0 and a singular J^T J it falls back to the least-squares step.
+    where it cannot (lambda = 0 and a singular J^T J) the least-squares step does.
     Armijo backtracking along d keeps every accepted step a decrease. Joints the step pushes
     past a limit are held on it and the others solved again with the same lambda (see
     `ik_service.solvers.line_search`).
     damping: >= 0, lambda [m/rad for a revolute arm]; lambda^2 enters the matrix.
     A fixed lambda converges linearly, at the rate lambda^2 / (sigma^2 + lambda^2) along a
-    singular value sigma of J: near singular targets it needs many iterations, so its
-    stall rule is lenient (0.1 % over 50 iterations) and max_iterations matters.
+    singular value sigma of J: near singular targets it needs many iterations. Its stall
+    rule is LM's (10% over 3 trials): measured on the benchmark's arms, an attempt that slow
+    is better given up for a restart (UR5: median iterations per solve 73 -> 27 against
+    0.1% over 50, p99 881 -> 264).
     """
 
     name = 'damped_least_squares'
-    stall_window = 50
-    stall_ratio = 0.999
+    stall_window = 3
+    stall_ratio = 0.9
 
     def reset(self, state):
         """Forget the cached direction and make the Cholesky solver."""
@@ -36,6 +38,9 @@ class DampedLeastSquares(LeastSquaresMethod):
         """Return the damped step of the free joints: (B^T B + lambda^2 I)^-1 (-B^T r)."""
         damped = block.T @ block
         damped.flat[::damped.shape[0] + 1] += self.damping ** 2
+        llt = eigenpy.LLT(damped)
+        if llt.info() == _SUCCESS:
+            return -llt.solve(block.T @ residual).reshape(-1)
         return np.linalg.lstsq(damped, -block.T @ residual, rcond=None)[0]
 
     def direction(self, state, gradient):
