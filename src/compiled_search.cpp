@@ -376,8 +376,10 @@ public:
         return false;
       }
       given_up_ = false;
+      bound(direction_);
       if (context_.has_limits) {
         hold_limits(state);
+        bound(direction_);
       }
     }
     if (given_up_ || step_length_ < spec_.constants.smallest_step) {
@@ -416,6 +418,15 @@ protected:
   Index m_;
 
 private:
+  // d scaled so that no joint moves by more than largest_step (BacktrackingMethod._bounded).
+  void bound(VectorXd & d) const
+  {
+    const double largest = m_ > 0 ? d.cwiseAbs().maxCoeff() : 0.0;
+    if (largest > spec_.constants.largest_step) {
+      d *= spec_.constants.largest_step / largest;
+    }
+  }
+
   // Replace the direction by `held_direction` where theta + d leaves the limits.
   void hold_limits(const State & state)
   {
@@ -492,8 +503,8 @@ protected:
   }
 };
 
-// Gradient descent along -J^T e with Barzilai-Borwein lengths and a nonmonotone Armijo
-// test: JacobianTranspose (jacobian_transpose.py).
+// Gradient descent along -J^T e with alternating Barzilai-Borwein lengths and a
+// nonmonotone Armijo test: JacobianTranspose (jacobian_transpose.py).
 class JacobianTransposeStep : public Step
 {
 public:
@@ -509,6 +520,7 @@ public:
   {
     stale_ = true;
     has_previous_ = false;
+    secants_ = 0;
     energies_.clear();
     energies_.push_back(state.energy);
   }
@@ -570,7 +582,8 @@ private:
       y_ = gradient_ - previous_gradient_;
       double curvature = s_.dot(y_);
       if (curvature > 0.0) {
-        alpha = s_.squaredNorm() / curvature;
+        ++secants_;
+        alpha = secants_ % 2 != 0 ? s_.squaredNorm() / curvature : curvature / y_.squaredNorm();
       }
     }
     if (!(alpha > 0.0)) {
@@ -587,6 +600,7 @@ private:
   VectorXd gradient_, previous_gradient_, previous_theta_, step_, moved_, s_, y_;
   std::deque<double> energies_;
   double alpha_ = 0.0, step_length_ = 1.0, reference_ = 0.0;
+  long secants_ = 0;  // secants with s^T y > 0 in this attempt: odd BB1, even BB2
   bool stale_ = true, has_previous_ = false, given_up_ = false;
 };
 

@@ -69,6 +69,7 @@ struct StepConstants
   double smallest_step = 0.0;  // backtracking: the attempt gives up below this length
   double backtrack_factor = 0.0;  // backtracking: the length's factor on a rejection
   double qr_rcond = 0.0;  // gauss_newton: the QR's rank test (else the SVD)
+  double largest_step = 0.0;  // backtracking: no joint's step beyond this [rad | m]
   double shift_floor = 0.0;  // newton: r >= shift_floor (1 + max |diag H|) once raised
   double shift_ceiling = 0.0;  // newton: the attempt gives up once r > this
   double shift_up = 0.0;  // newton: r's factor on a rejected or non-descending step

@@ -186,6 +186,7 @@ SearchSpec spec_of(const bp::object & spec)
   c.smallest_step = field<double>(constants, "smallest_step");
   c.backtrack_factor = field<double>(constants, "backtrack_factor");
   c.qr_rcond = field<double>(constants, "qr_rcond");
+  c.largest_step = field<double>(constants, "largest_step");
   c.shift_floor = field<double>(constants, "shift_floor");
   c.shift_ceiling = field<double>(constants, "shift_ceiling");
   c.shift_up = field<double>(constants, "shift_up");

@@ -40,7 +40,8 @@ method                damping
 ====================  ==================================================================
 jacobian_transpose    mu of the first step length alpha = |g|^2 / (|J g|^2 + mu |g|^2)
                       along -g (bounding it by 1 / mu); later lengths are
-                      Barzilai-Borwein, with a nonmonotone Armijo backtracking
+                      alternating Barzilai-Borwein, with a nonmonotone Armijo
+                      backtracking
 gauss_newton          not used: the undamped pseudo-inverse step -J^+ e (QR at full
                       rank, else SVD with its cut-off at machine precision)
 damped_least_squares  fixed lambda of d = -(J^T J + lambda^2 I)^-1 J^T e

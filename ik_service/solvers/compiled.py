@@ -54,7 +54,8 @@ class StepConstants:
 
     hold_penalty, lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor,
     nu_initial, nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step,
-    backtrack_factor: `BacktrackingMethod`'s (`JacobianTranspose` uses the same); qr_rcond:
+    backtrack_factor, largest_step: `BacktrackingMethod`'s (`JacobianTranspose` uses the
+    first three); qr_rcond:
     `gauss_newton.QR_RCOND`;
     shift_floor, shift_ceiling, shift_up, shift_down: `Newton`'s; memory, bb_floor,
     bb_ceiling, tiny: `JacobianTranspose`'s.
@@ -71,6 +72,7 @@ class StepConstants:
     smallest_step: float
     backtrack_factor: float
     qr_rcond: float
+    largest_step: float
     shift_floor: float
     shift_ceiling: float
     shift_up: float
@@ -89,7 +91,7 @@ class StepConstants:
                    lambda_failed_factor=lm.lambda_failed_factor, nu_initial=lm.nu_initial,
                    nu_growth=lm.nu_growth, armijo_c=line.armijo_c,
                    smallest_step=line.smallest_step, backtrack_factor=line.backtrack_factor,
-                   qr_rcond=QR_RCOND,
+                   qr_rcond=QR_RCOND, largest_step=line.largest_step,
                    shift_floor=newton.shift_floor, shift_ceiling=newton.shift_ceiling,
                    shift_up=newton.shift_up, shift_down=newton.shift_down,
                    memory=int(jt.memory), bb_floor=jt.bb_floor, bb_ceiling=jt.bb_ceiling,

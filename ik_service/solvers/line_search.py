@@ -1,9 +1,13 @@
 """
 Backtracking (Armijo) line search over a direction: shared by the first-order methods.
 
-At a new state the method computes a direction d (m,). If theta + d leaves the limits, the
-joints it pushes out are held on their limit and the method may solve for the others again
-(`held_direction`; kept only if it still descends, g^T d < 0). The loop then tries
+At a new state the method computes a direction d (m,), scaled down (keeping its
+direction) so that no joint moves by more than largest_step = 1 [rad | m]: near a
+singularity the pseudo-inverse step is huge, and halving it back costs a trial each time
+(measured: UR5 gauss_newton's median iterations per solve 57 -> 16). If theta + d leaves
+the limits, the joints it pushes out are held on their limit and the method may solve for
+the others again (`held_direction`; kept only if it still descends, g^T d < 0; scaled the
+same way). The loop then tries
     theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ... (backtrack_factor 1/2)
 accepting the first trial with E(theta_trial) <= E(theta) + c g^T (theta_trial - theta),
 c = armijo_c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state
@@ -22,6 +26,14 @@ class BacktrackingMethod(Step):
     armijo_c = 1e-4
     smallest_step = 1e-10
     backtrack_factor = 0.5
+    largest_step = 1.0
+
+    def _bounded(self, direction):
+        """Return direction (m,) scaled so that no joint moves by more than largest_step."""
+        largest = float(np.abs(direction).max()) if direction.size else 0.0
+        if largest > self.largest_step:
+            return direction * (self.largest_step / largest)
+        return direction
 
     def direction(self, state, gradient):
         """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
@@ -49,8 +61,10 @@ class BacktrackingMethod(Step):
             self._direction_state = state
             if not np.all(np.isfinite(self._direction)):
                 return None
+            self._direction = self._bounded(self._direction)
             if self._has_limits:
                 self._hold_limits(state)
+                self._direction = self._bounded(self._direction)
         if self._step_length < self.smallest_step:
             return None
         trial = self.project(state.theta + self._step_length * self._direction)
