@@ -19,9 +19,10 @@ import time
 
 from ik_service.core.model import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.pose import pose_error
 from ik_service.reference.numpy_backend import NumpyBackend
 from ik_service.solvers import compiled
-from ik_service.solvers import IKTarget, Solver, SolverOptions
+from ik_service.solvers import IKTarget, solve_batch, solve_path, Solver, SolverOptions
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.registry import method_class, STEP_METHODS
@@ -543,3 +544,29 @@ def test_threads_with_their_own_solvers_search_side_by_side():
     assert len(results) == 2
     assert all(r.reason == 'timed_out' and not r.success and r.restarts > 10 for r in results)
     assert time.perf_counter() - start >= 0.3
+
+
+@pytest.mark.parametrize('method', STEP_METHODS)
+def test_batches_and_paths_run_each_method_compiled(method):
+    """solve_batch and solve_path search with the compiled search of the chosen method."""
+    backend = backend_of('panda')
+    model = backend.model
+    solver = Solver(backend, SolverOptions(method=method, timeout=1.0))
+    rng = np.random.default_rng(13)
+    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
+                      for _ in range(20)])
+    target = IKTarget(model.tip_frames[0], poses[0])
+    search = solver.search_for(target)
+    assert isinstance(search, CompiledSearch) and search.spec.method == method
+    batch = solve_batch(solver, poses, options=solver.options, workers=2)
+    assert batch.success.all()
+    for theta, pose in zip(batch.theta, poses):
+        error = pose_error(backend.tip_poses(theta)[0], pose)
+        assert np.abs(error).max() < 1e-5
+    start = backend.tip_poses(model.mid_configuration())[0]
+    end = start.copy()
+    end[:3, 3] += [0.0, 0.05, 0.0]
+    path = solve_path(solver, [end], model.mid_configuration(), solver.options,
+                      max_step=0.01)
+    assert path.reason == 'success' and path.fraction == 1.0
+    assert solver.search_for(IKTarget(model.tip_frames[0], end)) is search
