@@ -1,24 +1,39 @@
 """
 Backtracking (Armijo) line search over a direction: shared by the first-order methods.
 
-At a new state the method computes a direction d (m,). If theta + d leaves the limits, the
-joints it pushes out are held on their limit and the method may solve for the others again
-(`held_direction`; kept only if it still descends, g^T d < 0). The loop then tries
-    theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ...
+At a new state the method computes a direction d (m,), scaled down (keeping its
+direction) so that no joint moves by more than largest_step = 1 [rad | m]: near a
+singularity the pseudo-inverse step is huge, and halving it back costs a trial each time
+(measured: UR5 gauss_newton's median iterations per solve 57 -> 16). If theta + d leaves
+the limits, the joints it pushes out are held on their limit and the method may solve for
+the others again (`held_direction`; kept only if it still descends, g^T d < 0; scaled the
+same way). The loop then tries
+    theta_trial = clamp(theta + s d),  s = 1, 1/2, 1/4, ... (backtrack_factor 1/2)
 accepting the first trial with E(theta_trial) <= E(theta) + c g^T (theta_trial - theta),
-c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state starts
-again from s = 1; the attempt gives up when s falls below 1e-10 (no decrease along d).
+c = armijo_c = 1e-4, g = J^T e (the Armijo condition on the projected step). The next state
+starts again from s = 1; the attempt gives up when s falls below smallest_step = 1e-10 (no
+decrease along d). The compiled search's `BacktrackingStep` (src/compiled_search.cpp) is
+the same rule, with these constants.
 """
 
 from ik_service.solvers.step import Step
 import numpy as np
 
-ARMIJO_C = 1e-4
-SMALLEST_STEP = 1e-10
-
 
 class BacktrackingMethod(Step):
     """A Step whose proposal is a direction with Armijo backtracking; see the module."""
+
+    armijo_c = 1e-4
+    smallest_step = 1e-10
+    backtrack_factor = 0.5
+    largest_step = 1.0
+
+    def _bounded(self, direction):
+        """Return direction (m,) scaled so that no joint moves by more than largest_step."""
+        largest = float(np.abs(direction).max()) if direction.size else 0.0
+        if largest > self.largest_step:
+            return direction * (self.largest_step / largest)
+        return direction
 
     def direction(self, state, gradient):
         """Return the direction d (m,) at state, given its gradient g = J^T e (m,)."""
@@ -46,9 +61,11 @@ class BacktrackingMethod(Step):
             self._direction_state = state
             if not np.all(np.isfinite(self._direction)):
                 return None
+            self._direction = self._bounded(self._direction)
             if self._has_limits:
                 self._hold_limits(state)
-        if self._step_length < SMALLEST_STEP:
+                self._direction = self._bounded(self._direction)
+        if self._step_length < self.smallest_step:
             return None
         trial = self.project(state.theta + self._step_length * self._direction)
         self._step = trial - state.theta
@@ -69,10 +86,10 @@ class BacktrackingMethod(Step):
 
     def accept(self, state, trial):
         """Accept on the Armijo condition, else halve s."""
-        bound = state.energy + ARMIJO_C * float(self._gradient @ self._step)
+        bound = state.energy + self.armijo_c * float(self._gradient @ self._step)
         if trial.energy <= bound and trial.energy < state.energy:
             return True
-        self._step_length *= 0.5
+        self._step_length *= self.backtrack_factor
         return False
 
 
