@@ -209,3 +209,21 @@ def test_a_closed_form_angle_on_a_joint_limit_is_kept_whatever_the_ratio_rounds_
         values = ik._in_limits(0, angle)
         assert values and values[0] == pytest.approx(lower, abs=1e-12)
         assert all(lower <= value <= lower + 4.0 for value in values)
+
+
+@pytest.mark.parametrize('method', ['levenberg_marquardt', 'gauss_newton'])
+def test_a_search_s_timeout_runs_from_its_own_start_unless_told(method):
+    """A late start (a GIL wait before the search) is no reason to time out at 0 iterations."""
+    import time
+
+    from ik_service.solvers import IKTarget, Solver
+
+    backend = backend_of('panda')
+    frame = backend.model.tip_frames[0]
+    target = backend.tip_poses(backend.model.mid_configuration())[0]  # far from the seed
+    search = Solver(backend).search_for(IKTarget(frame, target),
+                                        SolverOptions(method=method, timeout=0.05))
+    stale = search.run(PANDA_START, time.perf_counter() - 1.0)
+    assert stale.reason == 'timed_out' and not stale.success
+    fresh = search.run(PANDA_START)
+    assert fresh.success and fresh.iterations > 0

@@ -48,11 +48,16 @@ class AvoidingSearch:
         self.name = search.name
         self._seeds = RestartSequence(self.problem.model, options.random_seed + 1)
 
-    def run(self, seed, start_time):
-        """Search from seed (m,); return an IKResult that is collision-free if successful."""
+    def run(self, seed, start_time=None):
+        """
+        Search from seed (m,); return an IKResult that is collision-free if successful.
+
+        start_time: [s] (perf_counter) the timeout of all its attempts runs from; None: now.
+        """
         options, checker = self.options, self.checker
-        deadline = start_time + options.timeout
         clock = time.perf_counter
+        start_time = clock() if start_time is None else start_time
+        deadline = start_time + options.timeout
         first_collision = None
         suspects = {}  # pairs that collided at earlier answers, checked first (in order)
         iterations = restarts = 0

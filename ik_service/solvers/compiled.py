@@ -196,18 +196,25 @@ class CompiledSearch:
         self.kept_starts = self.restarts.first(options.max_restarts)  # drawn once, here
         self._copies = []  # search_many's searches of its other threads
 
-    def run(self, seed, start_time):
-        """Search from seed (m,); return the verified `IKResult` (time from start_time [s])."""
+    def run(self, seed, start_time=None):
+        """
+        Search from seed (m,); return the verified `IKResult`.
+
+        start_time: [s] (perf_counter) the timeout runs from; None: from the kernel's own
+        start, so no wait before it (for the GIL, on a busy process) counts.
+        """
         options, targets = self.options, self.problem.targets
         poses = (targets[0].target_in_base if len(targets) == 1
                  else np.stack([t.target_in_base for t in targets]))
-        deadline = start_time + options.timeout
         theta, errors = np.empty(self.spec.m), np.empty((len(targets), 6))
         clock = time.perf_counter
         kernel = self.kernel
+        began = clock()
+        start_time = began if start_time is None else start_time
+        deadline = start_time + options.timeout
         try:
             outcome = kernel.search(poses, seed, self.kept_starts, options.max_restarts + 1,
-                                    deadline - clock(), theta, errors)
+                                    deadline - began, theta, errors)
         except ValueError:
             self.problem.model.check_joint_vector(seed)  # InvalidInputError for a NaN seed
             raise

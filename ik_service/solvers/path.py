@@ -23,7 +23,6 @@ line at 0.01 m is 30 steps whether its computed length is 0.3 or 0.3000000000000
 """
 
 import math
-import time
 import typing
 
 from ik_service.core.errors import InvalidInputError, UnknownFrameError
@@ -238,13 +237,13 @@ def solve_path(robot, waypoints, seed, options=None, tip_frame=None, max_step=0.
     thetas = [theta]
     max_jump = max_position = max_orientation = 0.0
     reason, failed, message = SUCCESS, -1, ''
-    clock = time.perf_counter
     index = step = 0
     for index, segment in enumerate(segments):
         for step in range(1, segment.steps + 1):
             # the search of every point is the same: aim it, run it (Solver.solve's checks)
             problem.set_targets((IKTarget.of_rigid(frame, segment.pose(step)),))
-            result = search.run(thetas[-1], clock())
+            # the point's timeout runs from its own search's start (no GIL wait counts)
+            result = search.run(thetas[-1])
             # per joint |change| in floats: for m ~ 7 cheaper than numpy's reductions
             change = [abs(value) for value in (result.theta - thetas[-1]).tolist()]
             jump = max(change)

@@ -264,9 +264,14 @@ class Search:
             return (candidate, checked), distance, False
         return solution, solution_distance, False
 
-    def run(self, seed, start_time):
-        """Search from seed (m,); return the verified `IKResult` (time from start_time [s])."""
+    def run(self, seed, start_time=None):
+        """
+        Search from seed (m,); return the verified `IKResult`.
+
+        start_time: [s] (perf_counter) the timeout runs from; None: from now.
+        """
         self.start(seed)
+        start_time = time.perf_counter() if start_time is None else start_time
         options = self.options
         deadline = start_time + options.timeout
         closest = options.solution_choice == 'closest'
