@@ -11,6 +11,8 @@ solution is within the limits (an unreachable target comes back as the numerical
 best effort).
 """
 
+import time
+
 from ik_service.analytic import closed_form_for
 from ik_service.core.errors import NoClosedFormError
 from ik_service.solvers.registry import ANALYTIC
@@ -50,8 +52,13 @@ class ClosedFormSearch:
             except NoClosedFormError as error:
                 self.why = f'no closed form for this chain ({error})'
 
-    def run(self, seed, start_time):
-        """Return the IKResult of the nearest in-limit closed-form solution, or the fallback's."""
+    def run(self, seed, start_time=None):
+        """
+        Return the IKResult of the nearest in-limit closed-form solution, or the fallback's.
+
+        start_time: [s] (perf_counter) the timeout runs from; None: now.
+        """
+        start_time = time.perf_counter() if start_time is None else start_time
         why = self.why
         if self.closed_form is not None:
             target = self.problem.targets[0].target_in_base
