@@ -127,7 +127,7 @@ def test_bad_batches_are_refused(poses, seeds, words):
         solve_batch(backend, poses, seeds)
 
 
-def test_the_geodesic_steps_keep_within_the_step_bounds():
+def test_the_interpolated_steps_keep_within_the_step_bounds():
     rng = np.random.default_rng(3)
     start = pin.exp6(pin.Motion(rng.normal(size=6))).homogeneous
     goal = pin.exp6(pin.Motion(rng.normal(size=6))).homogeneous

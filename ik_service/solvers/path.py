@@ -159,6 +159,11 @@ def _positive(name, value, unit):
     return value
 
 
+def _where(number, planned, index):
+    """Return the words that place point `number` of `planned` on its segment `index`."""
+    return f'point {number} of {planned} (segment to waypoint {index})'
+
+
 def _scaling(name, value):
     """Return a scaling factor as a float; InvalidInputError unless in (0, 1]."""
     value = _positive(name, value, '1')
@@ -247,8 +252,8 @@ def solve_path(robot, waypoints, seed, options=None, tip_frame=None, max_step=0.
             # per joint |change| in floats: for m ~ 7 cheaper than numpy's reductions
             change = [abs(value) for value in (result.theta - thetas[-1]).tolist()]
             jump = max(change)
-            where = (f'point {len(thetas)} of {planned} (segment to waypoint {index})')
             if not result.success or jump > jump_threshold:
+                where = _where(len(thetas), planned, index)
                 failed, step = index, step - 1
                 if not result.success:
                     reason, message = result.reason, f'{where}: {result.reason}, {result.message}'
@@ -263,7 +268,8 @@ def solve_path(robot, waypoints, seed, options=None, tip_frame=None, max_step=0.
             max_position = max(max_position, result.position_error)
             max_orientation = max(max_orientation, result.orientation_error)
             if progress is not None and progress(len(thetas) - 1, planned) is False:
-                reason, failed, message = CANCELED, index, f'{where}: canceled after it'
+                reason, failed = CANCELED, index
+                message = f'{_where(len(thetas) - 1, planned, index)}: canceled after it'
                 break
         if reason != SUCCESS:
             break
