@@ -27,8 +27,8 @@ class Follower:
 
     def start_configuration(self, session, robot_theta):
         """Return the warm start: the robot's joints, else the last solution, else mid-range."""
-        if robot_theta is not None:
-            return session.model.reduce_turns(robot_theta)
+        if robot_theta is not None:  # `stages.measured`: its turns reduced already
+            return robot_theta
         if self._session is session and self._last is not None:
             return self._last
         return session.model.mid_configuration()

@@ -158,16 +158,16 @@ def solve_all(context, request, closed_forms):
     return AllSolutions(model, closed_form, solutions, outside)
 
 
-def follow(context, request, follower, robot_theta=None):
+def follow(context, request, follower):
     """
     Solve a followed target (`targets[0]`) of the default tip, warm-started; return Followed.
 
-    follower: the node's Follower (warm start and what to publish); robot_theta: the real
-    robot's joints (m,) in model order, or None.
+    follower: the node's Follower (warm start and what to publish); the context's
+    robot_joints, when known, are the warm start.
     """
     session = robot(context)
     model = session.model
-    start = follower.start_configuration(session, robot_theta)
+    start = follower.start_configuration(session, measured(model, context.robot_joints))
     target = place(session, model, start, session.tip_frame, request.targets[0])
     collisions = checker(session, model, context, request.collisions)
     result = session.solver_for(model).solve(target, seed=start, options=context.options,

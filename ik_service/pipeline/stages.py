@@ -92,14 +92,18 @@ def seed_from_names(names, positions, model, all_joint_names):
 
 
 def measured(model, robot_joints):
-    """Return the robot's measured joints (m,) of model, clamped to the limits, or None."""
+    """
+    Return the robot's measured joints (m,) of model, or None (none, not all, not finite).
+
+    A continuous joint beyond +-1e6 rad is reduced modulo 2 pi; the solvers clamp a seed.
+    """
     if not robot_joints:
         return None
     try:
         theta = np.array([robot_joints[name] for name in model.joint_names], dtype=float)
     except KeyError:  # a joint state that does not cover the model's joints
         return None
-    return model.clamp(model.reduce_turns(theta)) if np.all(np.isfinite(theta)) else None
+    return model.reduce_turns(theta) if np.all(np.isfinite(theta)) else None
 
 
 def seed(session, model, request, last_solution=None, robot_joints=None):

@@ -13,7 +13,6 @@ from ik_service.pipeline.following import Follower
 from ik_service.pipeline.requests import Request
 from ik_service.ros.boundary import guard, StartupError
 from ik_service.ros.conversions import joint_state_message, stamped_pose
-import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -61,17 +60,6 @@ class TargetFollowing:
         """Return the real robot's newest joints {name: value}, or None (none yet, or no input)."""
         return self._robot_joints
 
-    def _robot_theta(self, session):
-        """Return the real robot's joints (m,) for `session`, or None if unknown."""
-        joints = self._robot_joints
-        if joints is None or session is None:
-            return None
-        try:
-            theta = np.array([joints[n] for n in session.model.joint_names], dtype=float)
-        except KeyError:
-            return None
-        return theta if np.all(np.isfinite(theta)) else None
-
     def _on_target(self, message, info):
         """Follow one target pose; nothing escapes the callback (it would stop the spin)."""
         logger = self._host.get_logger()
@@ -86,8 +74,7 @@ class TargetFollowing:
     def _follow(self, message):
         """Solve one target pose and publish its joint states (or nothing)."""
         context = self._host.call_context()
-        followed = run.follow(context, request_of(message), self._follower,
-                              self._robot_theta(context.session))
+        followed = run.follow(context, request_of(message), self._follower)
         result, theta = followed.result, followed.theta
         self._monitor.followed(context.session, result)
         if not result.success:
