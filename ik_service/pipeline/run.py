@@ -109,12 +109,13 @@ def batch(context, request):
     options = solver_options(context, request)
     collisions = checker(session, model, context, request.collisions)
     good = np.array([i not in invalid for i in range(count)])
-    rows = np.tile(at, (count, 1)) if seeds is None or np.ndim(seeds) == 1 else seeds
+    per_target = seeds is not None and np.ndim(seeds) == 2
+    rows = seeds if per_target else np.tile(at, (count, 1))  # the seed of every row
     if not good.any():
         return Batched(model, _unsolved(rows, count), invalid)
     result = solve_batch(session.solver_for(model), poses[good],
-                         seeds if seeds is None or np.ndim(seeds) == 1 else seeds[good],
-                         options, model.tip_frames[0], collisions=collisions)
+                         seeds[good] if per_target else seeds, options, model.tip_frames[0],
+                         collisions=collisions)
     return Batched(model, _with_unsolved(result, good, rows), invalid)
 
 
