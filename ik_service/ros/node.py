@@ -315,7 +315,8 @@ class IKServiceNode(Node):
         for node, _, thread in self._companions:
             if thread.is_alive():
                 thread.join(timeout=5.0)
-            node.destroy_node()
+            if not thread.is_alive():  # a node destroyed under a spinning thread breaks it
+                node.destroy_node()
         return super().destroy_node()
 
 
