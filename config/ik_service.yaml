@@ -37,8 +37,10 @@
       # The method's one knob, in [0, 1e6]: the initial lambda of levenberg_marquardt over
       # 1 + max diag J^T J, the fixed lambda of damped_least_squares, the initial shift r of
       # newton, the bound mu of jacobian_transpose's first step length; gauss_newton
-      # ignores it (docs/solvers.md).
-      damping: 0.01
+      # ignores it (docs/solvers.md). -1 = the method's own default (0.003 for
+      # damped_least_squares and newton, 0.01 for levenberg_marquardt and
+      # jacobian_transpose).
+      damping: -1.0
       # Iterations (kinematics passes) per attempt, in [1, 100000]; jacobian_transpose
       # takes 50 times as many.
       max_iterations: 100

@@ -16,7 +16,7 @@
     tip_frame: panda_hand_tcp
     solver:
       method: levenberg_marquardt
-      damping: 0.01
+      damping: -1.0  # the method's own default (config/ik_service.yaml)
       max_iterations: 100
       position_tolerance: 1.0e-6
       orientation_tolerance: 1.0e-6

@@ -604,25 +604,96 @@ private:
   bool stale_ = true, has_previous_ = false, given_up_ = false;
 };
 
-// The pseudo-inverse step -J^+ e: GaussNewton (gauss_newton.py).
-class GaussNewtonStep : public LeastSquaresStep
+// The pseudo-inverse step -J^+ e in a trust region (Powell's dogleg): GaussNewton
+// (gauss_newton.py), step for step.
+class GaussNewtonStep : public Step
 {
 public:
-  using LeastSquaresStep::LeastSquaresStep;
-
-protected:
-  void direction(const State & state, const VectorXd &, VectorXd & d) override
+  explicit GaussNewtonStep(const StepContext & context)
+  : context_(context), spec_(context.spec), m_(spec_.m), gradient_(VectorXd::Zero(m_)),
+    newton_(VectorXd::Zero(m_)), cauchy_(VectorXd::Zero(m_)), step_(VectorXd::Zero(m_))
   {
-    d = -minimum_norm_solution(qr_, state.J, state.e, spec_.constants.qr_rcond);
   }
 
-  VectorXd free_step(const MatrixXd & block, const VectorXd & residual) override
+  void reset(const State &) override
   {
-    return minimum_norm_solution(qr_, block, -residual, spec_.constants.qr_rcond);
+    radius_ = spec_.constants.radius_initial;
+    stale_ = true;
+  }
+
+  bool propose(const State & state, VectorXd & trial) override
+  {
+    const StepConstants & c = spec_.constants;
+    if (stale_) {
+      steps(state);
+    }
+    const double newton_norm = std::sqrt(newton_.dot(newton_));
+    if (radius_ < c.radius_floor || !std::isfinite(newton_norm)) {
+      return false;
+    }
+    if (newton_norm <= radius_) {
+      trial = state.theta + newton_;
+      length_ = newton_norm;
+    } else {
+      const double cauchy_norm = std::sqrt(cauchy_.dot(cauchy_));
+      if (cauchy_norm >= radius_) {
+        direction_ = cauchy_ * (radius_ / cauchy_norm);
+      } else {
+        between_ = newton_ - cauchy_;
+        const double a = between_.dot(between_);
+        const double b = 2.0 * cauchy_.dot(between_);
+        const double rest = cauchy_norm * cauchy_norm - radius_ * radius_;
+        const double tau = (-b + std::sqrt(b * b - 4.0 * a * rest)) / (2.0 * a);
+        direction_ = cauchy_ + tau * between_;
+      }
+      length_ = std::sqrt(direction_.dot(direction_));
+      trial = state.theta + direction_;
+    }
+    context_.project(trial);
+    step_ = trial - state.theta;
+    moved_.noalias() = state.J * step_;
+    return true;
+  }
+
+  bool accept(const State & state, const State & trial) override
+  {
+    const StepConstants & c = spec_.constants;
+    const double predicted = -(gradient_.dot(step_) + 0.5 * moved_.dot(moved_));
+    const double actual = state.energy - trial.energy;
+    const double rho = predicted > 0.0 ? actual / predicted :
+      -std::numeric_limits<double>::infinity();
+    if (rho < c.poor_ratio) {
+      radius_ = c.radius_shrink * std::min(radius_, length_);
+    } else if (rho > c.good_ratio) {
+      radius_ = std::max(radius_, c.radius_growth * length_);
+    }
+    if (actual > 0.0 && rho > c.accept_ratio) {
+      stale_ = true;
+      return true;
+    }
+    return false;
   }
 
 private:
+  // g, the Gauss-Newton step -J^+ e and the Cauchy step -(|g|^2 / |J g|^2) g of state.
+  void steps(const State & state)
+  {
+    gradient_.noalias() = state.J.transpose() * state.e;
+    along_.noalias() = state.J * gradient_;
+    const double curvature = along_.dot(along_);
+    const double squared = gradient_.dot(gradient_);
+    newton_ = -minimum_norm_solution(qr_, state.J, state.e, spec_.constants.qr_rcond);
+    cauchy_ = -(curvature > 0.0 ? squared / curvature : 0.0) * gradient_;
+    stale_ = false;
+  }
+
+  const StepContext & context_;
+  const SearchSpec & spec_;
+  Index m_;
   Eigen::HouseholderQR<MatrixXd> qr_;
+  VectorXd gradient_, newton_, cauchy_, step_, direction_, between_, along_, moved_;
+  double radius_ = 0.0, length_ = 0.0;
+  bool stale_ = true;
 };
 
 // A fixed damping lambda: DampedLeastSquares (damped_least_squares.py).
@@ -1001,18 +1072,24 @@ void Search::evaluate(State & state)
   state.energy = 0.5 * state.e.squaredNorm();
 }
 
+bool Search::meets(const VectorXd & raw, Index t, double & position2, double & rotation2) const
+{
+  bool within = true;
+  position2 = rotation2 = 0.0;
+  for (Index i = 0; i < 6; ++i) {
+    double masked = raw[6 * t + i] * spec_.mask[6 * t + i];
+    within = within && std::abs(masked) <= spec_.axis_tolerance[6 * t + i];
+    (i < 3 ? position2 : rotation2) += masked * masked;
+  }
+  return within && position2 <= norm_tolerance2_[2 * t] &&
+         rotation2 <= norm_tolerance2_[2 * t + 1];
+}
+
 bool Search::converged(const VectorXd & raw) const
 {
+  double position2, rotation2;
   for (Index t = 0; t < spec_.k; ++t) {
-    double position = 0.0, rotation = 0.0;
-    for (Index i = 0; i < 6; ++i) {
-      double masked = raw[6 * t + i] * spec_.mask[6 * t + i];
-      if (!(std::abs(masked) <= spec_.axis_tolerance[6 * t + i])) {
-        return false;
-      }
-      (i < 3 ? position : rotation) += masked * masked;
-    }
-    if (!(position <= norm_tolerance2_[2 * t] && rotation <= norm_tolerance2_[2 * t + 1])) {
+    if (!meets(raw, t, position2, rotation2)) {
       return false;
     }
   }
@@ -1094,18 +1171,10 @@ std::tuple<bool, double, double> Search::verify(const VectorXd & theta, VectorXd
     }
     raw.segment<3>(6 * t) = placement.translation() - positions_[t];
     raw.segment<3>(6 * t + 3) = pinocchio::log3((placement.rotation() * rotations_t_[t]).eval());
-    double position = 0.0, rotation = 0.0;
-    for (Index i = 0; i < 6; ++i) {
-      double masked = raw[6 * t + i] * spec_.mask[6 * t + i];
-      success = success && std::abs(masked) <= spec_.axis_tolerance[6 * t + i];
-      (i < 3 ? position : rotation) += masked * masked;
-    }
-    position = std::sqrt(position);
-    rotation = std::sqrt(rotation);
-    success = success && position <= spec_.norm_tolerance[2 * t] &&
-      rotation <= spec_.norm_tolerance[2 * t + 1];
-    position_error = std::max(position_error, position);
-    orientation_error = std::max(orientation_error, rotation);
+    double position2, rotation2;
+    success = meets(raw, t, position2, rotation2) && success;
+    position_error = std::max(position_error, std::sqrt(position2));
+    orientation_error = std::max(orientation_error, std::sqrt(rotation2));
   }
   return {success, position_error, orientation_error};
 }

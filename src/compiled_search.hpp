@@ -55,7 +55,7 @@ using Clock = std::chrono::steady_clock;
 
 // The constants of the step rules, each one the value of a Python step class attribute
 // (CompiledSearchSpec.of names which): levenberg_marquardt.py, line_search.py, newton.py,
-// jacobian_transpose.py.
+// jacobian_transpose.py, gauss_newton.py.
 struct StepConstants
 {
   double hold_penalty = 0.0;  // held joints' diagonal penalty, times 1 + max diag J^T J
@@ -69,6 +69,13 @@ struct StepConstants
   double smallest_step = 0.0;  // backtracking: the attempt gives up below this length
   double backtrack_factor = 0.0;  // backtracking: the length's factor on a rejection
   double qr_rcond = 0.0;  // gauss_newton: the QR's rank test (else the SVD)
+  double radius_initial = 0.0;  // gauss_newton: the trust radius at an attempt's start
+  double radius_floor = 0.0;  // gauss_newton: the attempt gives up below this radius
+  double radius_shrink = 0.0;  // gauss_newton: the radius' factor after a poor step
+  double radius_growth = 0.0;  // gauss_newton: the radius >= this times a good step's length
+  double poor_ratio = 0.0;  // gauss_newton: gain ratios below this shrink the radius
+  double good_ratio = 0.0;  // gauss_newton: gain ratios above this grow it
+  double accept_ratio = 0.0;  // gauss_newton: a trial is accepted above this gain ratio
   double largest_step = 0.0;  // backtracking: no joint's step beyond this [rad | m]
   double shift_floor = 0.0;  // newton: r >= shift_floor (1 + max |diag H|) once raised
   double shift_ceiling = 0.0;  // newton: the attempt gives up once r > this
@@ -214,6 +221,11 @@ private:
     double * theta, double * errors);
   std::pair<bool, bool> attempt(Clock::time_point deadline, long & iterations);
   void evaluate(State & state);
+  // The tolerance rule (result.py's Criterion.met) on target t of the raw stacked error
+  // (6k,): every masked axis within its axis tolerance and the squared masked norms
+  // (written to position2 [m^2] and rotation2 [rad^2]) within the squared norm tolerances.
+  bool meets(const VectorXd & raw, Index t, double & position2, double & rotation2) const;
+  // Whether every target meets the rule.
   bool converged(const VectorXd & raw) const;
   void to_q(const VectorXd & theta, VectorXd & q) const;
   void unwrap(VectorXd & theta) const;

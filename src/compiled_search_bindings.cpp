@@ -186,6 +186,13 @@ SearchSpec spec_of(const bp::object & spec)
   c.smallest_step = field<double>(constants, "smallest_step");
   c.backtrack_factor = field<double>(constants, "backtrack_factor");
   c.qr_rcond = field<double>(constants, "qr_rcond");
+  c.radius_initial = field<double>(constants, "radius_initial");
+  c.radius_floor = field<double>(constants, "radius_floor");
+  c.radius_shrink = field<double>(constants, "radius_shrink");
+  c.radius_growth = field<double>(constants, "radius_growth");
+  c.poor_ratio = field<double>(constants, "poor_ratio");
+  c.good_ratio = field<double>(constants, "good_ratio");
+  c.accept_ratio = field<double>(constants, "accept_ratio");
   c.largest_step = field<double>(constants, "largest_step");
   c.shift_floor = field<double>(constants, "shift_floor");
   c.shift_ceiling = field<double>(constants, "shift_ceiling");

@@ -45,8 +45,8 @@ def node():
 @pytest.mark.parametrize('name, value, reason', [
     ('solver.method', 'simplex', "unknown method 'simplex'; methods are: jacobian_transpose"),
     ('solver.damping', 'x', 'solver.damping must be a float, not str'),
-    ('solver.damping', 2e6, 'out of range Min: 0.0, Max: 1000000.0'),
-    ('solver.damping', -1.0, 'solver.damping'),
+    ('solver.damping', 2e6, 'out of range Min: -1.0, Max: 1000000.0'),
+    ('solver.damping', -0.5, "in [0, 1e+06], or -1 (the method's default), got -0.5"),
     ('solver.timeout', 0.0, 'solver.timeout'),
     ('solver.max_iterations', 0, 'solver.max_iterations'),
     ('solver.position_tolerance', math.nan, 'solver.position_tolerance'),
@@ -91,17 +91,22 @@ def test_descriptors_show_exactly_the_accepted_ranges(node, ros_client):
         span = (descriptor.floating_point_range if option.kind is float
                 else descriptor.integer_range)
         assert len(span) == 1, name
-        assert (span[0].from_value, span[0].to_value) == (option.low, option.high), name
+        # a marker below the range (damping's -1, the method's default) widens the span
+        low = option.low if option.marker is None else min(option.low, option.marker)
+        assert (span[0].from_value, span[0].to_value) == (low, option.high), name
         assert option.description in descriptor.description
         before = get_parameter(ros_client, '/params/ik_service', name)
         if option.kind is float:
-            outside = (option.low - max(0.5 * abs(option.low), 1e-9),
+            outside = (low - max(0.5 * abs(low), 1e-9),
                        option.high + max(0.5 * abs(option.high), 1e-9))
         else:
-            outside = (option.low - 1, option.high + 1)
+            outside = (low - 1, option.high + 1)
+        if option.marker is not None:  # between the marker and the range: refused
+            outside += (0.5 * (option.marker + option.low),)
         for value in outside:
             assert not set_parameter(ros_client, '/params/ik_service', name, value).successful
-        for value in (option.low, option.high):
+        accepted = (option.low, option.high) + (() if option.marker is None else (option.marker,))
+        for value in accepted:
             assert set_parameter(ros_client, '/params/ik_service', name, value).successful
         restored = before.double_value if option.kind is float else before.integer_value
         assert set_parameter(ros_client, '/params/ik_service', name, restored).successful

@@ -32,6 +32,7 @@ import re
 import xml.etree.ElementTree as ET
 
 from catkin_pkg.package import parse_package
+from ik_service.solvers import SolverOptions
 from ik_service.solvers.registry import METHOD_NAMES
 import numpy as np
 import pinocchio
@@ -167,7 +168,7 @@ def test_yaml_holds_every_parameter_for_a_position_only_arm():
     assert parameters['solver.orientation_weight'] == 0.0
     assert parameters['solver.method'] in METHOD_NAMES
     assert parameters['solver.solution_choice'] in ('first', 'closest')
-    assert parameters['solver.damping'] >= 0
+    assert parameters['solver.damping'] == SolverOptions().damping  # the method's own
     assert parameters['solver.timeout'] > 0
     assert parameters['robot_description_topic'] == 'robot_description'  # namespaced
     # Every parameter is documented by a comment in the file.

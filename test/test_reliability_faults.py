@@ -65,7 +65,7 @@ def test_several_parameters_at_once_with_one_bad_apply_none(node, ros_client):
     names = ['solver.method', 'solver.damping', 'solver.max_iterations', 'tip_frame']
     before = [get_parameter(ros_client, NODE, n) for n in names]
     before_answer = answer_of(ros_client)
-    for bad in (value_of(math.nan), value_of('x'), value_of(-1.0)):
+    for bad in (value_of(math.nan), value_of('x'), value_of(-0.5)):
         request = SetParametersAtomically.Request(parameters=[
             Parameter(name='solver.method', value=value_of('newton')),
             Parameter(name='solver.max_iterations', value=value_of(7)),

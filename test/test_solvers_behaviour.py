@@ -246,7 +246,8 @@ def test_position_only_and_per_axis_tolerances():
 
 
 @pytest.mark.parametrize('field, value, words', [
-    ('damping', -1.0, 'damping must be a finite number in [0, 1e+06], got -1.0'),
+    ('damping', -0.5, 'damping must be a finite number in [0, 1e+06], or -1 (the '
+                      "method's default), got -0.5"),
     ('damping', float('nan'), 'in [0, 1e+06]'),
     ('damping', 2e6, 'in [0, 1e+06]'),
     ('max_iterations', 0, 'max_iterations must be an integer in [1, 100000]'),

@@ -26,7 +26,7 @@ from ik_service.solvers import IKTarget, solve_batch, solve_path, Solver, Solver
 from ik_service.solvers.compiled import CompiledSearch
 from ik_service.solvers.problem import Problem
 from ik_service.solvers.registry import method_class, STEP_METHODS
-from ik_service.solvers.result import verify
+from ik_service.solvers.result import Criterion, verify
 from ik_service.solvers.targets import as_targets
 from ik_testing.robots import backend_of, TWO_LINK_URDF
 import numpy as np
@@ -474,7 +474,7 @@ def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
             assert not success
             continue
         expected = verify(backend, aimed, search.problem.weights, theta,
-                          options.position_tolerance, options.orientation_tolerance)
+                          Criterion(search.problem, options))
         assert success == expected[0]
         np.testing.assert_allclose([position, orientation], expected[1:3], rtol=1e-12,
                                    atol=1e-15)
@@ -497,8 +497,7 @@ def test_results_carry_the_errors_of_their_own_theta():
         result = solver.solve(targets)
         problem = search_of(solver, targets).problem
         expected = verify(backend, tuple(targets), problem.weights, result.theta,
-                          solver.options.position_tolerance,
-                          solver.options.orientation_tolerance)
+                          Criterion(problem, solver.options))
         assert result.success == expected[0]
         assert result.position_error == pytest.approx(expected[1], rel=1e-12, abs=1e-15)
         np.testing.assert_allclose(result.tip_errors, expected[3], rtol=0, atol=1e-12)

@@ -8,9 +8,10 @@ against the formula of the method's row.
 
 import os
 
+from ik_service.core.errors import InvalidInputError
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.options import BY_NAME
-from ik_service.solvers.registry import STEP_METHODS
+from ik_service.solvers.registry import method_class, STEP_METHODS
 from ik_service.solvers.second_order import energy_hessian_term
 from ik_testing.robots import backend_of
 import numpy as np
@@ -110,3 +111,30 @@ def test_the_compiled_search_takes_the_options_damping():
         assert solver.search_for(target).spec.damping == damping
         solutions[damping] = solver.solve(target)
     assert solutions[1e-3].iterations != solutions[0.3].iterations
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+@pytest.mark.parametrize('method', STEP_METHODS)
+def test_minus_one_is_the_methods_own_default(method, compiled):
+    """The option's default -1 runs each method at its step's `default_damping`."""
+    assert SolverOptions().damping == -1.0
+    default = method_class(method).default_damping
+    assert default >= 0.0
+    backend = backend_of('panda')
+    model = backend.model
+    target = IKTarget(model.tip_frames[0],
+                      backend.tip_poses(model.random_configuration(np.random.default_rng(7)))[0])
+    answers = [Solver(backend, SolverOptions(method=method, damping=damping, compiled=compiled,
+                                             max_restarts=2, timeout=60.0)).solve(target)
+               for damping in (-1.0, default)]
+    assert answers[0].iterations == answers[1].iterations
+    np.testing.assert_array_equal(answers[0].theta, answers[1].theta)
+    if compiled:
+        search = Solver(backend, SolverOptions(method=method)).search_for(target)
+        assert search.spec.damping == default
+
+
+@pytest.mark.parametrize('value', [-0.5, -2.0, -1e-12])
+def test_only_minus_one_is_valid_below_zero(value):
+    with pytest.raises(InvalidInputError, match=r'in \[0, 1e\+06\], or -1'):
+        SolverOptions(damping=value)

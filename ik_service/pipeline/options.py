@@ -79,10 +79,12 @@ class Field:
         Return a set `value` of this field, valid by the parameter's row.
 
         InvalidInputError names the range and the unset value (an unknown method raises
-        UnknownMethodError, which lists the methods).
+        UnknownMethodError, which lists the methods). A row's marker is not a field's
+        value: the field's unset value stands in its place (it takes the parameter, which
+        may hold the marker).
         """
         try:
-            return ROWS[self.parameter].validate(value)
+            return dataclasses.replace(ROWS[self.parameter], marker=None).validate(value)
         except UnknownMethodError:
             raise
         except InvalidInputError as exc:

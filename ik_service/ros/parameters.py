@@ -53,8 +53,9 @@ class Spec:
             # into a float before it is stored, and `check` refuses every other type
             descriptor.dynamic_typing = True
             if option.low is not None:
+                low = option.low if option.marker is None else min(option.low, option.marker)
                 descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(option.low), to_value=float(option.high), step=0.0)]
+                    from_value=float(low), to_value=float(option.high), step=0.0)]
         elif option.kind is int and option.low is not None:
             descriptor.integer_range = [IntegerRange(
                 from_value=int(option.low), to_value=int(option.high), step=1)]

@@ -16,7 +16,7 @@ import time
 from ik_service.analytic import closed_form_for
 from ik_service.core.errors import NoClosedFormError
 from ik_service.solvers.registry import ANALYTIC
-from ik_service.solvers.result import search_result, verify
+from ik_service.solvers.result import Criterion, search_result, verify
 
 
 def _not_a_full_pose(problem):
@@ -44,6 +44,7 @@ class ClosedFormSearch:
         self.problem = problem
         self.options = options
         self.fallback = fallback
+        self.criterion = Criterion(problem, options)
         self.closed_form = None
         self.why = _not_a_full_pose(problem)
         if not self.why:
@@ -64,10 +65,9 @@ class ClosedFormSearch:
             target = self.problem.targets[0].target_in_base
             solution = self.closed_form.closest(target, seed)
             if solution is not None:
-                problem, options = self.problem, self.options
+                problem = self.problem
                 checked = verify(problem.backend, problem.targets, problem.weights,
-                                 solution.theta, options.position_tolerance,
-                                 options.orientation_tolerance)
+                                 solution.theta, self.criterion)
                 if checked[0]:
                     return search_result(start_time, solution.theta, checked, True, False,
                                          0, 0, self.name)

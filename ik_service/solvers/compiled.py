@@ -25,15 +25,15 @@ import dataclasses
 import functools
 import time
 
-from ik_service.solvers.gauss_newton import QR_RCOND
+from ik_service.solvers.gauss_newton import GaussNewton, QR_RCOND
 from ik_service.solvers.jacobian_transpose import JacobianTranspose
 from ik_service.solvers.levenberg_marquardt import LevenbergMarquardt
 from ik_service.solvers.line_search import BacktrackingMethod
 from ik_service.solvers.newton import Newton
 from ik_service.solvers.registry import method_class
-from ik_service.solvers.result import search_result
-from ik_service.solvers.search import Criterion, RestartSequence
-from ik_service.solvers.step import attempt_budget
+from ik_service.solvers.result import Criterion, search_result
+from ik_service.solvers.search import RestartSequence
+from ik_service.solvers.step import attempt_budget, damping_of
 import numpy as np
 
 try:
@@ -55,8 +55,8 @@ class StepConstants:
     hold_penalty, lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor,
     nu_initial, nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step,
     backtrack_factor, largest_step: `BacktrackingMethod`'s (`JacobianTranspose` uses the
-    first three); qr_rcond:
-    `gauss_newton.QR_RCOND`;
+    first three); qr_rcond: `gauss_newton.QR_RCOND`; radius_initial, radius_floor,
+    radius_shrink, radius_growth, poor_ratio, good_ratio, accept_ratio: `GaussNewton`'s;
     shift_floor, shift_ceiling, shift_up, shift_down: `Newton`'s; memory, bb_floor,
     bb_ceiling, tiny: `JacobianTranspose`'s.
     """
@@ -72,6 +72,13 @@ class StepConstants:
     smallest_step: float
     backtrack_factor: float
     qr_rcond: float
+    radius_initial: float
+    radius_floor: float
+    radius_shrink: float
+    radius_growth: float
+    poor_ratio: float
+    good_ratio: float
+    accept_ratio: float
     largest_step: float
     shift_floor: float
     shift_ceiling: float
@@ -86,12 +93,17 @@ class StepConstants:
     def of_steps(cls):
         """Return the constants of the step classes."""
         lm, line, newton, jt = LevenbergMarquardt, BacktrackingMethod, Newton, JacobianTranspose
+        gn = GaussNewton
         return cls(hold_penalty=lm.hold_penalty, lambda_floor=lm.lambda_floor,
                    lambda_ceiling=lm.lambda_ceiling, lambda_least_factor=lm.lambda_least_factor,
                    lambda_failed_factor=lm.lambda_failed_factor, nu_initial=lm.nu_initial,
                    nu_growth=lm.nu_growth, armijo_c=line.armijo_c,
                    smallest_step=line.smallest_step, backtrack_factor=line.backtrack_factor,
-                   qr_rcond=QR_RCOND, largest_step=line.largest_step,
+                   qr_rcond=QR_RCOND, radius_initial=gn.radius_initial,
+                   radius_floor=gn.radius_floor, radius_shrink=gn.radius_shrink,
+                   radius_growth=gn.radius_growth, poor_ratio=gn.poor_ratio,
+                   good_ratio=gn.good_ratio, accept_ratio=gn.accept_ratio,
+                   largest_step=line.largest_step,
                    shift_floor=newton.shift_floor, shift_ceiling=newton.shift_ceiling,
                    shift_up=newton.shift_up, shift_down=newton.shift_down,
                    memory=int(jt.memory), bb_floor=jt.bb_floor, bb_ceiling=jt.bb_ceiling,
@@ -162,7 +174,7 @@ class CompiledSearchSpec:
             row_scale=_floats(problem.row_scale), mask=_floats(criterion.mask),
             norm_tolerance=_floats(criterion.norm_tolerance),
             axis_tolerance=_floats(criterion.axis_tolerance),
-            method=options.method, damping=float(options.damping),
+            method=options.method, damping=float(damping_of(step, options)),
             max_iterations=int(attempt_budget(step, options)),
             stall_window=int(step.stall_window), stall_ratio=float(step.stall_ratio),
             closest=options.solution_choice == 'closest', constants=StepConstants.of_steps())

@@ -1,6 +1,8 @@
-"""Gauss-Newton: the pseudo-inverse step, by least squares (QR, else SVD), with backtracking."""
+"""Gauss-Newton: the pseudo-inverse step (QR, else SVD) in a trust region (Powell's dogleg)."""
 
-from ik_service.solvers.line_search import LeastSquaresMethod
+import math
+
+from ik_service.solvers.step import Step
 import numpy as np
 
 # The QR's rank test: R's diagonal within this factor of its largest entry, else the SVD
@@ -27,31 +29,103 @@ def minimum_norm_solution(matrix, rhs):
     return np.linalg.lstsq(matrix, rhs, rcond=None)[0]
 
 
-class GaussNewton(LeastSquaresMethod):
+class GaussNewton(Step):
     """
-    The pseudo-inverse step d = -J^+ e, solved as least squares min |J d + e|.
+    Gauss-Newton in a trust region: the pseudo-inverse step, Powell's dogleg its safeguard.
 
-    `minimum_norm_solution`: a QR where J has full rank, else np.linalg.lstsq (an SVD that
-    drops singular values below machine precision * max(n, m) * sigma_max), so the step
-    stays finite and minimal-norm at singularities (rank deficiency); it is never a plain
-    inverse. Armijo backtracking along d keeps every
-    accepted step a decrease. Joints the step pushes past a limit are held on it and the
-    others solved again (see `ik_service.solvers.line_search`).
-    damping: not used. Gauss-Newton is the undamped method; a larger singular-value
-    cut-off would stall it near singular targets. Use damped_least_squares or
-    levenberg_marquardt for a damped step.
+    At a state, the Gauss-Newton step d_gn = -J^+ e (`minimum_norm_solution`: a QR where J
+    has full rank, else an SVD, so it stays finite and minimal-norm at singularities; never
+    a plain inverse) and the Cauchy step d_c = -(|g|^2 / |J g|^2) g (the minimiser of the
+    linearised energy along the gradient g = J^T e). The trial is clamp(theta + d) with
+        d = d_gn                       where |d_gn| <= radius (the plain Gauss-Newton step),
+        d = radius d_c / |d_c|         where |d_c| >= radius,
+        d = d_c + tau (d_gn - d_c)     otherwise, tau in [0, 1] so that |d| = radius.
+    The gain ratio rho = (E - E_trial) / (-(g^T s + 1/2 |J s|^2)) of the projected step
+    s = trial - theta adapts the radius: below poor_ratio it becomes radius_shrink *
+    min(radius, |d|), above good_ratio at least radius_growth * |d|. The trial is accepted
+    when E decreases and rho > accept_ratio. The attempt starts with radius_initial and
+    gives up once the radius is below radius_floor.
+
+    Why a trust region rather than backtracking along d_gn: near a singular target J^+
+    amplifies the error along the smallest singular vector by 1 / sigma_min, so d_gn points
+    almost only there; halving it keeps that direction, and the attempt stalls. Measured on
+    Panda's hardest benchmark target (sigma_min 8e-4 at the solution, mid seed): 12,500
+    trials over 1,114 restarts with Armijo backtracking, 51 trials from the seed with the
+    dogleg.
+
+    damping: not used. Gauss-Newton is the undamped method: the dogleg bounds the step, it
+    never changes J^+. Use damped_least_squares or levenberg_marquardt for a damped step.
+    The compiled search's `GaussNewtonStep` (src/compiled_search.cpp) is this step, with
+    these constants.
     """
 
     name = 'gauss_newton'
-    # LM's stall rule (10% over 3 trials): measured on the benchmark's arms, it halves the
-    # median iterations per solve against 1% over 10 (UR5 72 -> 49) at the same success
+    # LM's stall rule (10% over 3 trials)
     stall_window = 3
     stall_ratio = 0.9
+    # measured on the benchmark's arms (1000 targets, mid seed, no timeout): Panda's worst
+    # target took 3,137 trials from a radius of 1, 734 from 0.5 (UR5: 808 and 799)
+    radius_initial = 0.5  # [rad | m] the step's 2-norm bound at an attempt's start
+    radius_floor = 1e-10  # the attempt gives up below this radius
+    radius_shrink = 0.25
+    radius_growth = 2.0
+    poor_ratio = 0.25
+    good_ratio = 0.75
+    accept_ratio = 1e-4
 
-    def free_step(self, block, residual):
-        """Return the least-squares step of the free joints: -B^+ r."""
-        return minimum_norm_solution(block, -residual)
+    def reset(self, state):
+        """Start an attempt with radius_initial; forget the cached steps."""
+        self._radius = self.radius_initial
+        self._steps_state = None
 
-    def direction(self, state, gradient):
-        """Return -J^+ e (`minimum_norm_solution`)."""
-        return -minimum_norm_solution(state.J, state.e)
+    def _steps(self, state):
+        """Compute g, the Gauss-Newton step and the Cauchy step of `state` (kept)."""
+        jacobian, e = state.J, state.e
+        gradient = jacobian.T @ e
+        along = jacobian @ gradient
+        curvature = float(along @ along)
+        squared = float(gradient @ gradient)
+        self._gradient = gradient
+        self._newton_step = -minimum_norm_solution(jacobian, e)
+        self._cauchy_step = -(squared / curvature if curvature > 0.0 else 0.0) * gradient
+        self._steps_state = state
+
+    def propose(self, state):
+        """Return clamp(theta + d) of the dogleg step d, or None (radius_floor, not finite)."""
+        if self._steps_state is not state:
+            self._steps(state)
+        newton, cauchy, radius = self._newton_step, self._cauchy_step, self._radius
+        newton_norm = float(np.sqrt(newton @ newton))
+        if radius < self.radius_floor or not np.isfinite(newton_norm):
+            return None
+        if newton_norm <= radius:
+            step = newton
+        else:
+            cauchy_norm = float(np.sqrt(cauchy @ cauchy))
+            if cauchy_norm >= radius:
+                step = cauchy * (radius / cauchy_norm)
+            else:
+                between = newton - cauchy
+                a = float(between @ between)
+                b = 2.0 * float(cauchy @ between)
+                c = cauchy_norm * cauchy_norm - radius * radius
+                tau = (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
+                step = cauchy + tau * between
+        self._length = float(np.sqrt(step @ step))
+        trial = self.project(state.theta + step)
+        self._step = trial - state.theta
+        self._jacobian = state.J
+        return trial
+
+    def accept(self, state, trial):
+        """Adapt the radius by the gain ratio; accept a decrease with rho > accept_ratio."""
+        step = self._step
+        moved = self._jacobian @ step
+        predicted = -(float(self._gradient @ step) + 0.5 * float(moved @ moved))
+        actual = state.energy - trial.energy
+        rho = actual / predicted if predicted > 0.0 else -math.inf
+        if rho < self.poor_ratio:
+            self._radius = self.radius_shrink * min(self._radius, self._length)
+        elif rho > self.good_ratio:
+            self._radius = max(self._radius, self.radius_growth * self._length)
+        return actual > 0.0 and rho > self.accept_ratio

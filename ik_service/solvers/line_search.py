@@ -1,10 +1,12 @@
 """
-Backtracking (Armijo) line search over a direction: shared by the first-order methods.
+Backtracking (Armijo) line search over a direction: damped_least_squares' safeguard.
 
 At a new state the method computes a direction d (m,), scaled down (keeping its
 direction) so that no joint moves by more than largest_step = 1 [rad | m]: near a
-singularity the pseudo-inverse step is huge, and halving it back costs a trial each time
-(measured: UR5 gauss_newton's median iterations per solve 57 -> 16). If theta + d leaves
+singularity a least-squares step is huge, and halving it back costs a trial each time
+(measured when gauss_newton backtracked too: UR5's median iterations per solve 57 -> 16).
+jacobian_transpose takes the Armijo constants for its own nonmonotone test; gauss_newton
+has a trust region instead (`gauss_newton`). If theta + d leaves
 the limits, the joints it pushes out are held on their limit and the method may solve for
 the others again (`held_direction`; kept only if it still descends, g^T d < 0; scaled the
 same way). The loop then tries

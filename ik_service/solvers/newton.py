@@ -29,6 +29,9 @@ class Newton(Step):
     # 10 on UR5 (16), a shorter tail (p99 312 -> 148)
     stall_window = 3
     stall_ratio = 0.9
+    # measured on the benchmark's arms (1000 targets, mid seed, no timeout): UR5's worst
+    # target took 3,173 trials at 0.01 and 1,450 at 0.003
+    default_damping = 0.003
     shift_floor = 1e-9
     shift_ceiling = 1e12
     shift_up = 4.0

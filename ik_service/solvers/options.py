@@ -34,6 +34,8 @@ class Option:
     choices: the valid strings of a str option.
     unit: the unit of a number, for texts ('' when it has none).
     parameter: the node declares it as the live parameter ``solver.<name>``.
+    marker: a number outside [low, high] that is valid too and means `marker_means`
+    (damping's -1: the method's own default), or None.
     """
 
     name: str
@@ -45,6 +47,8 @@ class Option:
     choices: tuple = None
     unit: str = ''
     parameter: bool = True
+    marker: float = None
+    marker_means: str = ''
 
     @property
     def valid(self):
@@ -58,7 +62,8 @@ class Option:
         if self.kind is tuple:
             return 'None or a sequence of finite numbers'
         noun = 'an integer' if self.kind is int else 'a finite number'
-        return f'{noun} in [{self.low:g}, {self.high:g}]'
+        marker = '' if self.marker is None else f', or {self.marker:g} ({self.marker_means})'
+        return f'{noun} in [{self.low:g}, {self.high:g}]{marker}'
 
     def validate(self, value):
         """Return value normalised to the option's type; InvalidInputError if it is invalid."""
@@ -87,7 +92,7 @@ class Option:
             value = float(value)
             if not math.isfinite(value):
                 raise self.invalid(value)
-        if not self.low <= value <= self.high:
+        if not (self.low <= value <= self.high or value == self.marker):
             raise self.invalid(value)
         return value
 
@@ -113,12 +118,15 @@ def _joint_vector(name, value):
 OPTIONS = (
     Option('method', str, 'levenberg_marquardt',
            'IK method (see ik_service.solvers for what each one does)', choices=METHOD_NAMES),
-    Option('damping', float, 0.01,
+    Option('damping', float, -1.0,
            "the method's one knob: the fixed lambda of damped_least_squares [m/rad], the "
            'initial lambda of levenberg_marquardt over 1 + max diag J^T J (dimensionless), '
            'the initial shift r of newton (units of J^T J, m^2/rad^2), mu of the first '
            'step length 1 / (|J g|^2 / |g|^2 + mu) of jacobian_transpose (later steps are '
-           'Barzilai-Borwein); gauss_newton does not use it', low=0.0, high=1e6),
+           'Barzilai-Borwein); gauss_newton does not use it. -1 (the default) = the '
+           "method's own default: 0.003 for damped_least_squares and newton, 0.01 for "
+           'levenberg_marquardt and jacobian_transpose (`default_damping` of its step)',
+           low=0.0, high=1e6, marker=-1.0, marker_means="the method's default"),
     Option('max_iterations', int, 100,
            'trial evaluations (kinematics passes) per attempt; jacobian_transpose, whose '
            'gradient steps converge linearly, gets 50 times as many', low=1, high=100000),

@@ -73,6 +73,48 @@ class IKResult(typing.NamedTuple):
         return f'{summary} ({self.note})' if self.note else summary
 
 
+class Criterion:
+    """
+    The search's convergence test on the raw stacked error (6k,) [m | rad].
+
+    Per target, on its weighted axes (`mask` (6k,): 1 weighted, 0 free): the position and
+    rotation error norms within `norm_tolerance` (k, 2) [m, rad] (the options' tolerances,
+    or inf for a target with per-axis tolerances), and every axis within `axis_tolerance`
+    (6k,) (the target's own tolerances, inf elsewhere). The one tolerance rule: the loop's
+    convergence test on its own error, and `verify`'s on a fresh FK's. The compiled
+    search's `Search::meets` (src/compiled_search.cpp) is the same rule, from these arrays.
+    """
+
+    def __init__(self, problem, options):
+        """Precompute the test's arrays from the targets' weights and tolerances."""
+        constrained = problem.weights > 0
+        self._simple = (problem.k == 1 and problem.targets[0].tolerances is None
+                        and bool(np.all(constrained)))
+        self._position_tolerance2 = options.position_tolerance ** 2
+        self._orientation_tolerance2 = options.orientation_tolerance ** 2
+        norm_tolerance = np.full((problem.k, 2), np.inf)
+        axis_tolerance = np.full((problem.k, 6), np.inf)
+        for t, target in enumerate(problem.targets):
+            if target.tolerances is None:
+                norm_tolerance[t] = (options.position_tolerance, options.orientation_tolerance)
+            else:
+                axis_tolerance[t] = target.tolerances
+        self.mask = constrained.reshape(-1).astype(float)
+        self.norm_tolerance = norm_tolerance
+        self._norm_tolerance2 = norm_tolerance ** 2
+        self.axis_tolerance = np.where(constrained, axis_tolerance, np.inf).reshape(-1)
+
+    def met(self, raw):
+        """Return whether the raw stacked error (6k,) meets every target's tolerances."""
+        if self._simple:
+            return (float(raw[:3] @ raw[:3]) <= self._position_tolerance2
+                    and float(raw[3:] @ raw[3:]) <= self._orientation_tolerance2)
+        masked = raw * self.mask
+        squares = (masked * masked).reshape(-1, 2, 3).sum(axis=2)
+        return bool(np.all(squares <= self._norm_tolerance2)
+                    and np.all(np.abs(masked) <= self.axis_tolerance))
+
+
 def _tip_errors(backend, targets, theta):
     """Return the (k, 6) pose error twists of the targets at a valid theta (m,), fresh FK."""
     tip_frames = backend.model.tip_frames
@@ -85,17 +127,17 @@ def _tip_errors(backend, targets, theta):
     return errors
 
 
-def verify(backend, targets, weights, theta, position_tolerance, orientation_tolerance):
+def verify(backend, targets, weights, theta, criterion):
     """
     Check theta against the targets with a fresh FK of the backend's model.
 
     backend: KinematicsBackend; targets: tuple of IKTarget; weights: (k, 6) resolved weights;
-    theta: (m,); tolerances [m] and [rad] for targets without per-axis tolerances.
+    theta: (m,); criterion: the problem's `Criterion` (the tolerance rule).
     Returns (success, position_error [m], orientation_error [rad], tip_errors (k, 6)):
-    success needs every weighted axis within tolerance and theta finite, of the model's
-    length and within the limits. The errors are the norms over the weighted axes, the
-    largest over the targets. The FK is the backend's `verification_poses`: a fresh pass on
-    scratch data of its own (on a PinocchioBackend, a Pinocchio Data no loop uses).
+    success needs the criterion to hold on the fresh FK's error and theta finite, of the
+    model's length and within the limits. The errors are the norms over the weighted axes,
+    the largest over the targets. The FK is the backend's `verification_poses`: a fresh
+    pass on scratch data of its own (on a PinocchioBackend, a Pinocchio Data no loop uses).
     """
     model = backend.model
     values = np.asarray(theta, dtype=np.float64).tolist()
@@ -105,24 +147,17 @@ def verify(backend, targets, weights, theta, position_tolerance, orientation_tol
     if not success:  # also keeps a non-finite or malformed theta away from the FK
         theta = model.check_joint_vector(theta)
     errors = _tip_errors(backend, targets, theta)
+    success = success and criterion.met(errors.reshape(-1))
     position_error = orientation_error = 0.0
-    for t, target in enumerate(targets):
+    for t in range(len(targets)):
         axis_weights = weights[t].tolist()
         masked = errors[t].tolist()
         if min(axis_weights) <= 0:
             masked = [value if weight > 0 else 0.0 for value, weight in zip(masked, axis_weights)]
-        position = math.sqrt(masked[0] * masked[0] + masked[1] * masked[1]
-                             + masked[2] * masked[2])
-        rotation = math.sqrt(masked[3] * masked[3] + masked[4] * masked[4]
-                             + masked[5] * masked[5])
-        if target.tolerances is not None:
-            success = success and all(abs(value) <= tolerance for value, tolerance in
-                                      zip(masked, target.tolerances.tolist()))
-        else:
-            success = (success and position <= position_tolerance
-                       and rotation <= orientation_tolerance)
-        position_error = max(position_error, position)
-        orientation_error = max(orientation_error, rotation)
+        position_error = max(position_error, math.sqrt(
+            masked[0] * masked[0] + masked[1] * masked[1] + masked[2] * masked[2]))
+        orientation_error = max(orientation_error, math.sqrt(
+            masked[3] * masked[3] + masked[4] * masked[4] + masked[5] * masked[5]))
     return bool(success), position_error, orientation_error, errors
 
 

@@ -29,7 +29,7 @@ the one nearest the seed among those the timeout allows. Without one, the best e
 import math
 import time
 
-from ik_service.solvers.result import search_result, verify
+from ik_service.solvers.result import Criterion, search_result, verify
 from ik_service.solvers.step import attempt_budget
 import numpy as np
 
@@ -51,47 +51,6 @@ class State:
         self.J = J
         self.energy = energy
         self.task_energy = task_energy
-
-
-class Criterion:
-    """
-    The search's convergence test on the raw stacked error (6k,) [m | rad].
-
-    Per target, on its weighted axes (`mask` (6k,): 1 weighted, 0 free): the position and
-    rotation error norms within `norm_tolerance` (k, 2) [m, rad] (the options' tolerances,
-    or inf for a target with per-axis tolerances), and every axis within `axis_tolerance`
-    (6k,) (the target's own tolerances, inf elsewhere). It is `verify`'s rule, on the loop's
-    error instead of a fresh FK's, and on squared norms.
-    """
-
-    def __init__(self, problem, options):
-        """Precompute the test's arrays from the targets' weights and tolerances."""
-        constrained = problem.weights > 0
-        self._simple = (problem.k == 1 and problem.targets[0].tolerances is None
-                        and bool(np.all(constrained)))
-        self._position_tolerance2 = options.position_tolerance ** 2
-        self._orientation_tolerance2 = options.orientation_tolerance ** 2
-        norm_tolerance = np.full((problem.k, 2), np.inf)
-        axis_tolerance = np.full((problem.k, 6), np.inf)
-        for t, target in enumerate(problem.targets):
-            if target.tolerances is None:
-                norm_tolerance[t] = (options.position_tolerance, options.orientation_tolerance)
-            else:
-                axis_tolerance[t] = target.tolerances
-        self.mask = constrained.reshape(-1).astype(float)
-        self.norm_tolerance = norm_tolerance
-        self._norm_tolerance2 = norm_tolerance ** 2
-        self.axis_tolerance = np.where(constrained, axis_tolerance, np.inf).reshape(-1)
-
-    def met(self, raw):
-        """Return whether the raw stacked error (6k,) meets every target's tolerances."""
-        if self._simple:
-            return (float(raw[:3] @ raw[:3]) <= self._position_tolerance2
-                    and float(raw[3:] @ raw[3:]) <= self._orientation_tolerance2)
-        masked = raw * self.mask
-        squares = (masked * masked).reshape(-1, 2, 3).sum(axis=2)
-        return bool(np.all(squares <= self._norm_tolerance2)
-                    and np.all(np.abs(masked) <= self.axis_tolerance))
 
 
 class RestartSequence:
@@ -241,9 +200,8 @@ class Search:
 
     def verify(self, theta):
         """Return `verify`'s (success, position_error, orientation_error, tip_errors) of theta."""
-        problem, options = self.problem, self.options
-        return verify(problem.backend, problem.targets, problem.weights, theta,
-                      options.position_tolerance, options.orientation_tolerance)
+        problem = self.problem
+        return verify(problem.backend, problem.targets, problem.weights, theta, self.criterion)
 
     def keep_solution(self, theta, solution, solution_distance, closest):
         """

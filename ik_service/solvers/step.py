@@ -16,6 +16,11 @@ def attempt_budget(step_class, options):
     return step_class.iteration_factor * options.max_iterations
 
 
+def damping_of(step_class, options):
+    """Return the damping `step_class` runs with: the options', or its default for -1."""
+    return step_class.default_damping if options.damping < 0 else options.damping
+
+
 class Step:
     """
     Base class of the methods' steps.
@@ -25,7 +30,8 @@ class Step:
     and `stall_ratio` tune the search's stall rule for the method: an attempt whose energy
     fell by less than a factor stall_ratio over stall_window trials is abandoned.
     `iteration_factor`: an attempt's budget is iteration_factor * the options'
-    max_iterations trials (`attempt_budget`).
+    max_iterations trials (`attempt_budget`). `default_damping`: the damping when the
+    options' is -1 (`damping_of`).
     States are `ik_service.solvers.search.State`: theta (m,), e (n',) and J (n', m) the
     weighted residual and its Jacobian (rest rows included while the pull is on), energy E.
     """
@@ -34,12 +40,13 @@ class Step:
     stall_window = 10
     stall_ratio = 0.99
     iteration_factor = 1
+    default_damping = 0.01
 
     def __init__(self, problem, options):
         """Prepare steps on `problem` (a `Problem`) with `options` (its damping)."""
         self.problem = problem
         self.model = problem.model
-        self.damping = options.damping
+        self.damping = damping_of(type(self), options)
         self._lower = self.model.lower
         self._upper = self.model.upper
         self._has_limits = bool(np.any(np.isfinite(self._lower) | np.isfinite(self._upper)))
