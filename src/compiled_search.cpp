@@ -41,7 +41,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/QR>
-#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
@@ -216,14 +215,19 @@ void normal_equations(
   }
 }
 
-// numpy.linalg.lstsq(a, b, rcond=None)[0]: the minimal-norm least-squares solution, singular
-// values at most machine precision * max(rows, columns) * the largest treated as zero.
+// numpy.linalg.lstsq(a, b, rcond=None)[0]: the minimal-norm least-squares solution, by a
+// complete orthogonal decomposition (a QR with column pivoting, then an RZ of its R) with
+// numpy's cut-off, machine precision * max(rows, columns), on the pivots relative to the
+// largest: the same solution where the numerical rank is the same (numpy decides it on the
+// singular values), at a fraction of an SVD's cost (measured: the SVD took 16 % of
+// gauss_newton's time on the UR5, whose mid seed is a wrist singularity).
 VectorXd least_squares(const MatrixXd & a, const VectorXd & b)
 {
-  Eigen::JacobiSVD<MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  svd.setThreshold(
+  Eigen::CompleteOrthogonalDecomposition<MatrixXd> cod;
+  cod.setThreshold(
     std::numeric_limits<double>::epsilon() * static_cast<double>(std::max(a.rows(), a.cols())));
-  return svd.solve(b);
+  cod.compute(a);
+  return cod.solve(b);
 }
 
 // gauss_newton.py's minimum_norm_solution: the minimal-norm least-squares solution of
