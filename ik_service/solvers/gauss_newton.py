@@ -17,7 +17,9 @@ def minimum_norm_solution(matrix, rhs):
     of matrix for n > m (x = R^-1 Q^T rhs); where R's diagonal has an entry at most
     QR_RCOND times its largest (rank deficient or nearly), by np.linalg.lstsq (an SVD,
     singular values below machine precision * max(n, m) * the largest dropped). The
-    compiled search's `minimum_norm_solution` (src/compiled_search.cpp) is the same rule.
+    compiled search's `minimum_norm_solution` (src/compiled_search.cpp) is the same rule;
+    its rank-deficient branch takes a complete orthogonal decomposition with that cut-off
+    on the pivots (the same solution of the same numerical rank, at less cost).
     """
     rows, columns = matrix.shape
     q, r = np.linalg.qr(matrix.T if rows <= columns else matrix)
