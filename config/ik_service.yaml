@@ -73,6 +73,38 @@
       # start from the last published solution. Read-only. Must differ from the output
       # topic, or the node refuses to start (a feedback loop).
       joint_states_input_topic: ""
+      # What following publishes. Read-only. joint_state: sensor_msgs/JointState on
+      # joint_states_output_topic; joint_trajectory: trajectory_msgs/JointTrajectory (one
+      # point a period ahead) on joint_trajectory_topic, for a joint_trajectory_controller;
+      # float64_multi_array: std_msgs/Float64MultiArray of positions on commands_topic, for
+      # a forward_position_controller. Both controller outputs need a command_rate.
+      output: joint_state
+      # trajectory_msgs/JointTrajectory topic of output joint_trajectory. Read-only.
+      joint_trajectory_topic: /joint_trajectory_controller/joint_trajectory
+      # true: a joint_trajectory point carries velocities and accelerations too (the
+      # controller must set allow_nonzero_velocity_at_trajectory_end: true, or it refuses
+      # every moving command); false: positions only. Read-only.
+      trajectory_rates: false
+      # std_msgs/Float64MultiArray topic of output float64_multi_array. Read-only.
+      commands_topic: /forward_position_controller/commands
+      # Joint order of the commands, separated by commas or spaces (the controller's
+      # joints); "" = the chain's order (joint1, joint2). Read-only.
+      command_joints: ""
+      # Rate of the smoothed command stream [Hz]: one command a period, within the limits
+      # below per second however fast the targets come. 0 = publish each solution as it is
+      # solved (output joint_state only). Read-only.
+      command_rate: 0.0
+      # Times the joints' velocity limits in the stream (the URDF's, or
+      # path.joint_limits_file's), in [0.001, 1].
+      velocity_scaling: 1.0
+      # Times the joints' acceleration limits in the stream (path.max_acceleration, or
+      # path.joint_limits_file's), in [0.001, 1].
+      acceleration_scaling: 1.0
+      # Every joint's jerk limit in the stream [rad/s^3] or [m/s^3].
+      max_jerk: 100.0
+      # Without an answered target for this long [s], the stream brakes within its limits
+      # and holds the position reached.
+      deadman_timeout: 0.2
     collision:
       # Answer only collision-free configurations (the robot's own links and the
       # obstacles of ~/obstacles and ~/apply_obstacles); a request may override it. The

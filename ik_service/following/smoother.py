@@ -50,17 +50,31 @@ class CommandSmoother:
     Commands every `period` [s] toward the latest goal, within `StreamLimits`.
 
     Not thread-safe: one owner calls `reset`, `aim` and `step` (the follower's thread).
+    `limits` and `deadman` [s] may be changed between steps: the motion goes on from the
+    command's current state.
     """
 
     def __init__(self, limits, period, deadman):
         """limits: StreamLimits; period: [s] of the control steps, > 0; deadman: [s], > 0."""
-        self._limits = limits
         self._period = float(period)
-        self._deadman = float(deadman)
+        self.deadman = float(deadman)
         m = len(limits.velocity)
         self._ruckig = Ruckig(m, self._period)
         self._input = InputParameter(m)
         self._output = OutputParameter(m)
+        self.limits = limits
+        self._goal_time = None
+        self._holding = True
+
+    @property
+    def limits(self):
+        """Return the `StreamLimits` the next steps keep."""
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits):
+        """Keep `limits` from the next step on, from the command's current state."""
+        self._limits = limits
         self._input.max_velocity = np.asarray(limits.velocity, dtype=float).tolist()
         self._input.max_acceleration = np.asarray(limits.acceleration, dtype=float).tolist()
         self._input.max_jerk = np.asarray(limits.jerk, dtype=float).tolist()
@@ -68,8 +82,6 @@ class CommandSmoother:
         if finite.all():
             self._input.min_position = np.asarray(limits.lower, dtype=float).tolist()
             self._input.max_position = np.asarray(limits.upper, dtype=float).tolist()
-        self._goal_time = None
-        self._holding = True
 
     @property
     def period(self):
@@ -109,7 +121,7 @@ class CommandSmoother:
         control to zero) and then holds the position reached.
         """
         if not self._holding and (self._goal_time is None
-                                  or now - self._goal_time > self._deadman):
+                                  or now - self._goal_time > self.deadman):
             self._holding = True
             self._input.control_interface = ControlInterface.Velocity
             zeros = [0.0] * len(self._input.current_position)

@@ -16,6 +16,7 @@ import dataclasses
 
 from ik_service.core.errors import IKError
 from ik_service.pipeline.options import ROWS, SOLVER_PREFIX
+from ik_service.ros.command_output import OUTPUTS
 from ik_service.solvers.options import Option
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
@@ -121,6 +122,43 @@ SPECS = (
     _node('following.joint_states_input_topic', '',
           'sensor_msgs/JointState topic of the real robot to warm-start from; empty = warm '
           'start from the last solution', read_only=True),
+    _node('following.output', 'joint_state',
+          'what following publishes: joint_state (sensor_msgs/JointState on '
+          'following.joint_states_output_topic), joint_trajectory (trajectory_msgs/'
+          'JointTrajectory of one point on following.joint_trajectory_topic) or '
+          'float64_multi_array (std_msgs/Float64MultiArray on following.commands_topic)',
+          read_only=True, choices=tuple(OUTPUTS)),
+    _node('following.joint_trajectory_topic', '/joint_trajectory_controller/joint_trajectory',
+          "trajectory_msgs/JointTrajectory topic of following.output 'joint_trajectory'",
+          read_only=True),
+    _node('following.trajectory_rates', False,
+          "true: a joint_trajectory point carries the command's velocities and "
+          'accelerations too (the controller must allow_nonzero_velocity_at_trajectory_end, '
+          'or it refuses every moving command); false: positions only',
+          read_only=True),
+    _node('following.commands_topic', '/forward_position_controller/commands',
+          "std_msgs/Float64MultiArray topic of following.output 'float64_multi_array'",
+          read_only=True),
+    _node('following.command_joints', '',
+          'joint order of the commands, names separated by commas or spaces (a '
+          "forward_position_controller's joints); a subset of the robot's joints; "
+          "\"\" = the robot's chain order", read_only=True),
+    _node('following.command_rate', 0.0,
+          'rate of the smoothed command stream, within the following.* limits per second '
+          'whatever the rate of the targets; 0 = publish each solution as it is solved '
+          "(following.output 'joint_state' only)", read_only=True, low=0.0, high=10000.0,
+          unit='Hz'),
+    _node('following.velocity_scaling', 1.0,
+          "times the joints' velocity limits (a path's: the URDF's, path.joint_limits_file's) "
+          'for the command stream', low=1e-3, high=1.0),
+    _node('following.acceleration_scaling', 1.0,
+          "times the joints' acceleration limits (a path's: path.max_acceleration, "
+          "path.joint_limits_file's) for the command stream", low=1e-3, high=1.0),
+    _node('following.max_jerk', 100.0, "every joint's jerk limit in the command stream",
+          low=1e-3, high=1e6, unit='rad/s^3 or m/s^3'),
+    _node('following.deadman_timeout', 0.2,
+          'when no target has been answered for this long, the command stream brakes within '
+          'its limits and holds the position reached', low=1e-3, high=3600.0, unit='s'),
     _node('markers.max_rate', 10.0,
           'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
           'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),
