@@ -92,6 +92,7 @@ setup(
     entry_points={
         'console_scripts': [
             'ik_node = ik_service.ros.node:main',
+            'ik_lifecycle_node = ik_service.ros.managed:main',
             'ik_client = ik_service.ros.client:main',
         ],
     },

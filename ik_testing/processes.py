@@ -14,6 +14,7 @@ import threading
 from ik_testing.robots import CONFIG
 
 IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
+IK_LIFECYCLE_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_lifecycle_node')
 
 
 class ChildProcess:
@@ -71,14 +72,15 @@ class ChildProcess:
 class NodeProcess(ChildProcess):
     """An ik_node started from its installed entry point, with its output captured."""
 
-    def __init__(self, ros_arguments=(), params_file=CONFIG, solver_timeout=5.0, env=None):
+    def __init__(self, ros_arguments=(), params_file=CONFIG, solver_timeout=5.0, env=None,
+                 executable=IK_NODE):
         """
         Start the node with `--params-file params_file` (if any) and extra ROS arguments.
 
         solver_timeout [s] overrides solver.timeout (None keeps the file's): tests check
         behaviour, not speed, and a loaded machine must not turn a solve into a timeout.
         """
-        command = [IK_NODE, '--ros-args']
+        command = [executable, '--ros-args']
         if params_file:
             command += ['--params-file', params_file]
         if solver_timeout is not None:

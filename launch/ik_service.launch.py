@@ -18,6 +18,7 @@ Start the ik_service node on any robot; `ros2 launch ik_service ik_service.launc
     ros2 launch ik_service ik_service.launch.py                      # the bundled 2-link arm
     ros2 launch ik_service ik_service.launch.py urdf:=/path/to/panda.urdf tip_frame:=panda_hand_tcp
     ros2 launch ik_service ik_service.launch.py params_file:=/path/to/panda.yaml rviz:=true
+    ros2 launch ik_service ik_service.launch.py managed:=true   # then: ros2 lifecycle set
 
 The arguments and their precedence are ik_service.ros.launch_arguments' (tested there):
 the launch arguments urdf, base_frame and tip_frame beat the params file, which beats the
@@ -39,7 +40,7 @@ def _nodes(context):
     plan = plan_launch({argument.name: LaunchConfiguration(argument.name).perform(context)
                         for argument in ARGUMENTS},
                        get_package_share_directory('ik_service'), sys.stdout.isatty())
-    nodes = [Node(package='ik_service', executable='ik_node', name='ik_service',
+    nodes = [Node(package='ik_service', executable=plan.executable, name='ik_service',
                   namespace=plan.namespace, output='screen', emulate_tty=plan.emulate_tty,
                   additional_env=plan.environment, parameters=plan.parameters)]
     if plan.rviz:

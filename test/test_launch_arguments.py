@@ -142,8 +142,18 @@ def test_launch_file_declares_the_arguments_and_uses_the_plan():
     assert 'OpaqueFunction(function=_nodes)' in source
     assert 'DeclareLaunchArgument(argument.name' in source
     assert {argument.name for argument in ARGUMENTS} == {
-        'urdf', 'params_file', 'base_frame', 'tip_frame', 'namespace', 'rviz', 'use_sim_time'}
+        'urdf', 'params_file', 'base_frame', 'tip_frame', 'namespace', 'rviz', 'use_sim_time',
+        'managed'}
     assert "'use_sim_time': plan.use_sim_time" in source  # robot_state_publisher and RViz
+    assert 'executable=plan.executable' in source
+
+
+def test_managed_starts_the_lifecycle_node_and_the_plain_node_stays_the_default():
+    assert plan().executable == 'ik_node'
+    assert plan(managed='false').executable == 'ik_node'
+    assert plan(managed='true').executable == 'ik_lifecycle_node'
+    with pytest.raises(LaunchArgumentError, match="managed:='later' must be true or false"):
+        plan(managed='later')
 
 
 @pytest.mark.parametrize('arguments, namespace, expected', [

@@ -205,9 +205,8 @@ def test_launch_file_compiles_and_starts_the_node_of_the_plan(tmp_path):
     node_call = calls['Node'][0]
     keywords = {kw.arg: kw.value for kw in node_call.keywords}
     assert ast.literal_eval(keywords['package']) == 'ik_service'
-    assert ast.literal_eval(keywords['executable']) == 'ik_node'
     assert ast.literal_eval(keywords['name']) == 'ik_service'
-    for name in ('namespace', 'emulate_tty', 'parameters'):
+    for name in ('executable', 'namespace', 'emulate_tty', 'parameters'):
         assert ast.unparse(keywords[name]) == f'plan.{name}'
     assert ast.unparse(keywords['additional_env']) == 'plan.environment'
 

@@ -12,6 +12,7 @@ Precedence, lowest first:
 3. the launch arguments `urdf:=` (robot_description_file, and robot_description cleared so
    that the file is the one read), `base_frame:=`, `tip_frame:=` and `use_sim_time:=true`
    (for every node started: the clock of a simulator on /clock), each only when given.
+`managed:=true` starts the lifecycle variant (`ik_service.ros.managed`) instead.
 """
 
 import collections
@@ -37,11 +38,15 @@ ARGUMENTS = (
              'true: also start robot_state_publisher and RViz with config/ik_service.rviz'),
     Argument('use_sim_time', 'false',
              "true: every node started takes the simulator's clock on /clock"),
+    Argument('managed', 'false',
+             'true: start the lifecycle node (ik_lifecycle_node), unconfigured: drive it '
+             'with ros2 lifecycle set; false: the plain node, serving from the start'),
 )
 
 LaunchPlan = collections.namedtuple(
     'LaunchPlan',
-    'parameters namespace robot_file emulate_tty environment rviz rviz_config use_sim_time')
+    'parameters namespace robot_file emulate_tty environment rviz rviz_config use_sim_time '
+    'executable')
 LaunchPlan.__doc__ = """\
 What to start.
 
@@ -50,7 +55,8 @@ parameters: the node's `parameters` list: the params file's path (if any), then 
 robot_file: the URDF path the node will read, or '' if it waits for robot_description;
 emulate_tty, environment: launch_ros Node options (colours only on a terminal);
 rviz: bool, start robot_state_publisher (robot_file) and RViz (rviz_config) too;
-use_sim_time: bool, the use_sim_time parameter of every node started.
+use_sim_time: bool, the use_sim_time parameter of every node started;
+executable: the node's entry point, ik_node or (managed) ik_lifecycle_node.
 """
 
 
@@ -134,4 +140,5 @@ def plan_launch(arguments, share, terminal):
             'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'},
         rviz=rviz,
         rviz_config=os.path.join(share, 'config', 'ik_service.rviz'),
-        use_sim_time=use_sim_time)
+        use_sim_time=use_sim_time,
+        executable='ik_lifecycle_node' if _flag('managed', given['managed']) else 'ik_node')

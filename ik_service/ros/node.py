@@ -64,6 +64,7 @@ from ik_service.session import NO_COLLISION_GEOMETRY
 from ik_service.solvers import SolverOptions
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import (
     ExternalShutdownException,
@@ -98,21 +99,43 @@ class IKServiceNode(Node):
     def __init__(self, **kwargs):
         """Declare parameters, load the robot if one is named, create the interfaces."""
         super().__init__('ik_service', **kwargs)
+        values = self._declare()
+        self._load(values)
+        self._wire(values)
+
+    def _declare(self):
+        """Declare the parameters, their callbacks and the node's state; return the values."""
         values = parameters.declare_all(self)
         self._session = None
         self._pending = None
         self._last_solution = None
         self._following = None
+        self._monitor = None
+        self._wired = None
         self._solution_lock = threading.Lock()
         self._source = RobotSource()
-        try:
-            self._settings = settings_of(values)
-            self._session = self._source.load(values)
-        except IKError as exc:
-            raise StartupError(str(exc)) from None
+        self._load(values, robot=False)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
+        return values
 
+    def _load(self, values, robot=True):
+        """Take the settings of `values`, and the robot they name if `robot`; StartupError."""
+        try:
+            self._settings = settings_of(values)
+            if robot:
+                self._session = self._source.load(values)
+        except IKError as exc:
+            raise StartupError(str(exc)) from None
+
+    def _entities(self):
+        """Return the set of this node's publishers, subscriptions, services and timers."""
+        return {(kind, entity) for kind in ('publisher', 'subscription', 'service', 'timer')
+                for entity in getattr(self, kind + 's')}
+
+    def _wire(self, values):
+        """Create the interfaces, their companion nodes and threads; start the threads."""
+        before = self._entities()
         input_group = MutuallyExclusiveCallbackGroup()
         self._companions = []
         self._warm_ups = []
@@ -135,6 +158,7 @@ class IKServiceNode(Node):
         self.create_subscription(String, values[SRDF + '_topic'],
                                  self._on_robot_description_semantic, LATCHED_QOS,
                                  callback_group=input_group)
+        self._wired = self._entities() - before
         if self._session is not None:
             # before the threads start: their first callback is the warm-up, not a call
             self._model_loaded('loaded')
@@ -143,6 +167,24 @@ class IKServiceNode(Node):
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
         for _, _, thread in self._companions:
             thread.start()
+
+    def _unwire(self):
+        """Stop the lanes and the companion threads, destroy what `_wire` created."""
+        if self._wired is None:
+            return
+        self._lanes.shutdown()
+        for _, executor, _ in self._companions:
+            executor.shutdown(timeout_sec=1.0)
+        for node, _, thread in self._companions:
+            if thread.is_alive():
+                thread.join(timeout=5.0)
+            if not thread.is_alive():  # a node destroyed under a spinning thread breaks it
+                for server in [w for w in node.waitables if isinstance(w, ActionServer)]:
+                    server.destroy()  # it holds the node's handle: the node would outlive it
+                node.destroy_node()
+        for kind, entity in self._wired:
+            getattr(self, 'destroy_' + kind)(entity)
+        self._wired, self._companions, self._following, self._monitor = None, [], None, None
 
     def _companion(self, role, threads=1):
         """
@@ -264,8 +306,9 @@ class IKServiceNode(Node):
             return
         previous_rate = self._settings.values['markers.max_rate']
         (self._settings, session), self._pending = self._pending, None
-        if self._settings.values['markers.max_rate'] != previous_rate:
-            self._monitor.schedule_markers(self._settings.values['markers.max_rate'])
+        monitor = self._monitor  # None while a managed node is inactive
+        if monitor is not None and self._settings.values['markers.max_rate'] != previous_rate:
+            monitor.schedule_markers(self._settings.values['markers.max_rate'])
         if session is not self._session:
             self._session = session
             self._model_loaded('swapped to')
@@ -309,14 +352,7 @@ class IKServiceNode(Node):
 
     def destroy_node(self):
         """Stop the lanes and the companion threads, destroy their nodes, then the node."""
-        self._lanes.shutdown()
-        for _, executor, _ in self._companions:
-            executor.shutdown(timeout_sec=1.0)
-        for node, _, thread in self._companions:
-            if thread.is_alive():
-                thread.join(timeout=5.0)
-            if not thread.is_alive():  # a node destroyed under a spinning thread breaks it
-                node.destroy_node()
+        self._unwire()
         return super().destroy_node()
 
 
@@ -335,8 +371,12 @@ def spin(executor):
         pass
 
 
-def main(args=None):
-    """Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start."""
+def main(args=None, node_class=None):
+    """
+    Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start.
+
+    node_class: None (IKServiceNode) or its managed variant (`ik_service.ros.managed`).
+    """
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: stop.set())
@@ -345,7 +385,7 @@ def main(args=None):
     executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
     code = 0
     try:
-        node = IKServiceNode()
+        node = (node_class or IKServiceNode)()
         executor.add_node(node)
         spinner = threading.Thread(target=spin, args=(executor,), name='ik_executor',
                                    daemon=True)
