@@ -14,6 +14,7 @@ from ik_service.solvers.timing import (
     read_joint_limits,
     time_path,
 )
+from ik_testing.controllers import optimal_duration
 from ik_testing.robots import backend_of, two_link_xml
 import numpy as np
 import pinocchio as pin
@@ -150,14 +151,8 @@ def test_a_timed_path_keeps_every_point_within_the_scaled_limits(
 
 def test_a_timed_path_is_within_a_tenth_of_the_time_optimal_duration():
     backend, path = panda_path([0.0, 0.25, 0.1], max_step=0.05)
-    limits = joint_limits(backend.model)
     # the optimum of the same joint path, timed on a grid 16 times finer
-    fine = np.linspace(0.0, 1.0, 16 * (len(path.theta) - 1) + 1)
-    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path.theta, axis=0),
-                                                          axis=1))))
-    from scipy.interpolate import CubicSpline
-    dense = CubicSpline(arc, path.theta)(fine * arc[-1])
-    optimum = time_path(dense, limits).duration
+    optimum = optimal_duration(path.theta, joint_limits(backend.model))
     assert optimum <= path.times[-1] <= 1.1 * optimum
 
 
