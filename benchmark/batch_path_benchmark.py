@@ -16,7 +16,9 @@ Path: a path of P interpolated points on Panda (a square in a plane in front of 
 same poses from the mid-range seed, in the same run, the two taking turns.
 
 Usage: .venv/bin/python benchmark/batch_path_benchmark.py [--n 10000] [--points 1000]
-    [--rounds 3]
+    [--rounds 3] [--path-only]
+--path-only runs the path part alone and keeps the batch figures of the last full run
+(batch_path.json; --n and --rounds must be that run's).
 Writes benchmark/results/batch_path.md and batch_path.json. Requires
 requirements-benchmark.txt (roboticstoolbox).
 """
@@ -218,16 +220,25 @@ def main():
     parser.add_argument('--points', type=int, default=1000)
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--robots', nargs='+', default=['panda', 'ur5'])
+    parser.add_argument('--path-only', action='store_true',
+                        help="run the path part alone; keep the last run's batch figures")
     args = parser.parse_args()
-    results = {'batch': {}, 'machine': {'machine': platform.machine(),
-                                        'cores': os.cpu_count(),
-                                        'load_average_start': os.getloadavg()[0]}}
-    for robot in args.robots:
-        results['batch'][robot] = batch_runs(robot, args.n, args.rounds)
-        print(robot, results['batch'][robot], flush=True)
+    if args.path_only:
+        with open(os.path.join(RESULTS, 'batch_path.json'), encoding='utf-8') as stream:
+            results = json.load(stream)
+    else:
+        results = {'batch': {}, 'machine': {'machine': platform.machine(),
+                                            'cores': os.cpu_count(),
+                                            'load_average_start': os.getloadavg()[0]}}
+        for robot in args.robots:
+            results['batch'][robot] = batch_runs(robot, args.n, args.rounds)
+            print(robot, results['batch'][robot], flush=True)
+    load_start = os.getloadavg()[0]
     results['path'] = path_run(args.points)
+    results['path']['load_average'] = [load_start, os.getloadavg()[0]]
     print('path', results['path'], flush=True)
-    results['machine']['load_average_end'] = os.getloadavg()[0]
+    if not args.path_only:
+        results['machine']['load_average_end'] = os.getloadavg()[0]
     lines = ['# Batch and path benchmark', '',
              f'Batch: {args.n} targets per robot (FK of random configurations), mid-range '
              f'seed, {TIMEOUT * 1e3:g} ms timeout, tolerance {TOLERANCE:g}, checked by an '
@@ -272,7 +283,11 @@ def main():
               f'trajectory {path["duration_s"]:.2f} s. Of the path\'s time per point, its '
               f'time-optimal timing (TOPP-RA, toppra) takes {path["timing_us_per_point"]:.0f}'
               f' us ({path["timing_us_per_point"] / path["single_median_us"]:.2f}x the '
-              'single-solve median), timed again on the same points.', '']
+              'single-solve median), timed again on the same points.'
+              + (' The path part was run alone (`--path-only`), load average '
+                 f'{path["load_average"][0]:.2f} at its start, {path["load_average"][1]:.2f} '
+                 'at its end; the batch figures are those of the full run.'
+                 if args.path_only else ''), '']
     report = '\n'.join(lines)
     print(report)
     os.makedirs(RESULTS, exist_ok=True)

@@ -7,6 +7,7 @@ from ik_service.core.model import RobotModel
 from ik_service.solvers import SolverOptions
 from ik_service.solvers.path import plan_segments, solve_path, step_count
 from ik_service.solvers.timing import (
+    _gridpoints,
     DEFAULT_ACCELERATION,
     DEFAULT_VELOCITY,
     joint_limits,
@@ -14,7 +15,7 @@ from ik_service.solvers.timing import (
     read_joint_limits,
     time_path,
 )
-from ik_testing.controllers import optimal_duration
+from ik_testing.controllers import assert_within_limits, optimal_duration
 from ik_testing.robots import backend_of, two_link_xml
 import numpy as np
 import pinocchio as pin
@@ -154,6 +155,35 @@ def test_a_timed_path_is_within_a_tenth_of_the_time_optimal_duration():
     # the optimum of the same joint path, timed on a grid 16 times finer
     optimum = optimal_duration(path.theta, joint_limits(backend.model))
     assert optimum <= path.times[-1] <= 1.1 * optimum
+
+
+def test_a_long_path_with_corners_is_timed_on_fewer_gridpoints_within_its_limits():
+    """A square of 600 points 1 mm apart: every limit kept, within 1.1x of the optimum."""
+    backend = backend_of('panda')
+    start = backend.tip_poses(PANDA_START)[0]
+    corners = []
+    for offset in ((0.0, 0.15, 0.0), (0.0, 0.15, 0.15), (0.0, 0.0, 0.15), (0.0, 0.0, 0.0)):
+        corner = start.copy()
+        corner[:3, 3] += offset
+        corners.append(corner)
+    path = solve_path(backend, corners, PANDA_START, PATIENT, max_step=0.001,
+                      jump_threshold=0.2)
+    assert path.reason == 'success' and path.points == 600
+    limits = joint_limits(backend.model)
+    assert len(_gridpoints(*_spline_terms(path.theta), limits.velocity,
+                           limits.acceleration)[0]) < 300
+    assert_within_limits(path.times, path.theta, path.velocities, path.accelerations, limits)
+    optimum = optimal_duration(path.theta, limits, refinement=4)
+    assert optimum * (1 - 1e-3) <= path.times[-1] <= 1.1 * optimum
+
+
+def _spline_terms(theta):
+    """Return (arc (p,), q' (p, m), q'' (p, m)) of the cubic spline time_path times."""
+    from ik_service.solvers.timing import _toppra
+
+    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(theta, axis=0), axis=1))))
+    spline = _toppra()[0].SplineInterpolator(arc, theta)
+    return arc, spline(arc, 1), spline(arc, 2)
 
 
 def test_joints_without_limits_get_moveits_defaults_and_a_yaml_overrides_them():

@@ -3,12 +3,15 @@ Time-optimal timing of a joint path under velocity and acceleration limits: `tim
 
 The joint path through the points theta (p, m) is the cubic spline q(s) of its joint-space
 arc length s [rad | m] (the points at their cumulative distances). TOPP-RA, from the
-toppra library, finds the fastest path speed sd(s) >= 0 at gridpoints (the points, and
-on a path of at most SHORT points the midpoints between them too) such that every joint's
-velocity q'(s) sd and acceleration q'(s) sdd + q''(s) sd^2 stay within their limits, at
-rest at both ends; the time of each
-point integrates ds / sd at constant sdd between gridpoints. Each point gets its time,
-velocity and acceleration, so a controller can interpolate between points with a quintic.
+toppra library, finds the fastest path speed sd(s) >= 0 at gridpoints such that every
+joint's velocity q'(s) sd and acceleration q'(s) sdd + q''(s) sd^2 stay within their
+limits, at rest at both ends; the time of each point integrates ds / sd at constant sdd
+between gridpoints. The gridpoints: on a path of at most SHORT points every point and the
+midpoints between them; on a longer one every (p // GRIDPOINTS)-th point, and the points
+around corners with the middles of their steps (TOPP-RA's cost is per gridpoint: 1000 of
+them took 124 us per point of a 1000-point path); then every point is checked and the
+timing slowed should one exceed a limit. Each point gets its time, velocity and acceleration, so a controller can
+interpolate between points with a quintic.
 
 The limits (`JointLimits`) are the URDF's velocity limits, MoveIt's defaults where a limit
 is missing (DEFAULT_VELOCITY, DEFAULT_ACCELERATION: 1 rad/s and 1 rad/s^2, or m/s and
@@ -29,9 +32,13 @@ import numpy as np
 import yaml
 
 _TOPPRA = []
+_CONSTRAINTS = {}  # toppra's constraints by their limits
 DEFAULT_VELOCITY = 1.0  # [rad/s | m/s] of a joint without a velocity limit
 DEFAULT_ACCELERATION = 1.0  # [rad/s^2 | m/s^2] of a joint without an acceleration limit
 SHORT = 8  # a path of at most this many points is timed on its midpoints too
+GRIDPOINTS = 64  # a longer path is timed on every (p // GRIDPOINTS)-th point, and corners
+BOUND_CHANGE = 0.02  # a corner: the speed the limits allow changes by 2 % over a step
+INSIDE = (0.5,)  # where inside a step of a short path or a corner gridpoints go too
 
 
 class JointLimits(typing.NamedTuple):
@@ -136,12 +143,57 @@ def _limits(name, limits, m):
     return limits
 
 
+def _constraints(velocity, acceleration):
+    """Return toppra's velocity and acceleration constraints of (m,) limits, built once each."""
+    key = (velocity.tobytes(), acceleration.tobytes())
+    constraints = _CONSTRAINTS.get(key)
+    if constraints is None:
+        _, _, constraint = _toppra()
+        if len(_CONSTRAINTS) >= 16:  # a few robots' limits and scalings
+            _CONSTRAINTS.clear()
+        # built once: their constructors format every limit into messages (10 ms a pair);
+        # they keep no state of a path, so threads share them
+        constraints = [constraint.JointVelocityConstraint(velocity),
+                       constraint.JointAccelerationConstraint(acceleration)]
+        _CONSTRAINTS[key] = constraints
+    return constraints
+
+
+def _gridpoints(arc, first, second, velocity, acceleration):
+    """
+    Return (indices of the points that are gridpoints, (p - 1,) the steps timed inside too).
+
+    arc: (p,) the points' arc lengths; first, second: (p, m) q'(s) and q''(s) there;
+    velocity, acceleration: (m,) the limits. A path of at most SHORT points: every point
+    and every step. Longer: every (p // GRIDPOINTS)-th point, and both ends of and inside
+    every step across which the speed the limits allow, min_j min(v_j / |q_j'|,
+    sqrt(a_j / |q_j''|)), changes by more than BOUND_CHANGE (a corner, where the limits
+    bind between the points).
+    """
+    p = len(arc)
+    if p <= SHORT:
+        return np.arange(p), np.ones(p - 1, dtype=bool)
+    chosen = np.zeros(p, dtype=bool)
+    chosen[::max(1, p // GRIDPOINTS)] = True
+    chosen[-1] = True
+    with np.errstate(divide='ignore', invalid='ignore'):
+        bound = np.minimum(np.min(velocity / np.abs(first), axis=1),
+                           np.min(np.sqrt(acceleration / np.abs(second)), axis=1))
+        changes = np.abs(np.diff(np.log(bound))) > BOUND_CHANGE
+    chosen[1:] |= changes
+    chosen[:-1] |= changes
+    return np.flatnonzero(chosen), changes
+
+
 def time_path(theta, limits):
     """
     Return the time-optimal `Timing` of the joint path theta (p, m), rest to rest.
 
     limits: `JointLimits` (scaled already), each of its (m,) values finite and > 0. A path
-    of one point takes no time.
+    of one point takes no time. TOPP-RA runs on the gridpoints of `_gridpoints`; each
+    point's speed follows from its interval's constant path acceleration, and should a
+    point between gridpoints exceed a limit, the whole timing is slowed by the excess (so
+    every point keeps every limit).
     Raises InvalidInputError for bad limits or a path toppra cannot time.
     """
     theta = np.asarray(theta, dtype=np.float64)
@@ -150,37 +202,46 @@ def time_path(theta, limits):
     acceleration_limits = _limits('acceleration limits', limits.acceleration, m)
     if p == 1:
         return Timing(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)), 0.0)
-    toppra, algorithm, constraint = _toppra()
+    toppra, algorithm, _ = _toppra()
     distances = np.linalg.norm(np.diff(theta, axis=0), axis=1)
     # a point that repeats the one before (no joint moved) still gets a time after it
     distances = np.maximum(distances, 1e-12 * (1.0 + distances.sum()))
     arc = np.concatenate(([0.0], np.cumsum(distances)))
-    # the points are the gridpoints; a short path gets its midpoints too, so that it can
-    # speed up and slow down between two points at rest
-    every = 1 if p > SHORT else 2
-    grid = np.empty(every * (p - 1) + 1)
-    grid[0::every] = arc
-    if every == 2:
-        grid[1::2] = 0.5 * (arc[:-1] + arc[1:])
     spline = toppra.SplineInterpolator(arc, theta)
-    instance = algorithm.TOPPRA(
-        [constraint.JointVelocityConstraint(velocity_limits),
-         constraint.JointAccelerationConstraint(acceleration_limits)],
-        spline, gridpoints=grid, solver_wrapper='seidel')
+    first, second = spline(arc, 1), spline(arc, 2)
+    chosen, timed_inside = _gridpoints(arc, first, second, velocity_limits,
+                                       acceleration_limits)
+    # inside the steps of a short path (so that it can speed up and slow down between two
+    # points at rest) and of a corner (where the limits would bind between the points)
+    inside = [arc[:-1][timed_inside] + fraction * distances[timed_inside]
+              for fraction in INSIDE]
+    grid = np.sort(np.concatenate([arc[chosen]] + inside))
+    instance = algorithm.TOPPRA(_constraints(velocity_limits, acceleration_limits), spline,
+                                gridpoints=grid, solver_wrapper='seidel')
     rate, speed, _ = instance.compute_parameterization(0.0, 0.0)
     if speed is None or not np.all(np.isfinite(speed)):
         raise InvalidInputError(f'the path of {p} points cannot be timed within the '
                                 'velocity and acceleration limits')
-    speed = np.maximum(speed, 0.0)
-    steps = 2.0 * np.diff(grid) / (speed[:-1] + speed[1:])
+    # the squared speed is linear in s at each interval's constant path acceleration: at
+    # every gridpoint and point, in order
+    where = np.union1d(grid, arc)
+    interval = np.clip(np.searchsorted(grid, where, side='right') - 1, 0, len(grid) - 2)
+    squared = np.maximum(np.maximum(speed, 0.0)[interval] ** 2
+                         + 2.0 * rate[interval] * (where - grid[interval]), 0.0)
+    steps = 2.0 * np.diff(where) / (np.sqrt(squared[:-1]) + np.sqrt(squared[1:]))
     if not np.all(np.isfinite(steps)):
         raise InvalidInputError(f'the path of {p} points stops inside (a joint would '
                                 'need an unbounded speed): it cannot be timed')
-    times = np.concatenate(([0.0], np.cumsum(steps)))[0::every]
-    rate = np.append(rate, rate[-1])[0::every]  # the interval leaving each point
-    first, second = spline(arc, 1), spline(arc, 2)
-    point_speed = speed[0::every, None]
+    at_points = np.searchsorted(where, arc)
+    times = np.concatenate(([0.0], np.cumsum(steps)))[at_points]
+    point_speed = np.sqrt(squared[at_points])[:, None]
+    point_rate = rate[interval[at_points]][:, None]  # the interval leaving each point
     velocities = first * point_speed
-    accelerations = first * rate[:, None] + second * point_speed ** 2
+    accelerations = first * point_rate + second * point_speed ** 2
     velocities[[0, -1]] = 0.0
+    excess = max(1.0, np.max(np.abs(velocities) / velocity_limits),
+                 math.sqrt(np.max(np.abs(accelerations) / acceleration_limits)))
+    if excess > 1.0:  # slower by `excess`: velocities / excess, accelerations / excess^2
+        times, velocities = times * excess, velocities / excess
+        accelerations = accelerations / excess ** 2
     return Timing(times, velocities, accelerations, float(times[-1]))
