@@ -227,8 +227,15 @@ def test_a_1khz_stream_moves_no_faster_than_a_100hz_one(ros_client):
     assert abs(periods[0] - periods[1]) <= 2, periods
 
 
-def test_a_controller_output_without_a_command_rate_is_refused_with_the_reason():
-    process = NodeProcess(['-r', '__ns:=/unsmoothed', '-p', 'following.output:=joint_trajectory'])
+@pytest.mark.parametrize('arguments, reason', [
+    (['following.output:=joint_trajectory'], 'set following.command_rate'),
+    (['following.output:=twist', 'following.command_rate:=100.0'],
+     'one of: joint_state, joint_trajectory, float64_multi_array'),
+    (['following.command_rate:=-5.0'], 'following.command_rate'),
+])
+def test_a_following_set_up_that_cannot_start_is_refused_with_the_reason(arguments, reason):
+    process = NodeProcess(['-r', '__ns:=/unsmoothed']
+                          + [word for argument in arguments for word in ('-p', argument)])
     assert wait_for(lambda: process.process.poll() is not None, timeout=20.0)
     assert process.stop() == 1
-    assert 'set following.command_rate' in process.output
+    assert reason in process.output and 'cannot start' in process.output

@@ -16,9 +16,11 @@ import dataclasses
 
 from ik_service.core.errors import IKError
 from ik_service.pipeline.options import ROWS, SOLVER_PREFIX
+from ik_service.ros.boundary import StartupError
 from ik_service.ros.command_output import OUTPUTS
 from ik_service.solvers.options import Option
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 # The node's defaults where they differ from the option table's: the node restarts until the
@@ -193,12 +195,15 @@ def declare_all(node):
     Declare every parameter on `node` with its descriptor; return {name: value}.
 
     An integer given for a float parameter (a params file's `solver.damping: 1`) is set again
-    as a float.
+    as a float. Raises StartupError for a value given outside its descriptor's range or type.
     """
     node.add_pre_set_parameters_callback(to_stored)
     values = {}
     for spec in SPECS:
-        value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+        try:
+            value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            raise StartupError(str(exc)) from None
         if spec.option.kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
             node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE, value)])

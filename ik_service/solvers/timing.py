@@ -10,8 +10,8 @@ between gridpoints. The gridpoints: on a path of at most SHORT points every poin
 midpoints between them; on a longer one every (p // GRIDPOINTS)-th point, and the points
 around corners with the middles of their steps (TOPP-RA's cost is per gridpoint: 1000 of
 them took 124 us per point of a 1000-point path); then every point is checked and the
-timing slowed should one exceed a limit. Each point gets its time, velocity and acceleration, so a controller can
-interpolate between points with a quintic.
+timing slowed should one exceed a limit. Each point gets its time, velocity and
+acceleration, so a controller can interpolate between points with a quintic.
 
 The limits (`JointLimits`) are the URDF's velocity limits, MoveIt's defaults where a limit
 is missing (DEFAULT_VELOCITY, DEFAULT_ACCELERATION: 1 rad/s and 1 rad/s^2, or m/s and
