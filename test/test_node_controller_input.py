@@ -6,7 +6,6 @@ import threading
 
 from geometry_msgs.msg import PoseStamped
 from ik_service.core.pose import matrix_to_quaternion
-from ik_service.ros.solve_path import durations
 from ik_service.solvers.timing import joint_limits
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolvePath
@@ -125,9 +124,3 @@ def test_the_judge_refuses_what_the_controller_refuses(panda_node, ros_client, p
     reasons = ' '.join(refusals(trajectory, joints))
     for words in ('the last point moves', 'point 3: 6 accelerations', 'point 4: values not'):
         assert words in reasons
-
-
-def test_times_closer_than_a_nanosecond_stay_strictly_increasing():
-    stamps = durations([0.0, 1e-10, 2e-10, 0.5, 1.9999999999, 2.0])
-    assert [(d.sec, d.nanosec) for d in stamps] == [(0, 0), (0, 1), (0, 2), (0, 500000000),
-                                                    (2, 0), (2, 1)]

@@ -12,6 +12,7 @@ from ik_service.solvers.timing import (
     DEFAULT_VELOCITY,
     joint_limits,
     JointLimits,
+    MIN_STEP,
     read_joint_limits,
     time_path,
 )
@@ -218,6 +219,28 @@ def test_a_joint_without_a_velocity_limit_never_gets_time_zero():
     assert timing.duration >= 2.0 * math.sqrt(1.0 / DEFAULT_ACCELERATION) * (1 - 1e-6)
     with pytest.raises(InvalidInputError, match='velocity limits must be 2 finite numbers'):
         time_path(theta, JointLimits(np.array([math.inf, 1.0]), limits.acceleration))
+
+
+def test_points_that_repeat_are_a_nanosecond_apart_at_least():
+    """A trajectory message counts nanoseconds: closer times would be equal there."""
+    # the first point repeated (a path from the seed's own pose), twice more, one on the way
+    # and the last: each was timed apart by 1e-12 rad and TOPP-RA stopped there
+    line = [np.array([0.1, -0.2]) + np.array([0.02, 0.01]) * k for k in range(12)]
+    limits = JointLimits(np.array([1.0, 2.0]), np.array([3.0, 3.0]))
+    for theta in (np.array(line[:1] + line), np.array(line[:1] * 3 + line[1:4] + line[3:]
+                                                      + line[-1:])):
+        for path in (theta[:8], theta):  # timed on its midpoints too, and on its points
+            assert_a_message_keeps_its_times_apart(time_path(path, limits).times)
+    still = time_path(np.array(line[:1] * 3), limits)
+    assert still.times.tolist() == [0.0, MIN_STEP, 2 * MIN_STEP]
+    assert not np.any(still.velocities) and not np.any(still.accelerations)
+
+
+def assert_a_message_keeps_its_times_apart(times):
+    """Check that times (p,) [s] stay strictly increasing in whole nanoseconds."""
+    assert np.all(np.diff(times) >= MIN_STEP * (1 - 1e-6))
+    nanoseconds = [int(round(t * 1e9)) for t in times]
+    assert all(b > a for a, b in zip(nanoseconds, nanoseconds[1:]))
 
 
 def test_a_closed_form_angle_on_a_joint_limit_is_kept_whatever_the_ratio_rounds_to():

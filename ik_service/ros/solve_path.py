@@ -104,20 +104,10 @@ def request_of(message):
         collisions=message.collisions)
 
 
-def durations(times):
-    """
-    Return the builtin_interfaces/Durations of increasing times [s] >= 0 (nanosec < 1e9).
-
-    Each is at least a nanosecond after the one before, so that times closer than the
-    message's resolution stay strictly increasing (joint_trajectory_controller refuses a
-    trajectory whose times are not).
-    """
-    stamps, previous = [], -1
-    for seconds in times:
-        previous = max(int(round(seconds * 1e9)), previous + 1)
-        whole, nanoseconds = divmod(previous, 1_000_000_000)
-        stamps.append(Duration(sec=whole, nanosec=nanoseconds))
-    return stamps
+def _duration(seconds):
+    """Return the builtin_interfaces/Duration of a time [s] >= 0 (nanosec < 1e9)."""
+    whole, nanoseconds = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+    return Duration(sec=whole, nanosec=nanoseconds)
 
 
 def fill(response, planned, started):
@@ -128,9 +118,9 @@ def fill(response, planned, started):
     trajectory.points = [
         JointTrajectoryPoint(positions=theta.tolist(), velocities=velocity.tolist(),
                              accelerations=acceleration.tolist(),
-                             time_from_start=duration)
-        for theta, velocity, acceleration, duration
-        in zip(path.theta, path.velocities, path.accelerations, durations(path.times))]
+                             time_from_start=_duration(seconds))
+        for theta, velocity, acceleration, seconds
+        in zip(path.theta, path.velocities, path.accelerations, path.times)]
     response.success = path.reason == SUCCESS
     response.error_code = int(code_of_reason(path.reason))
     response.message = path.message

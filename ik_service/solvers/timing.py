@@ -11,7 +11,8 @@ midpoints between them; on a longer one every (p // GRIDPOINTS)-th point, and th
 around corners with the middles of their steps (TOPP-RA's cost is per gridpoint: 1000 of
 them took 124 us per point of a 1000-point path); then every point is checked and the
 timing slowed should one exceed a limit. Each point gets its time, velocity and
-acceleration, so a controller can interpolate between points with a quintic.
+acceleration, so a controller can interpolate between points with a quintic. A point that
+repeats the one before (a path from the seed's own pose) comes MIN_STEP after it.
 
 The limits (`JointLimits`) are the URDF's velocity limits, MoveIt's defaults where a limit
 is missing (DEFAULT_VELOCITY, DEFAULT_ACCELERATION: 1 rad/s and 1 rad/s^2, or m/s and
@@ -38,6 +39,7 @@ DEFAULT_ACCELERATION = 1.0  # [rad/s^2 | m/s^2] of a joint without an accelerati
 SHORT = 8  # a path of at most this many points is timed on its midpoints too
 GRIDPOINTS = 64  # a longer path is timed on every (p // GRIDPOINTS)-th point, and corners
 BOUND_CHANGE = 0.02  # a corner: the speed the limits allow changes by 2 % over a step
+MIN_STEP = 1e-9  # [s] the least time between two points (a message's resolution)
 INSIDE = (0.5,)  # where inside a step of a short path or a corner gridpoints go too
 
 
@@ -113,7 +115,8 @@ class Timing(typing.NamedTuple):
     """
     The timing of a joint path.
 
-    times: (p,) [s] time_from_start of each point, strictly increasing from 0;
+    times: (p,) [s] time_from_start of each point, strictly increasing from 0 (by
+    MIN_STEP at least);
     velocities: (p, m) [rad/s | m/s]; accelerations: (p, m) [rad/s^2 | m/s^2], the
     acceleration leaving each point (the last one's, arriving); duration: times[-1] [s].
     """
@@ -185,6 +188,21 @@ def _gridpoints(arc, first, second, velocity, acceleration):
     return np.flatnonzero(chosen), changes
 
 
+def _with_repeats(theta, repeats, limits):
+    """
+    Return the Timing of theta (p, m) whose points where repeats (p - 1,) repeat the one before.
+
+    The path without them is timed; a repeated point comes MIN_STEP after the one it
+    repeats, with its velocity and acceleration (those after it are MIN_STEP later too).
+    """
+    moved = np.concatenate(([True], ~repeats))
+    timing = time_path(theta[moved], limits)
+    kept = np.cumsum(moved) - 1  # each point's point in the path timed
+    times = timing.times[kept] + MIN_STEP * np.cumsum(~moved)
+    return Timing(times, timing.velocities[kept], timing.accelerations[kept],
+                  float(times[-1]))
+
+
 def time_path(theta, limits):
     """
     Return the time-optimal `Timing` of the joint path theta (p, m), rest to rest.
@@ -204,8 +222,9 @@ def time_path(theta, limits):
         return Timing(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)), 0.0)
     toppra, algorithm, _ = _toppra()
     distances = np.linalg.norm(np.diff(theta, axis=0), axis=1)
-    # a point that repeats the one before (no joint moved) still gets a time after it
-    distances = np.maximum(distances, 1e-12 * (1.0 + distances.sum()))
+    repeats = distances <= 1e-12 * (1.0 + distances.sum())
+    if repeats.any():  # no joint moved: the point repeats the one before
+        return _with_repeats(theta, repeats, limits)
     arc = np.concatenate(([0.0], np.cumsum(distances)))
     spline = toppra.SplineInterpolator(arc, theta)
     first, second = spline(arc, 1), spline(arc, 2)
@@ -232,6 +251,9 @@ def time_path(theta, limits):
     if not np.all(np.isfinite(steps)):
         raise InvalidInputError(f'the path of {p} points stops inside (a joint would '
                                 'need an unbounded speed): it cannot be timed')
+    # a trajectory message counts nanoseconds: times closer would be equal there, and
+    # joint_trajectory_controller refuses a trajectory whose times do not increase
+    steps = np.maximum(steps, MIN_STEP)
     at_points = np.searchsorted(where, arc)
     times = np.concatenate(([0.0], np.cumsum(steps)))[at_points]
     point_speed = np.sqrt(squared[at_points])[:, None]
