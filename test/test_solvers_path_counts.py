@@ -7,13 +7,16 @@ from ik_service.core.model import RobotModel
 from ik_service.solvers import SolverOptions
 from ik_service.solvers.path import plan_segments, solve_path, step_count
 from ik_service.solvers.timing import (
+    _gridpoints,
     DEFAULT_ACCELERATION,
     DEFAULT_VELOCITY,
     joint_limits,
     JointLimits,
+    MIN_STEP,
     read_joint_limits,
     time_path,
 )
+from ik_testing.controllers import assert_within_limits, optimal_duration
 from ik_testing.robots import backend_of, two_link_xml
 import numpy as np
 import pinocchio as pin
@@ -150,15 +153,38 @@ def test_a_timed_path_keeps_every_point_within_the_scaled_limits(
 
 def test_a_timed_path_is_within_a_tenth_of_the_time_optimal_duration():
     backend, path = panda_path([0.0, 0.25, 0.1], max_step=0.05)
-    limits = joint_limits(backend.model)
     # the optimum of the same joint path, timed on a grid 16 times finer
-    fine = np.linspace(0.0, 1.0, 16 * (len(path.theta) - 1) + 1)
-    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path.theta, axis=0),
-                                                          axis=1))))
-    from scipy.interpolate import CubicSpline
-    dense = CubicSpline(arc, path.theta)(fine * arc[-1])
-    optimum = time_path(dense, limits).duration
+    optimum = optimal_duration(path.theta, joint_limits(backend.model))
     assert optimum <= path.times[-1] <= 1.1 * optimum
+
+
+def test_a_long_path_with_corners_is_timed_on_fewer_gridpoints_within_its_limits():
+    """A square of 600 points 1 mm apart: every limit kept, within 1.1x of the optimum."""
+    backend = backend_of('panda')
+    start = backend.tip_poses(PANDA_START)[0]
+    corners = []
+    for offset in ((0.0, 0.15, 0.0), (0.0, 0.15, 0.15), (0.0, 0.0, 0.15), (0.0, 0.0, 0.0)):
+        corner = start.copy()
+        corner[:3, 3] += offset
+        corners.append(corner)
+    path = solve_path(backend, corners, PANDA_START, PATIENT, max_step=0.001,
+                      jump_threshold=0.2)
+    assert path.reason == 'success' and path.points == 600
+    limits = joint_limits(backend.model)
+    assert len(_gridpoints(*_spline_terms(path.theta), limits.velocity,
+                           limits.acceleration)[0]) < 300
+    assert_within_limits(path.times, path.theta, path.velocities, path.accelerations, limits)
+    optimum = optimal_duration(path.theta, limits, refinement=4)
+    assert optimum * (1 - 1e-3) <= path.times[-1] <= 1.1 * optimum
+
+
+def _spline_terms(theta):
+    """Return (arc (p,), q' (p, m), q'' (p, m)) of the cubic spline time_path times."""
+    from ik_service.solvers.timing import _toppra
+
+    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(theta, axis=0), axis=1))))
+    spline = _toppra()[0].SplineInterpolator(arc, theta)
+    return arc, spline(arc, 1), spline(arc, 2)
 
 
 def test_joints_without_limits_get_moveits_defaults_and_a_yaml_overrides_them():
@@ -193,6 +219,28 @@ def test_a_joint_without_a_velocity_limit_never_gets_time_zero():
     assert timing.duration >= 2.0 * math.sqrt(1.0 / DEFAULT_ACCELERATION) * (1 - 1e-6)
     with pytest.raises(InvalidInputError, match='velocity limits must be 2 finite numbers'):
         time_path(theta, JointLimits(np.array([math.inf, 1.0]), limits.acceleration))
+
+
+def test_points_that_repeat_are_a_nanosecond_apart_at_least():
+    """A trajectory message counts nanoseconds: closer times would be equal there."""
+    # the first point repeated (a path from the seed's own pose), twice more, one on the way
+    # and the last: each was timed apart by 1e-12 rad and TOPP-RA stopped there
+    line = [np.array([0.1, -0.2]) + np.array([0.02, 0.01]) * k for k in range(12)]
+    limits = JointLimits(np.array([1.0, 2.0]), np.array([3.0, 3.0]))
+    for theta in (np.array(line[:1] + line), np.array(line[:1] * 3 + line[1:4] + line[3:]
+                                                      + line[-1:])):
+        for path in (theta[:8], theta):  # timed on its midpoints too, and on its points
+            assert_a_message_keeps_its_times_apart(time_path(path, limits).times)
+    still = time_path(np.array(line[:1] * 3), limits)
+    assert still.times.tolist() == [0.0, MIN_STEP, 2 * MIN_STEP]
+    assert not np.any(still.velocities) and not np.any(still.accelerations)
+
+
+def assert_a_message_keeps_its_times_apart(times):
+    """Check that times (p,) [s] stay strictly increasing in whole nanoseconds."""
+    assert np.all(np.diff(times) >= MIN_STEP * (1 - 1e-6))
+    nanoseconds = [int(round(t * 1e9)) for t in times]
+    assert all(b > a for a, b in zip(nanoseconds, nanoseconds[1:]))
 
 
 def test_a_closed_form_angle_on_a_joint_limit_is_kept_whatever_the_ratio_rounds_to():
