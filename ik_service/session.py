@@ -24,6 +24,7 @@ from ik_service.collision.geometry import RobotGeometry
 from ik_service.core.errors import CollisionGeometryError, CollisionUnavailableError
 from ik_service.core.model import build_full_model, RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
+from ik_service.core.srdf import parse_srdf
 from ik_service.core.urdf import parse_urdf
 from ik_service.reference.cross_check import cross_check
 from ik_service.solvers import IKTarget, Solver
@@ -104,7 +105,8 @@ class RobotSession:
         (None if it came as text). A robot whose geometry cannot be loaded still loads, for
         solves that ignore collisions: `geometry` is then None and `geometry_problem` says
         why (a mesh not found names its link and path). An SRDF that is not one raises
-        SemanticDescriptionError: the robot is refused with the reason.
+        SemanticDescriptionError: the robot is refused with the reason. `semantics` is the
+        SRDF's groups and states (`parse_srdf`), or None without an SRDF.
         A KinematicsMismatchError (a URDFError) refuses a robot Pinocchio and the
         reference read differently; `agreement` says how closely they agreed otherwise,
         and `cross_check_error` is its largest difference (for the diagnostics).
@@ -121,6 +123,7 @@ class RobotSession:
         self.tip_frame = self.model.tip_frames[0]
         self.all_joint_names = frozenset(self.model.joint_names) | frozenset(
             self.model.locked_joints)
+        self.semantics = None if not srdf_xml else parse_srdf(srdf_xml, self.urdf_tree)
         self.geometry, self.geometry_problem = None, ''
         try:
             self.geometry = RobotGeometry(self.urdf_tree, self._full, urdf_path, package_dirs,
@@ -135,14 +138,26 @@ class RobotSession:
         self._lock = threading.Lock()
         self._local = threading.local()
 
-    def model_for(self, tip_frames):
+    def model_for(self, tip_frames, bounds=None):
         """
         Return the RobotModel whose tips are `tip_frames` (a tuple), built once if kept.
 
         The default tips are always at hand; others are cross-checked at their tips when
         built and kept in the LRU cache. The core's errors for tips the robot cannot
         solve (`RobotModel`); a request's tips are checked before, by the pipeline.
+        bounds: None, or (lower, upper) tuples (m,) [rad | m] narrowing that model's limits
+        (`RobotModel.bounded`), kept in the same cache, so repeated bounds reuse one
+        model and its solver.
         """
+        if bounds is not None:
+            key = (tip_frames, bounds)
+            with self._lock:
+                model = self._models.get(key)
+            if model is None:
+                model = self.model_for(tip_frames).bounded(*bounds)
+                with self._lock:
+                    self._models.put(key, model)
+            return model
         if tip_frames == self.model.tip_frames:
             return self.model
         with self._lock:

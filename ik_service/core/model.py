@@ -309,6 +309,24 @@ class RobotModel:
         _, (reduced,) = pin.buildReducedModel(full, [geometry_model], locked_ids, q_locked)
         return reduced
 
+    def bounded(self, lower, upper):
+        """
+        Return a copy of this model whose limits are lower and upper (m,) [rad | m].
+
+        The kinematics are this model's (shared); the caller narrows the limits within this
+        model's (a joint held at a value has lower = upper). InvalidInputError if a bound
+        is not finite where the limit is, or lower > upper.
+        """
+        lower = np.array(lower, dtype=np.float64).reshape(self.m)
+        upper = np.array(upper, dtype=np.float64).reshape(self.m)
+        if np.isnan(lower).any() or np.isnan(upper).any() or np.any(lower > upper):
+            raise InvalidInputError('joint bounds must be numbers with lower <= upper')
+        model = copy.copy(self)
+        model.lower, model.upper = lower, upper
+        model.lower.flags.writeable = model.upper.flags.writeable = False
+        model._bounded = np.isfinite(lower) & np.isfinite(upper)
+        return model
+
     def check_joint_vector(self, theta):
         """Return theta as a fresh (m,) float64 array; raise InvalidInputError if malformed."""
         try:

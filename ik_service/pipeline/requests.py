@@ -47,7 +47,10 @@ class Request:
     seed_positions: the seed by joint name (empty: none given; a batch may give one seed
     per target, target by target); settings: the request fields of
     `ik_service.pipeline.options.FIELDS` it carries {field: value}; collisions: one of the
-    COLLISIONS_* values; locked_joints: joints held at their seed value (closed forms).
+    COLLISIONS_* values; locked_joints: joints held at their seed value (closed forms);
+    group: an SRDF planning group ('' = none): its tip is the tip of a tip left '', and
+    the solved joints outside it are held at their seed values (`ik_service.pipeline.groups`);
+    joint_bounds: (joint, lower, upper) triples [rad | m] narrowing the joints' limits.
     """
 
     tips: tuple = ('',)
@@ -59,3 +62,5 @@ class Request:
     settings: dict = dataclasses.field(default_factory=dict)
     collisions: int = COLLISIONS_PARAMETER
     locked_joints: tuple = ()
+    group: str = ''
+    joint_bounds: tuple = ()

@@ -11,6 +11,7 @@ interface. Stages: `ik_service.pipeline.stages`.
 import collections
 
 from ik_service.pipeline.errors import Code, RequestError
+from ik_service.pipeline.groups import group_tips, held
 from ik_service.pipeline.stages import (
     batch_poses,
     batch_seeds,
@@ -52,8 +53,9 @@ def solve(context, request):
         raise RequestError(Code.INVALID_REQUEST,
                            f'{len(request.targets)} targets for {len(request.tips)} tip frames: '
                            'extra_tip_frames and extra_targets pair one to one')
-    model = model_for_tips(session, request.tips)
+    model = model_for_tips(session, group_tips(session, request))
     theta = seed(session, model, request, context.last_solution, context.robot_joints)
+    model = held(session, model, request, theta)
     targets = [place(session, model, theta, tip, target)
                for tip, target in zip(model.tip_frames, request.targets)]
     options = solver_options(context, request)
@@ -73,9 +75,10 @@ def path(context, request, progress=None):
     session = robot(context)
     if not request.targets:
         raise RequestError(Code.INVALID_REQUEST, 'waypoints is empty: give at least one pose')
-    model = model_for_tips(session, request.tips[:1])
+    model = model_for_tips(session, group_tips(session, request)[:1])
     tip = model.tip_frames[0]
     theta = seed(session, model, request, context.last_solution, context.robot_joints)
+    model = held(session, model, request, theta)
     poses = [place(session, model, theta, tip, waypoint).target_in_base
              for waypoint in request.targets]
     steps = path_steps(context, request)
@@ -97,12 +100,13 @@ def batch(context, request):
     if count > limit:
         raise RequestError(Code.INVALID_REQUEST, f'{count} targets: a batch takes at most '
                            f'{limit} (parameter batch.max_targets)')
-    model = model_for_tips(session, request.tips[:1])
+    model = model_for_tips(session, group_tips(session, request)[:1])
     seeds = batch_seeds(session, model, request, count)
     if seeds is None:  # no seed given: the robot's measured joints, if known
         seeds = measured(model, context.robot_joints)
     poses, invalid = batch_poses(request)
     at = model.mid_configuration() if seeds is None else np.atleast_2d(seeds)[0]
+    model = held(session, model, request, at)
     placed = frame_in_base(session, model, at, request.frame, 'frame_id')
     if placed is not None:
         poses = np.einsum('ij,njk->nik', placed, poses)
