@@ -359,3 +359,37 @@ def test_a_batch_over_ros_takes_the_scene(panda_node, ros_client, panda, mid_pos
         assert ros_client.call(SolveBatch, service, request).solved == [True] * 3
     finally:
         _apply(ros_client, _obstacle('', Obstacle.REMOVE))
+
+
+def test_an_srdf_group_chooses_the_tip_and_names_its_groups_on_every_interface(
+        panda_node, ros_client, panda, mid_poses):
+    from ik_service_interfaces.srv import SolveBatch, SolvePath
+
+    model = panda[0]
+    theta, tip, _ = mid_poses
+    solved = _solve_in_group(ros_client, model, theta, tip, 'arm')
+    assert solved.success, solved.message
+    assert solved.joint_names == list(model.joint_names)
+    unknown = _solve_in_group(ros_client, model, theta, tip, 'legs')
+    assert unknown.error_code == SolveIK.Response.INVALID_GROUP_NAME
+    assert 'groups are: arm, arm_and_hand, hand' in unknown.message
+    away = _solve_in_group(ros_client, model, theta, tip, 'hand', tip_frame='panda_hand_tcp')
+    assert away.error_code == SolveIK.Response.INVALID_LINK_NAME
+    assert "group 'hand' moves none of the joints" in away.message
+    target = Pose()
+    target.orientation.w = 1.0
+    for kind, service, request in (
+            (SolvePath, 'solve_path', SolvePath.Request(group='legs',
+                                                        waypoints=[SolveIK.Request().target])),
+            (SolveBatch, 'solve_batch', SolveBatch.Request(group='legs', targets=[target]))):
+        answer = ros_client.call(kind, f'{NAMESPACE}/ik_service/{service}', request)
+        assert answer.error_code == kind.Response.INVALID_GROUP_NAME, answer.message
+        assert 'groups are: arm, arm_and_hand, hand' in answer.message
+
+
+def _solve_in_group(ros_client, model, theta, tip_pose, group, tip_frame=''):
+    request = SolveIK.Request(group=group, tip_frame=tip_frame)
+    request.target.pose = matrix_to_pose(tip_pose)
+    request.seed_names = list(model.joint_names)
+    request.seed_positions = theta.tolist()
+    return ros_client.call(SolveIK, SOLVE, request)

@@ -9,26 +9,20 @@ INVALID_OBJECT_NAME for an unknown id, FRAME_TRANSFORM_FAILURE for an unknown fr
 INVALID_REQUEST for anything else malformed; NO_ROBOT_MODEL before the first robot.
 """
 
-from ik_service.collision.scene import BOX, CONE, CYLINDER, Obstacle, Shape, SPHERE
+from ik_service.collision.scene import Obstacle
 from ik_service.core.errors import IKError, InvalidInputError
 from ik_service.pipeline.errors import Code, error_of, RequestError
 from ik_service.pipeline.stages import robot
 from ik_service.ros.boundary import guard, serve
-from ik_service.ros.conversions import pose_to_matrix
+from ik_service.ros.conversions import MAX_OPERATIONS, pose_to_matrix, primitive_shapes
 from ik_service_interfaces.msg import Obstacle as ObstacleMessage
 from ik_service_interfaces.msg import Obstacles
 from ik_service_interfaces.srv import ApplyObstacles
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from shape_msgs.msg import SolidPrimitive
 
-#: shape_msgs/SolidPrimitive types the scene takes, by their core kind.
-SHAPE_KINDS = {SolidPrimitive.BOX: BOX, SolidPrimitive.SPHERE: SPHERE,
-               SolidPrimitive.CYLINDER: CYLINDER, SolidPrimitive.CONE: CONE}
 OPERATIONS = {ObstacleMessage.ADD: 'ADD', ObstacleMessage.REMOVE: 'REMOVE',
               ObstacleMessage.MOVE: 'MOVE'}
 
-#: The most operations one message or call may carry.
-MAX_OPERATIONS = 10000
 #: Obstacles: every operation, in order, kept for a late node (a publisher's history).
 OBSTACLES_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -72,24 +66,6 @@ class ObstacleInterfaces:
               lambda code, text: logger.error(f'obstacles from the topic rejected: {text}'))
 
 
-def _shapes(message, what):
-    """Return the Shapes of an ADD message; InvalidInputError if they are malformed."""
-    if len(message.primitive_poses) != len(message.primitives):
-        raise InvalidInputError(f'{what}: {len(message.primitives)} primitives but '
-                                f'{len(message.primitive_poses)} primitive_poses')
-    shapes = []
-    for j, (primitive, pose) in enumerate(zip(message.primitives, message.primitive_poses)):
-        kind = SHAPE_KINDS.get(primitive.type)
-        if kind is None:
-            raise InvalidInputError(
-                f'{what}: primitive {j} has type {primitive.type}; the types are BOX (1), '
-                'SPHERE (2), CYLINDER (3) and CONE (4)')
-        shapes.append(Shape.of(kind, primitive.dimensions,
-                               pose_to_matrix(pose, f'{what} primitive {j}'),
-                               f'{what} primitive {j}'))
-    return shapes
-
-
 def scene_after(scene, messages, base_frame):
     """
     Return the Scene after the operations of `messages` (Obstacle messages), in order.
@@ -111,7 +87,7 @@ def scene_after(scene, messages, base_frame):
             elif message.operation == ObstacleMessage.ADD:
                 scene = scene.add(Obstacle.of(message.id, frame,
                                               pose_to_matrix(message.pose, what),
-                                              _shapes(message, what)))
+                                              primitive_shapes(message, what)))
             else:
                 raise InvalidInputError(
                     f'{what}: unknown operation {message.operation}; operations are: '

@@ -6,16 +6,25 @@ They are shared by the interface modules, which map messages and nothing else.
 
 from array import array
 
+from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Pose
+from ik_service.collision.scene import BOX, CONE, CYLINDER, Shape, SPHERE
 from ik_service.core import InvalidInputError
 from ik_service.core.pose import matrix_to_quaternion, pose_matrix
 from ik_service.pipeline.errors import Code, RequestError
 from ik_service.pipeline.requests import StampedPose
 import numpy as np
 from sensor_msgs.msg import JointState
+from shape_msgs.msg import SolidPrimitive
+from trajectory_msgs.msg import JointTrajectoryPoint
 
 # The name of every error code of the interfaces, {value: name}.
 CODE_NAMES = {int(code): code.name for code in Code}
+#: shape_msgs/SolidPrimitive types the scene takes, by their core kind.
+SHAPE_KINDS = {SolidPrimitive.BOX: BOX, SolidPrimitive.SPHERE: SPHERE,
+               SolidPrimitive.CYLINDER: CYLINDER, SolidPrimitive.CONE: CONE}
+#: The most obstacle operations one message or call may carry (every scene interface).
+MAX_OPERATIONS = 10000
 
 
 def pose_values(pose):
@@ -65,3 +74,43 @@ def joint_state_message(model, theta, stamp):
     message.name = list(model.joint_names)
     message.position = theta.tolist()
     return message
+
+
+def duration(seconds):
+    """Return the builtin_interfaces/Duration of a time [s] >= 0 (nanosec < 1e9)."""
+    whole, nanoseconds = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+    return Duration(sec=whole, nanosec=nanoseconds)
+
+
+def fill_trajectory(trajectory, model, path):
+    """Fill a trajectory_msgs/JointTrajectory with a PathResult's timed points of `model`."""
+    trajectory.joint_names = list(model.joint_names)
+    trajectory.points = [
+        JointTrajectoryPoint(positions=theta.tolist(), velocities=velocity.tolist(),
+                             accelerations=acceleration.tolist(),
+                             time_from_start=duration(seconds))
+        for theta, velocity, acceleration, seconds
+        in zip(path.theta, path.velocities, path.accelerations, path.times)]
+
+
+def primitive_shapes(message, what):
+    """
+    Return the Shapes of a message's primitives and primitive_poses; InvalidInputError if bad.
+
+    message: an ADD ik_service_interfaces/Obstacle or a moveit_msgs/CollisionObject (both
+    have the two fields); what: the entry, for the messages.
+    """
+    if len(message.primitive_poses) != len(message.primitives):
+        raise InvalidInputError(f'{what}: {len(message.primitives)} primitives but '
+                                f'{len(message.primitive_poses)} primitive_poses')
+    shapes = []
+    for j, (primitive, pose) in enumerate(zip(message.primitives, message.primitive_poses)):
+        kind = SHAPE_KINDS.get(primitive.type)
+        if kind is None:
+            raise InvalidInputError(
+                f'{what}: primitive {j} has type {primitive.type}; the types are BOX (1), '
+                'SPHERE (2), CYLINDER (3) and CONE (4)')
+        shapes.append(Shape.of(kind, primitive.dimensions,
+                               pose_to_matrix(pose, f'{what} primitive {j}'),
+                               f'{what} primitive {j}'))
+    return shapes

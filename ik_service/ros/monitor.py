@@ -10,6 +10,8 @@ scene's lock, in order).
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ik_service.pipeline.errors import Code
+from ik_service.pipeline.groups import group_tips
+from ik_service.pipeline.requests import Request
 from ik_service.ros import diagnostics
 from ik_service.ros.conversions import CODE_NAMES
 from ik_service.ros.markers import MarkerPublisher, obstacle_markers
@@ -47,7 +49,8 @@ class Monitor:
         self._solves.record(answer.success, answer.solve_time, answer.error_code,
                             answer.message)
         if answer.positions and self._drawing():
-            self._markers.offer(session, (request.tip_frame or session.tip_frame,)
+            tips = group_tips(session, Request(tips=(request.tip_frame,), group=request.group))
+            self._markers.offer(session, (tips[0] or session.tip_frame,)
                                 + tuple(request.extra_tip_frames), answer.positions,
                                 answer.tip_errors, answer.success)
 

@@ -53,7 +53,7 @@ def request_of(message):
         frame=message.frame_id, seed_names=tuple(message.seed_names),
         seed_positions=tuple(message.seed_positions),
         settings={name: getattr(message, name) for name in SOLVER_FIELDS},
-        collisions=message.collisions)
+        collisions=message.collisions, group=message.group)
 
 
 def fill(response, batched, started):

@@ -66,7 +66,7 @@ def request_of(message):
             for i, pose in enumerate(message.extra_targets)),
         seed_names=tuple(message.seed_names), seed_positions=tuple(message.seed_positions),
         settings={name: getattr(message, name) for name in SOLVER_FIELDS},
-        collisions=message.collisions)
+        collisions=message.collisions, group=message.group)
 
 
 def fill(response, solved, started):

@@ -9,18 +9,16 @@ the response or result.
 
 import time
 
-from builtin_interfaces.msg import Duration
 from ik_service.pipeline import run
 from ik_service.pipeline.errors import code_of_reason
 from ik_service.pipeline.options import PATH_FIELDS, SOLVER_FIELDS
 from ik_service.pipeline.requests import Request
 from ik_service.ros.boundary import serve
-from ik_service.ros.conversions import stamped_pose
+from ik_service.ros.conversions import fill_trajectory, stamped_pose
 from ik_service.solvers.path import SUCCESS
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolvePath
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from trajectory_msgs.msg import JointTrajectoryPoint
 
 
 class SolvePathInterfaces:
@@ -101,26 +99,13 @@ def request_of(message):
                       for i, pose in enumerate(message.waypoints)),
         seed_names=tuple(message.seed_names), seed_positions=tuple(message.seed_positions),
         settings={name: getattr(message, name) for name in SOLVER_FIELDS + PATH_FIELDS},
-        collisions=message.collisions)
-
-
-def _duration(seconds):
-    """Return the builtin_interfaces/Duration of a time [s] >= 0 (nanosec < 1e9)."""
-    whole, nanoseconds = divmod(int(round(seconds * 1e9)), 1_000_000_000)
-    return Duration(sec=whole, nanosec=nanoseconds)
+        collisions=message.collisions, group=message.group)
 
 
 def fill(response, planned, started):
     """Fill `response` (a SolvePath response or action result) from a Planned; return it."""
     model, path = planned
-    trajectory = response.trajectory
-    trajectory.joint_names = list(model.joint_names)
-    trajectory.points = [
-        JointTrajectoryPoint(positions=theta.tolist(), velocities=velocity.tolist(),
-                             accelerations=acceleration.tolist(),
-                             time_from_start=_duration(seconds))
-        for theta, velocity, acceleration, seconds
-        in zip(path.theta, path.velocities, path.accelerations, path.times)]
+    fill_trajectory(response.trajectory, model, path)
     response.success = path.reason == SUCCESS
     response.error_code = int(code_of_reason(path.reason))
     response.message = path.message
