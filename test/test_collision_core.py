@@ -1,9 +1,10 @@
 """
 Collision-aware IK without ROS: real Panda meshes and SRDF, real scenes, independent checks.
 
-The judge of every "collision-free" is `independent_collision`: Pinocchio's model of the
-whole URDF (no reduction), its own GeometryModel from the URDF and the SRDF, obstacles hung
-on the world, and coal's check: nothing of ik_service.collision is used there.
+The judge of every "collision-free" is `independent_collision` (ik_testing.collision_judge):
+Pinocchio's model of the whole URDF (no reduction), its own GeometryModel from the URDF and
+the SRDF, obstacles hung on the world, and coal's check: nothing of ik_service.collision
+is used there.
 """
 
 import os
@@ -22,14 +23,12 @@ from ik_service.core.robots import example_robot_data_dir
 from ik_service.core.urdf import parse_urdf
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service.solvers.result import IN_COLLISION
+from ik_testing.collision_judge import independent_collision, PANDA_SRDF, PANDA_URDF, SHARE
 import numpy as np
 import pinocchio as pin
 import pytest
 
 ROBOTS = example_robot_data_dir()
-PANDA_URDF = os.path.join(ROBOTS, 'panda_description', 'urdf', 'panda.urdf')
-PANDA_SRDF = os.path.join(ROBOTS, 'panda_description', 'srdf', 'panda.srdf')
-SHARE = os.path.dirname(os.path.dirname(ROBOTS))  # holds example-robot-data/
 OPTIONS = SolverOptions(orientation_weight=1.0, timeout=0.5, max_restarts=100000)
 
 
@@ -53,35 +52,6 @@ def panda_geometry():
     geometry = RobotGeometry(tree, full, PANDA_URDF, (), open(PANDA_SRDF).read())
     model = RobotModel(open(PANDA_URDF).read(), tree=tree, full=full)
     return model, geometry, PinocchioBackend(model)
-
-
-def independent_collision(model, theta, obstacles, padding=0.0):
-    """
-    Return whether Panda collides at theta (m,) by a check built apart from ik_service.
-
-    obstacles: [(name, (4, 4) obstacle_in_base, coal shape)] on the world (panda_link0 is
-    the URDF's root, at the world's origin). Locked joints (the fingers) at 0.
-    """
-    import coal
-
-    full = pin.buildModelFromUrdf(PANDA_URDF)
-    geometry = pin.buildGeomFromUrdf(full, PANDA_URDF, pin.COLLISION, package_dirs=[SHARE])
-    geometry.addAllCollisionPairs()
-    pin.removeCollisionPairs(full, geometry, PANDA_SRDF)
-    robot = geometry.ngeoms
-    for name, pose, shape in obstacles:
-        index = geometry.addGeometryObject(pin.GeometryObject(name, 0, 0, pin.SE3(pose), shape))
-        for r in range(robot):
-            geometry.addCollisionPair(pin.CollisionPair(r, index))
-    q = pin.neutral(full)
-    for name, value in zip(model.joint_names, theta):
-        q[full.joints[full.getJointId(name)].idx_q] = value
-    data, geometry_data = full.createData(), geometry.createData()
-    for request in geometry_data.collisionRequests:
-        request.security_margin = padding
-    assert isinstance(obstacles, list) and all(isinstance(o[2], coal.ShapeBase)
-                                               for o in obstacles)
-    return pin.computeCollisions(full, data, geometry, geometry_data, q, False)
 
 
 def test_panda_with_its_srdf_is_free_at_its_mid_configuration(panda_geometry):
