@@ -26,12 +26,13 @@ def fail(response, code, message, started):
     return response
 
 
-def serve(logger, what, response_type, call, refused=None):
+def serve(logger, what, response_type, call, refused=None, failed=fail):
     """
     Return call() (a response), or a fresh `response_type` filled as the failure it raised.
 
     what: the interface, for the log line of an unexpected error; refused: None or a
-    function filling a refused response further (e.g. the scene's ids).
+    function filling a refused response further (e.g. the scene's ids); failed(response,
+    code, message, started): fills a failure (`fail`: the node's flat fields).
     """
     started = time.perf_counter()
     try:
@@ -41,7 +42,7 @@ def serve(logger, what, response_type, call, refused=None):
         if mapped is None:
             logger.error(f'{what} failed unexpectedly: {exc!r}')
             mapped = Code.FAILURE, f'internal error: {exc!r}'
-        response = fail(response_type(), *mapped, started)
+        response = failed(response_type(), *mapped, started)
         if refused is not None:
             refused(response)
         return response

@@ -5,8 +5,8 @@ Interfaces (each a module that maps its messages onto `ik_service.pipeline` and 
 else): ~/solve (`solve_ik`), ~/solve_all (`solve_all`), ~/solve_path as a service and an
 action (`solve_path`), ~/solve_batch (`solve_batch`), ~/apply_obstacles and ~/obstacles
 (`apply_obstacles`), ~/target_pose and the joint states (`target_pose`); /diagnostics and
-the markers (`monitor`). The robot's source is `robot_source`, the obstacle scene a
-`SceneStore`.
+the markers (`monitor`); MoveIt's interfaces when moveit_msgs is there (`moveit`). The
+robot's source is `robot_source`, the obstacle scene a `SceneStore`.
 
 Executors and threads: five executors, each spun by a thread of its own, so that service
 calls, parameter changes, the target stream and the timers never wait on one another.
@@ -49,7 +49,7 @@ import threading
 from ik_service.collision.store import SceneStore
 from ik_service.core import IKError
 from ik_service.pipeline.requests import Context
-from ik_service.ros import diagnostics, parameters
+from ik_service.ros import diagnostics, moveit, parameters
 from ik_service.ros.apply_obstacles import ObstacleInterfaces
 from ik_service.ros.boundary import StartupError
 from ik_service.ros.lanes import Lanes
@@ -130,6 +130,8 @@ class IKServiceNode(Node):
         SolveBatchService(self, planner, SERVICE_QOS, planning, self._lanes)
         self._following = TargetFollowing(self, follower, values, input_group, self._monitor)
         ObstacleInterfaces(self, self._scene, input_group)
+        moveit.serve(self, values, (solver, planner, planning, input_group), self._scene,
+                     SERVICE_QOS)
         self.create_subscription(String, values[URDF + '_topic'], self._on_robot_description,
                                  LATCHED_QOS, callback_group=input_group)
         self.create_subscription(String, values[SRDF + '_topic'],

@@ -124,6 +124,16 @@ SPECS = (
     _node('markers.max_rate', 10.0,
           'most visualization_msgs/MarkerArray updates a second on ~/markers (target, '
           'reached pose, error); 0 = no markers', low=0.0, high=1000.0, unit='Hz'),
+    _node('moveit.enabled', True,
+          "serve MoveIt's interfaces (/compute_ik, /compute_fk, /compute_cartesian_path, "
+          'the planning scene) when moveit_msgs can be imported', read_only=True),
+    _node('moveit.require', False,
+          'refuse to start when moveit_msgs cannot be imported (else one log line, and '
+          'everything else is served)', read_only=True),
+    _node('moveit.namespace', '',
+          "namespace of MoveIt's interfaces: empty = move_group's absolute names "
+          "(/compute_ik ...); '/arm' gives /arm/compute_ik; a relative one is in the "
+          "node's namespace", read_only=True),
 )
 
 BY_NAME = {spec.name: spec for spec in SPECS}
