@@ -170,7 +170,7 @@ def test_compute_fk_gives_the_independent_poses_in_the_base_and_in_a_link(
 
 
 def test_a_collision_box_changes_the_answer_to_one_free_by_an_independent_check(
-        arm, check, ros_client):
+        arm, check, ros_client, node):
     import coal
 
     target = check.fk(np.array(MID), TIP)
@@ -183,7 +183,7 @@ def test_a_collision_box_changes_the_answer_to_one_free_by_an_independent_check(
     arm.add_collision_box('box', (0.06, 0.06, 0.06), position=tuple(elbow),
                           quat_xyzw=(0.0, 0.0, 0.0, 1.0))
     try:
-        assert wait_for(lambda: _world_ids(ros_client) == ['box'], timeout=10.0)
+        assert wait_for(lambda: _world_ids(ros_client) == ['box'], timeout=10.0), node.output
         answer = arm.compute_ik(*_pose_of(target), start_joint_state=first.tolist(),
                                 timeout_sec=CALL_TIMEOUT)
         assert answer is not None, arm.last_failure
@@ -385,7 +385,7 @@ def test_without_moveit_msgs_the_node_logs_one_line_and_serves_the_rest(
         [str(tmp_path)] + [p for p in sys.path if p]))
     from ik_testing.processes import IK_NODE
 
-    process = ChildProcess([IK_NODE, '--ros-args', '-r', '__ns:=/no_moveit', '-p',
+    process = ChildProcess([IK_NODE, '--ros-args', '-r', '__ns:=/bare', '-p',
                             'robot_description_file:=' + PANDA_URDF], env=env)
     try:
         assert wait_for(lambda: 'are off' in process.output, timeout=60.0), process.output
@@ -393,11 +393,11 @@ def test_without_moveit_msgs_the_node_logs_one_line_and_serves_the_rest(
         assert len(lines) == 1 and 'blocked by the test' in lines[0], lines
         request = SolveIK.Request(tip_frame=TIP)
         request.target = _stamped(check.fk(np.array(MID), TIP))
-        solved = ros_client.solve(request, '/no_moveit/ik_service/solve')
+        solved = ros_client.solve(request, '/bare/ik_service/solve')
         assert solved.success, solved.message
     finally:
         assert process.stop() == 0, process.output
-    required = ChildProcess([IK_NODE, '--ros-args', '-r', '__ns:=/no_moveit', '-p',
+    required = ChildProcess([IK_NODE, '--ros-args', '-r', '__ns:=/bare', '-p',
                              'robot_description_file:=' + PANDA_URDF, '-p',
                              'moveit.require:=true'], env=env)
     assert required.process.wait(timeout=60.0) == 1, required.output

@@ -3,8 +3,9 @@ MoveIt's planning scene, on the node's one obstacle scene (the SceneStore of ~/a
 
 - /collision_object (moveit_msgs/CollisionObject): ADD (replacing an object of the same id),
   REMOVE (an empty id: every world object), APPEND (an unknown id: ADD) and MOVE; primitives
-  (box, sphere, cylinder, cone) and shape_msgs meshes, each at its pose in the object, the
-  object at `pose` in header.frame_id ('' = the base frame).
+  (box, sphere, cylinder, cone) and shape_msgs meshes, each at its pose in the object (one
+  without a pose at the object's origin, as MoveIt takes it), the object at `pose` in
+  header.frame_id ('' = the base frame).
 - /attached_collision_object: object.operation ADD attaches an object to link_name with its
   touch_links (the object's shapes if it has any, else the world object of that id, kept
   where it is); REMOVE detaches it (an empty id: all, of link_name if one is named) back
@@ -21,7 +22,9 @@ and every solve see it; a bad message is logged (a topic) or answered false (a s
 and changes nothing.
 """
 
-from geometry_msgs.msg import Point
+import collections
+
+from geometry_msgs.msg import Point, Pose, Quaternion
 from ik_service.collision.scene import MESH, Obstacle, Scene, Shape
 from ik_service.core.errors import IKError, InvalidInputError
 from ik_service.pipeline import forward
@@ -50,6 +53,8 @@ from shape_msgs.msg import Mesh, MeshTriangle, SolidPrimitive
 #: move_group's subscriptions: reliable, a deep queue (a scene is often sent as a burst).
 SCENE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 PRIMITIVE_TYPES = {kind: value for value, kind in SHAPE_KINDS.items()}
+#: An object's primitives and their poses, as `primitive_shapes` takes them.
+_Primitives = collections.namedtuple('_Primitives', 'primitives primitive_poses')
 OPERATIONS = {CollisionObject.ADD: 'ADD', CollisionObject.REMOVE: 'REMOVE',
               CollisionObject.APPEND: 'APPEND', CollisionObject.MOVE: 'MOVE'}
 
@@ -173,22 +178,31 @@ class _Placing:
         return self.link(obstacle.frame) @ obstacle.obstacle_in_frame
 
 
-def _mesh_shapes(message, what):
-    """Return the Shapes of a CollisionObject's meshes and mesh_poses."""
-    if len(message.mesh_poses) != len(message.meshes):
-        raise InvalidInputError(f'{what}: {len(message.meshes)} meshes but '
-                                f'{len(message.mesh_poses)} mesh_poses')
-    return [Shape.mesh([(p.x, p.y, p.z) for p in mesh.vertices],
-                       [tuple(t.vertex_indices) for t in mesh.triangles],
-                       pose_to_matrix(pose, f'{what} mesh {j}'), f'{what} mesh {j}')
-            for j, (mesh, pose) in enumerate(zip(message.meshes, message.mesh_poses))]
+def _poses(shapes, poses, kind, what):
+    """
+    Return the poses of `shapes`: `poses`, an identity for each shape without one.
+
+    As MoveIt takes them (pymoveit2 sends none): InvalidInputError for more poses than shapes.
+    """
+    if len(poses) > len(shapes):
+        raise InvalidInputError(f'{what}: {len(shapes)} {kind} but {len(poses)} {kind[:-1]}'
+                                '_poses')
+    return list(poses) + [Pose(orientation=Quaternion(w=1.0))] * (len(shapes) - len(poses))
 
 
 def _shapes(message, what):
     """Return the Shapes of a CollisionObject (primitives, then meshes); planes are refused."""
     if message.planes:
         raise InvalidInputError(f'{what}: planes are not supported; use a thin box')
-    return primitive_shapes(message, what) + _mesh_shapes(message, what)
+    primitives = _Primitives(message.primitives, _poses(message.primitives,
+                                                        message.primitive_poses,
+                                                        'primitives', what))
+    mesh_poses = _poses(message.meshes, message.mesh_poses, 'meshes', what)
+    return primitive_shapes(primitives, what) + [
+        Shape.mesh([(p.x, p.y, p.z) for p in mesh.vertices],
+                   [tuple(t.vertex_indices) for t in mesh.triangles],
+                   pose_to_matrix(pose, f'{what} mesh {j}'), f'{what} mesh {j}')
+        for j, (mesh, pose) in enumerate(zip(message.meshes, mesh_poses))]
 
 
 def world_change(scene, message, placing, what):
