@@ -347,7 +347,8 @@ def test_an_unreachable_pose_is_no_ik_solution_after_its_timeout(arm, check, ros
                           timeout_sec=CALL_TIMEOUT) is None
 
 
-def test_joints_outside_the_group_and_joint_constraints_bound_the_answer(check, ros_client):
+def test_joints_outside_the_group_and_joint_constraints_bound_the_answer(
+        node, check, ros_client):
     target = check.fk(np.array(MID), TIP)
     seed = list(MID)
     seed[6] = 0.4
@@ -366,7 +367,42 @@ def test_joints_outside_the_group_and_joint_constraints_bound_the_answer(check, 
     assert check.reaches(ARM, positions, [(TIP, _stamped(target))]) == ''
 
 
-def test_position_constraints_are_refused_not_ignored(check, ros_client):
+def test_several_tips_are_solved_together_by_ik_link_names(node, check, ros_client):
+    theta = check.random_theta(np.random.default_rng(9))
+    tips = [TIP, 'panda_link4']
+    request = _ik_request(np.eye(4))
+    request.ik_request.ik_link_name = ''
+    request.ik_request.ik_link_names = tips
+    request.ik_request.pose_stamped_vector = [_stamped(check.fk(theta, tip)) for tip in tips]
+    response = ros_client.call(GetPositionIK, '/compute_ik', request)
+    assert response.error_code.val == MoveItErrorCodes.SUCCESS, response.error_code.message
+    positions = _arm_positions(response.solution.joint_state)
+    assert check.reaches(ARM, positions, [(tip, _stamped(check.fk(theta, tip)))
+                                          for tip in tips]) == ''
+    request.ik_request.ik_link_names = tips[:1]
+    response = ros_client.call(GetPositionIK, '/compute_ik', request)
+    assert response.error_code.val == MoveItErrorCodes.INVALID_LINK_NAME
+    assert 'they pair one to one' in response.error_code.message
+
+
+def test_moveit_namespace_moves_the_interfaces_and_enabled_false_turns_them_off(ros_client):
+    moved = example_node('panda', '/moved', ['-p', 'moveit.namespace:=/arm2'])
+    off = example_node('panda', '/off', ['-p', 'moveit.enabled:=false'])
+    try:
+        request = GetPositionFK.Request(fk_link_names=[TIP])
+        request.robot_state.joint_state.name = ARM
+        request.robot_state.joint_state.position = MID
+        response = ros_client.call(GetPositionFK, '/arm2/compute_fk', request, timeout=60.0)
+        assert response.error_code.val == MoveItErrorCodes.SUCCESS, moved.output
+        assert wait_for(lambda: 'moveit.enabled is false' in off.output, timeout=60.0), \
+            off.output
+        assert '/arm2/compute_ik' in moved.output
+    finally:
+        moved.assert_stops_cleanly()
+        off.assert_stops_cleanly()
+
+
+def test_position_constraints_are_refused_not_ignored(node, check, ros_client):
     from moveit_msgs.msg import PositionConstraint
 
     request = _ik_request(check.fk(np.array(MID), TIP))
