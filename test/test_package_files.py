@@ -218,6 +218,7 @@ def test_generated_solve_ik_type_matches_the_contract():
     assert request_fields == {
         'target': 'geometry_msgs/PoseStamped',
         'tip_frame': 'string',
+        'group': 'string',
         'extra_targets': 'sequence<geometry_msgs/PoseStamped>',
         'extra_tip_frames': 'sequence<string>',
         'seed_names': 'sequence<string>',
@@ -233,7 +234,7 @@ def test_generated_solve_ik_type_matches_the_contract():
     assert request.collisions == SolveIK.Request.COLLISIONS_PARAMETER == 0
     assert (SolveIK.Response.GOAL_IN_COLLISION, SolveIK.Response.INVALID_LINK_NAME,
             SolveIK.Response.COLLISION_CHECKING_UNAVAILABLE) == (-12, -18, -22)
-    assert request.method == '' and request.tip_frame == ''
+    assert request.method == '' and request.tip_frame == '' and request.group == ''
     assert SolveIK.Response.get_fields_and_field_types() == {
         'success': 'boolean',
         'error_code': 'int32',
@@ -248,7 +249,8 @@ def test_generated_solve_ik_type_matches_the_contract():
         'restarts': 'int32',
         'solve_time': 'double',
     }
-    codes = {'SUCCESS': 1, 'FAILURE': 99999, 'TIMED_OUT': -6, 'INVALID_ROBOT_STATE': -17,
+    codes = {'SUCCESS': 1, 'FAILURE': 99999, 'TIMED_OUT': -6, 'INVALID_GROUP_NAME': -15,
+             'INVALID_ROBOT_STATE': -17,
              'INVALID_LINK_NAME': -18, 'FRAME_TRANSFORM_FAILURE': -21, 'NO_IK_SOLUTION': -31,
              'INVALID_REQUEST': -200, 'UNKNOWN_METHOD': -201, 'NO_ROBOT_MODEL': -202}
     for name, value in codes.items():
