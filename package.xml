@@ -50,6 +50,9 @@
   <test_depend>python3-hypothesis</test_depend>
   <!-- The robots of the tests (Panda, UR5, ...): example-robot-data. -->
   <test_depend>example-robot-data</test_depend>
+  <!-- MoveIt's interfaces (/compute_ik ...) are served when moveit_msgs imports: optional at
+       run time (moveit.require makes it required), so only the tests depend on it. -->
+  <test_depend>moveit_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
