@@ -37,7 +37,10 @@ robot_description topic (`RobotSource`); the last URDF taken from the topic stay
 when base_frame or tip_frame change live. Every load goes through `load_session`: a URDF
 that cannot be read, fails the tree checks or the cross-check, or breaks anything else is
 refused with its reason (in the parameter reply and the log) and the old robot keeps
-serving; at start-up it is one "cannot start" line and exit code 1.
+serving; at start-up it is one "cannot start" line and exit code 1. Swaps (by a parameter
+or a topic, on different threads) take turns under one lock, and a parameter change that
+names no model parameter keeps whichever robot serves when it is applied: the robot served
+is the last one published or set.
 """
 
 import collections
@@ -78,6 +81,8 @@ from std_msgs.msg import String
 __all__ = ['IKServiceNode', 'main', 'StartupError']
 
 Settings = collections.namedtuple('Settings', 'values options')
+# A parameter change that names no model parameter keeps the robot served when it applies.
+KEEP_ROBOT = object()
 
 # Calls are answered one at a time: up to 100 requests (and replies) wait in line, where the
 # services default (keep last 10) would drop requests of an eleventh concurrent caller.
@@ -100,7 +105,11 @@ class IKServiceNode(Node):
         super().__init__('ik_service', **kwargs)
         values = parameters.declare_all(self)
         self._session = None
-        self._pending = None
+        # robot swaps (parameters and topics, on different threads) take turns; a parameter
+        # change validated by one thread is applied by the same thread (rclpy calls both)
+        self._swap_lock = threading.Lock()
+        self._swaps = 0
+        self._pending = {}
         self._last_solution = None
         self._following = None
         self._solution_lock = threading.Lock()
@@ -227,23 +236,28 @@ class IKServiceNode(Node):
 
     def _on_set_parameters(self, changes):
         """Validate a parameter change as a whole; nothing escapes (it would stop the node)."""
+        self._pending.pop(threading.get_ident(), None)
         try:
             return self._check_parameters(changes)
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
-            self._pending = None
+            self._pending.pop(threading.get_ident(), None)
             self.get_logger().error(f'parameter change refused, unexpected error: {exc!r}')
             return SetParametersResult(successful=False, reason=f'internal error: {exc!r}')
 
     def _check_parameters(self, changes):
-        """Validate a parameter change as a whole: new options, and the new robot if any."""
+        """
+        Validate a parameter change as a whole: new options, and the new robot if any.
+
+        A robot is loaded only when a model parameter changes; otherwise the change keeps
+        whatever robot serves when it is applied, so a swap by a topic meanwhile stands.
+        """
         candidate = dict(self._settings.values)
         for change in changes:
             reason = parameters.check(change.name, change.value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
             candidate[change.name] = change.value
-        self._pending = None
-        session = self._session
+        session, swaps = KEEP_ROBOT, self._swaps
         try:
             settings = settings_of(candidate)
             if any(c.name in parameters.MODEL_PARAMETERS for c in changes):
@@ -255,20 +269,45 @@ class IKServiceNode(Node):
             return SetParametersResult(
                 successful=False, reason='that leaves no robot: name a robot_description '
                 'or a robot_description_file')
-        self._pending = (settings, session)
+        self._pending[threading.get_ident()] = (settings, session, swaps)
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, changes):
-        """Apply the change validated just before, at once: settings and robot together."""
-        if self._pending is None:
+        """
+        Apply the change validated just before, at once: settings and robot together.
+
+        A robot loaded for the change is served unless a topic swapped the robot since it
+        was checked: the robot is then reloaded from the sources with the new values, so
+        the last robot published wins (and is kept, with an error logged, if it cannot take
+        them).
+        """
+        pending = self._pending.pop(threading.get_ident(), None)
+        if pending is None:
             return
-        previous_rate = self._settings.values['markers.max_rate']
-        (self._settings, session), self._pending = self._pending, None
-        if self._settings.values['markers.max_rate'] != previous_rate:
-            self._monitor.schedule_markers(self._settings.values['markers.max_rate'])
-        if session is not self._session:
-            self._session = session
-            self._model_loaded('swapped to')
+        settings, session, swaps = pending
+        with self._swap_lock:
+            previous_rate = self._settings.values['markers.max_rate']
+            self._settings = settings
+            if session is not KEEP_ROBOT and swaps != self._swaps:
+                session = self._reload(settings.values, 'after a swap by the topic')
+            if settings.values['markers.max_rate'] != previous_rate:
+                self._monitor.schedule_markers(settings.values['markers.max_rate'])
+            if session not in (KEEP_ROBOT, None, self._session):
+                self._swap(session, 'swapped to')
+
+    def _reload(self, values, why):
+        """Return the RobotSession the sources give for `values`, or None (logged) if none."""
+        try:
+            return self._source.load(values)
+        except IKError as exc:
+            self.get_logger().error(f'robot not reloaded {why}: {exc}')
+            return None
+
+    def _swap(self, session, verb):
+        """Serve `session` from now on (the swap lock held): log it, warm the threads."""
+        self._session = session
+        self._swaps += 1
+        self._model_loaded(verb)
 
     def _ignored(self, values, name):
         """Return whether the topic of `name` is ignored (a parameter names it), saying so once."""
@@ -282,30 +321,30 @@ class IKServiceNode(Node):
         values = self._settings.values
         if self._ignored(values, URDF):
             return
-        try:
-            session = self._source.from_topic(values, message.data)
-        except IKError as exc:
-            self.get_logger().error(f'robot_description from the topic rejected: {exc}')
-            return
-        verb = 'loaded' if self._session is None else 'swapped to'
-        self._session = session
-        self._model_loaded(verb)
+        with self._swap_lock:
+            try:
+                session = self._source.from_topic(self._settings.values, message.data)
+            except IKError as exc:
+                self.get_logger().error(f'robot_description from the topic rejected: {exc}')
+                return
+            self._swap(session, 'loaded' if self._session is None else 'swapped to')
 
     def _on_robot_description_semantic(self, message):
         """Take the SRDF from the topic when no parameter names one; reload the robot with it."""
         values = self._settings.values
         if self._ignored(values, SRDF):
             return
-        self._source.topic_srdf = message.data
-        if self._session is None:
-            return
-        try:
-            session = self._source.load(values)
-        except IKError as exc:
-            self.get_logger().error(f'robot_description_semantic from the topic rejected: {exc}')
-            return
-        self._session = session
-        self._model_loaded('reloaded with the SRDF of the topic:')
+        with self._swap_lock:
+            self._source.topic_srdf = message.data
+            if self._session is None:
+                return
+            try:
+                session = self._source.load(self._settings.values)
+            except IKError as exc:
+                self.get_logger().error(
+                    f'robot_description_semantic from the topic rejected: {exc}')
+                return
+            self._swap(session, 'reloaded with the SRDF of the topic:')
 
     def destroy_node(self):
         """Stop the lanes and the companion threads, destroy their nodes, then the node."""

@@ -1,0 +1,116 @@
+"""
+Hardening of the planning interfaces (issue 24), over real ROS with bounded loops.
+
+Each test repeats one attack of the issue on a real ik_node and asserts the bound: a robot
+swapped in by the topic is never undone by a concurrent parameter set.
+"""
+
+import signal
+import threading
+
+from ik_service_interfaces.srv import SolveIK
+from ik_testing.clients import CallingClient, set_parameter, value_of, wait_for
+from ik_testing.judge import RobotCheck
+from ik_testing.processes import topic_node
+from ik_testing.reliability import LATCHED, reachable_request
+from ik_testing.robots import three_link_urdf, two_link_xml
+import numpy as np
+from rcl_interfaces.msg import Parameter
+from rcl_interfaces.srv import SetParameters
+from std_msgs.msg import String
+
+SWAPS = 30
+
+
+def _damping_storm(namespace, stop, results):
+    """Set solver.damping over and over from a client of its own until `stop`; count results."""
+    client = CallingClient('planning_damping_storm')
+    try:
+        index = 0
+        while not stop.is_set():
+            damping = 0.01 + 0.001 * (index % 10)
+            request = SetParameters.Request(parameters=[Parameter(
+                name='solver.damping', value=value_of(damping))])
+            response = client.call(SetParameters, f'{namespace}/ik_service/set_parameters',
+                                   request, timeout=10.0)
+            results.append(None if response is None else response.results[0].successful)
+            index += 1
+    finally:
+        client.close()
+
+
+def _served(ros_client, service, check, rng):
+    """Return whether the node solves a reachable target of `check`'s robot, with its joints."""
+    request, _ = reachable_request(check, rng)
+    response = ros_client.call(SolveIK, service, request)
+    return (response.success and tuple(response.joint_names) == tuple(check.joint_names)
+            and not check.reaches(response.joint_names, response.positions,
+                                  [(check.tip_frame, request.target)]))
+
+
+def test_a_robot_swapped_by_the_topic_is_never_undone_by_parameter_sets(ros_client):
+    namespace = '/plan_swaps'
+    service = f'{namespace}/ik_service/solve'
+    urdfs = (two_link_xml(), three_link_urdf())
+    checks = tuple(RobotCheck(urdf) for urdf in urdfs)
+    rng = np.random.default_rng(24)
+    process = topic_node(namespace)
+    publisher = ros_client.node.create_publisher(String, f'{namespace}/robot_description',
+                                                 LATCHED)
+    stop, sets = threading.Event(), []
+    storm = threading.Thread(target=_damping_storm, args=(namespace, stop, sets))
+    try:
+        publisher.publish(String(data=urdfs[0]))
+        assert wait_for(lambda: 'loaded robot from the robot_description topic'
+                        in process.output, timeout=30.0), process.output
+        assert set_parameter(ros_client, f'{namespace}/ik_service', 'solver.damping',
+                             0.02).successful
+        storm.start()
+        for swap in range(1, SWAPS + 1):
+            check = checks[swap % 2]
+            publisher.publish(String(data=urdfs[swap % 2]))
+            assert wait_for(lambda: process.output.count('swapped to robot') >= swap,
+                            timeout=30.0), f'swap {swap} never served'
+            sets_before = len(sets)
+            # served, and still served after parameter sets that ran beside the swap
+            assert _served(ros_client, service, check, rng), f'swap {swap}'
+            assert wait_for(lambda: len(sets) >= sets_before + 3, timeout=30.0)
+            assert _served(ros_client, service, check, rng), f'swap {swap} was undone'
+    finally:
+        stop.set()
+        if storm.is_alive():
+            storm.join(timeout=30.0)
+        ros_client.node.destroy_publisher(publisher)
+        code = process.stop(signal.SIGINT)
+    assert code == 0 and 'Traceback' not in process.output, process.output
+    # every swap is the topic's: a parameter set never swapped a robot back
+    assert process.output.count('swapped to robot') == SWAPS, process.output
+    assert len(sets) >= SWAPS * 3 and all(sets), sets
+
+
+def test_a_topic_swap_between_a_parameter_check_and_its_apply_stands(ros_client):
+    """The race's interleaving, made certain: check a change, swap by the topic, apply."""
+    from ik_service.ros.node import IKServiceNode
+    from rclpy.parameter import Parameter as Value
+
+    three = three_link_urdf()
+    renamed = three.replace('name="a"', 'name="x"').replace('name="b"', 'name="y"')
+    node = IKServiceNode(namespace='/plan_interleave')
+    try:
+        node._on_robot_description(String(data=two_link_xml()))
+        damping = [Value('solver.damping', value=0.03)]
+        assert node._on_set_parameters(damping).successful
+        node._on_robot_description(String(data=three))  # lands between check and apply
+        node._after_set_parameters(damping)
+        context = node.call_context()
+        assert context.session.model.joint_names == ('a', 'b', 'c')
+        assert context.options.damping == 0.03
+        # a model parameter checked on one robot and applied after a swap to another
+        tip = [Value('tip_frame', value='l2')]
+        assert node._on_set_parameters(tip).successful
+        node._on_robot_description(String(data=renamed))
+        node._after_set_parameters(tip)
+        model = node.call_context().session.model
+        assert model.joint_names == ('x', 'y') and model.tip_frames == ('l2',)
+    finally:
+        node.destroy_node()
