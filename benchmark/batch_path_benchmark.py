@@ -25,6 +25,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import tempfile
 import time
 import warnings
@@ -131,6 +132,132 @@ def batch_runs(robot, n, rounds):
     return figures
 
 
+def _flat_and_poses(poses):
+    """Return SolveBatch's two layouts of poses (N, 4, 4): target_values and Pose[]."""
+    from array import array
+
+    from ik_service.core.pose import matrix_to_quaternion
+    from ik_service.ros.conversions import matrix_to_pose
+
+    rows = np.array([tuple(pose[:3, 3]) + tuple(matrix_to_quaternion(pose[:3, :3]))
+                     for pose in poses])
+    return array('d', rows.tobytes()), [matrix_to_pose(pose) for pose in poses]
+
+
+def ros_batch_runs(robot, n, rounds):
+    """
+    Return SolveBatch's throughput through ROS (flat, Pose[]) against in-process solve_batch.
+
+    The same N targets, seed and options (5 ms timeout, tolerance 1e-5, restarts until the
+    timeout) in a node on `robot` and in this process, taking turns round by round; each
+    answer checked by FK. A call's time is the client's, from sending to the answer; the
+    node's solve_time (its own time) and the batch's solve (its message) split it.
+    """
+    import re
+    import sys
+
+    sys.path.insert(0, REPO)  # the support package ik_testing
+    from ik_service_interfaces.srv import SolveBatch
+    from ik_testing.clients import CallingClient
+    from ik_testing.processes import example_node
+    import rclpy
+
+    model = load_example_robot(robot)
+    backend = PinocchioBackend(model)
+    rng = np.random.default_rng(1)
+    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
+                      for _ in range(n)])
+    seed = model.mid_configuration()
+    namespace = f'/batch_bench_{robot}'
+    node = example_node(robot, namespace, (
+        '-p', f'solver.timeout:={TIMEOUT}', '-p', 'solver.max_restarts:=1000000',
+        '-p', f'solver.position_tolerance:={TOLERANCE}',
+        '-p', f'solver.orientation_tolerance:={TOLERANCE}', '-p', f'batch.max_targets:={n}'))
+    rclpy.init()
+    client = CallingClient('batch_bench_client')
+    try:
+        service = client.client(SolveBatch, f'{namespace}/ik_service/solve_batch')
+        assert service.wait_for_service(timeout_sec=60.0), node.output
+        flat, pose_list = _flat_and_poses(poses)
+        requests = {}
+        for layout in ('flat', 'Pose[]'):
+            request = SolveBatch.Request(seed_names=list(model.joint_names),
+                                         seed_positions=seed.tolist(), timeout=TIMEOUT)
+            if layout == 'flat':
+                request.target_values = flat
+            else:
+                request.targets = pose_list
+            requests[layout] = request
+        solver = Solver(backend, options())
+        checking = PinocchioBackend(model)
+        runs = {name: {'seconds': [], 'node_seconds': [], 'solve_seconds': [], 'solved': 0}
+                for name in ('in process', 'flat', 'Pose[]')}
+        for _ in range(2):  # warm both sides
+            solve_batch(solver, poses[:200], seed)
+            client.send(service, SolveBatch.Request(
+                seed_names=list(model.joint_names), seed_positions=seed.tolist(),
+                target_values=flat[:1400], timeout=TIMEOUT), timeout=60.0)
+        names = list(runs)
+        for round_ in range(rounds):
+            for offset in range(len(names)):
+                name = names[(round_ + offset) % len(names)]
+                start = time.perf_counter()
+                if name == 'in process':
+                    result = solve_batch(solver, poses, seed)
+                    seconds, thetas = time.perf_counter() - start, result.theta
+                    node_seconds = solve_seconds = result.elapsed
+                else:
+                    response = client.send(service, requests[name], timeout=600.0)
+                    seconds = time.perf_counter() - start
+                    assert response is not None, f'{name}: no answer'
+                    thetas = np.array(response.positions).reshape(n, model.m)
+                    node_seconds = response.solve_time
+                    solve_seconds = float(re.search(r' in ([0-9.e+-]+) s',
+                                                    response.message).group(1))
+                runs[name]['seconds'].append(seconds)
+                runs[name]['node_seconds'].append(node_seconds)
+                runs[name]['solve_seconds'].append(solve_seconds)
+                if round_ == 0:
+                    runs[name]['solved'] = successes(checking, thetas, poses)
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+        node.stop(signal.SIGINT)
+    figures = {}
+    inside = np.median(runs['in process']['seconds'])
+    for name, run in runs.items():
+        median = float(np.median(run['seconds']))
+        figures[name] = {'solves_per_s': n / median, 'seconds': run['seconds'],
+                         'node_seconds': run['node_seconds'],
+                         'solve_seconds': run['solve_seconds'], 'success': run['solved'] / n,
+                         'ratio_to_in_process': float(inside / median)}
+    return figures
+
+
+def ros_report(n, rounds, figures):
+    """Return the markdown lines of the ROS batch figures {robot: ros_batch_runs(...)}."""
+    lines = ['# SolveBatch through ROS against the in-process solve_batch', '',
+             f'{n} targets per call (FK of random configurations), the mid-range seed, '
+             f'{TIMEOUT * 1e3:g} ms timeout, tolerance {TOLERANCE:g}, restarts until the '
+             'timeout, in a node (its own process, every core) and in this process, taking '
+             f"turns, {rounds} rounds; medians. Call: the client's time from sending to "
+             "the answer; node: the service's own solve_time (conversion, solve, response "
+             "built); solve: the batch's solve alone. Successes checked by an independent FK. "
+             f'Machine: {os.cpu_count()} cores, shared (load average '
+             f'{os.getloadavg()[0]:.2f} at the end). Command: `.venv/bin/python '
+             f'benchmark/batch_path_benchmark.py --ros --n {n} --rounds {rounds}`.', '',
+             '| robot | layout | call s | node s | solve s | solves/s | success '
+             '| / in process |', '|---|---|---|---|---|---|---|---|']
+    for robot, runs in figures.items():
+        for name, run in runs.items():
+            lines.append(
+                f'| {robot} | {name} | {np.median(run["seconds"]):.3f} | '
+                f'{np.median(run["node_seconds"]):.3f} | {np.median(run["solve_seconds"]):.3f}'
+                f' | {run["solves_per_s"]:.0f} | {100 * run["success"]:.2f}% | '
+                f'{run["ratio_to_in_process"]:.2f}x |')
+    return lines + ['']
+
+
 def low_median_high(quartiles):
     """Return '2.00x [1.90, 2.10]' for quartiles (3,): the median and the others."""
     low, median, high = quartiles
@@ -218,7 +345,22 @@ def main():
     parser.add_argument('--points', type=int, default=1000)
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--robots', nargs='+', default=['panda', 'ur5'])
+    parser.add_argument('--ros', action='store_true',
+                        help='only SolveBatch through ROS against solve_batch '
+                        '(writes batch_ros.md and batch_ros.json)')
     args = parser.parse_args()
+    if args.ros:
+        figures = {}
+        for robot in args.robots:
+            figures[robot] = ros_batch_runs(robot, args.n, args.rounds)
+            print(robot, figures[robot], flush=True)
+        report = '\n'.join(ros_report(args.n, args.rounds, figures))
+        print(report)
+        with open(os.path.join(RESULTS, 'batch_ros.md'), 'w', encoding='utf-8') as stream:
+            stream.write(report)
+        with open(os.path.join(RESULTS, 'batch_ros.json'), 'w', encoding='utf-8') as stream:
+            json.dump(figures, stream, indent=1)
+        return
     results = {'batch': {}, 'machine': {'machine': platform.machine(),
                                         'cores': os.cpu_count(),
                                         'load_average_start': os.getloadavg()[0]}}

@@ -6,6 +6,7 @@ from ik_service.core.pose import (
     matrix_to_quaternion,
     pose_error,
     pose_error_jacobian,
+    pose_matrices,
     pose_matrix,
     quaternion_to_matrix,
 )
@@ -50,6 +51,29 @@ def test_bad_positions():
         pose_matrix([0.0, np.nan, 0.0], (0.0, 0.0, 0.0, 1.0))
     with pytest.raises(InvalidInputError, match='3 finite numbers'):
         pose_matrix([0.0, 0.0], (0.0, 0.0, 0.0, 1.0))
+
+
+def test_pose_matrices_read_rows_as_pose_matrix_does_and_name_the_bad_ones():
+    rng = np.random.default_rng(8)
+    rows = np.hstack((rng.uniform(-2, 2, (40, 3)), rng.normal(size=(40, 4))))
+    rows[5, 3:] = (0.0, 0.0, 1e200, 1e200)
+    rows[6, 3:] = (0.0, 0.0, 1e-7, 1e-7)
+    bad = {10: (1, np.nan), 11: (3, 0.0), 12: (2, np.inf), 13: (6, -np.inf)}
+    for row, (column, value) in bad.items():
+        rows[row, column] = value
+    rows[11, 3:] = 0.0
+    poses, reasons = pose_matrices(rows)
+    assert sorted(reasons) == sorted(bad)
+    for row, values in enumerate(rows):
+        if row in bad:
+            with pytest.raises(InvalidInputError) as error:
+                pose_matrix(values[:3], values[3:])
+            assert reasons[row] == str(error.value)
+            np.testing.assert_array_equal(poses[row], np.eye(4))
+        else:
+            np.testing.assert_allclose(poses[row], pose_matrix(values[:3], values[3:]),
+                                       rtol=0, atol=1e-14)
+    assert pose_matrices(np.empty((0, 7)))[0].shape == (0, 4, 4)
 
 
 def test_pose_error_is_zero_at_target_and_measures_offsets():

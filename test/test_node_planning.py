@@ -355,3 +355,72 @@ def test_bad_targets_get_their_own_codes_and_the_good_ones_are_solved(panda_node
             reached = backend.tip_poses(thetas[i])[0]
             assert np.linalg.norm(reached[:3, 3] - pose[:3, 3]) <= 1e-5
     assert sum(response.solved) >= 34
+
+
+def _rows(poses):
+    """Return SolveBatch's target_values of poses (4, 4): x y z qx qy qz qw each."""
+    return [float(v) for pose in poses
+            for v in (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))]
+
+
+def test_flat_target_values_give_the_answers_of_pose_targets(panda_node, ros_client, panda):
+    model, backend = panda
+    set_max_targets(ros_client, 1000)
+    rng = np.random.default_rng(11)
+    poses = [backend.tip_poses(model.random_configuration(rng))[0] for _ in range(30)]
+    answers = {}
+    for layout in ('targets', 'target_values'):
+        request = SolveBatch.Request(seed_names=list(model.joint_names),
+                                     seed_positions=[float(v) for v in START], timeout=5.0)
+        if layout == 'targets':
+            request.targets = [stamped(Pose(), pose) for pose in poses]
+        else:
+            request.target_values = _rows(poses)
+        answers[layout] = ros_client.call(SolveBatch, NODE + '/solve_batch', request,
+                                          timeout=60.0)
+    flat, posed = answers['target_values'], answers['targets']
+    assert flat.error_code == posed.error_code, flat.message
+    assert list(flat.solved) == list(posed.solved) and sum(flat.solved) >= 28
+    assert list(flat.error_codes) == list(posed.error_codes)
+    thetas = np.array(flat.positions).reshape(30, model.m)
+    np.testing.assert_allclose(thetas, np.array(posed.positions).reshape(30, model.m),
+                               rtol=0, atol=1e-9)
+    for theta, pose, solved in zip(thetas, poses, flat.solved):
+        if solved:
+            assert np.linalg.norm(backend.tip_poses(theta)[0][:3, 3] - pose[:3, 3]) <= 1e-5
+
+
+@pytest.mark.parametrize('values, targets, words', [
+    ([0.5, 0.0, 0.5, 0.0, 0.0, 0.0], 0, '6 target_values: 7 per target'),
+    ([0.5, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0], 1, '1 targets and 7 target_values: give one'),
+])
+def test_malformed_target_values_are_refused(panda_node, ros_client, values, targets, words):
+    request = SolveBatch.Request(target_values=values, targets=[Pose()] * targets)
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert words in response.message, response.message
+    assert not response.solved
+
+
+def test_bad_flat_rows_get_their_own_codes_and_too_many_are_refused_first(
+        panda_node, ros_client, panda):
+    model, backend = panda
+    set_max_targets(ros_client, 10)
+    rng = np.random.default_rng(12)
+    poses = [backend.tip_poses(model.random_configuration(rng))[0] for _ in range(11)]
+    values = _rows(poses)
+    request = SolveBatch.Request(target_values=values, timeout=5.0)
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert '11 targets: a batch takes at most 10' in response.message
+    values = values[:70]
+    values[7 * 2] = math.nan  # row 2: x
+    values[7 * 6 + 3:7 * 6 + 7] = [0.0] * 4  # row 6: a zero quaternion
+    request.target_values = values
+    response = ros_client.call(SolveBatch, NODE + '/solve_batch', request, timeout=60.0)
+    assert response.error_code == SolveBatch.Response.INVALID_REQUEST
+    assert '2 bad targets not solved' in response.message
+    assert 'target_values[2]' in response.message and 'target_values[6]' in response.message
+    codes = list(response.error_codes)
+    assert codes[2] == codes[6] == SolveBatch.Response.INVALID_REQUEST
+    assert sum(response.solved) >= 7 and not response.solved[2] and not response.solved[6]

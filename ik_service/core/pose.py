@@ -16,6 +16,9 @@ from ik_service.core.errors import InvalidInputError
 import numpy as np
 import pinocchio as pin
 
+#: A quaternion whose largest component is below this is zero: it has no orientation.
+ZERO_QUATERNION = 1e-9
+
 
 def quaternion_rows(x, y, z, w):
     """
@@ -32,11 +35,16 @@ def quaternion_rows(x, y, z, w):
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
         raise InvalidInputError(f'the quaternion {[x, y, z, w]} is not finite')
     largest = max(abs(x), abs(y), abs(z), abs(w))
-    if largest < 1e-9:
+    if largest < ZERO_QUATERNION:
         raise InvalidInputError('the quaternion is zero; it has no orientation')
     x, y, z, w = x / largest, y / largest, z / largest, w / largest
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return _rotation_rows(x, y, z, w)
+
+
+def _rotation_rows(x, y, z, w):
+    """Return the rotation rows of a unit quaternion: of floats, or of arrays (N,) alike."""
     return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
             (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
             (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
@@ -72,6 +80,39 @@ def pose_matrix(position, quaternion):
         raise InvalidInputError(f'the position {[x, y, z]} is not 3 finite numbers')
     (a, b, c), (d, e, f), (g, h, i) = quaternion_rows(*quaternion)
     return np.array((a, b, c, x, d, e, f, y, g, h, i, z, 0.0, 0.0, 0.0, 1.0)).reshape(4, 4)
+
+
+def pose_matrices(values):
+    """
+    Return (poses (N, 4, 4), {row: why}) of rows (N, 7) of x y z [m] qx qy qz qw, at once.
+
+    Each row as `pose_matrix` reads it (a non-unit quaternion normalised); a bad row (not
+    finite, or a zero quaternion) is the identity, and `why` is pose_matrix's reason.
+    """
+    values = np.asarray(values, dtype=np.float64).reshape(-1, 7)
+    columns = np.ascontiguousarray(values.T)  # (7, N): each step below on whole columns
+    magnitudes = np.abs(columns[3:])
+    largest = np.maximum(np.maximum(magnitudes[0], magnitudes[1]),
+                         np.maximum(magnitudes[2], magnitudes[3]))
+    good = np.isfinite(columns).all(axis=0) & (largest >= ZERO_QUATERNION)
+    bad = {}
+    for row in np.flatnonzero(~good):
+        try:
+            pose_matrix(values[row, :3], values[row, 3:])
+        except InvalidInputError as exc:
+            bad[int(row)] = str(exc)
+    if not good.all():
+        columns[:, ~good] = ((0.0,), (0.0,), (0.0,), (0.0,), (0.0,), (0.0,), (1.0,))
+        largest[~good] = 1.0
+    quaternions = columns[3:] / largest
+    quaternions /= np.sqrt(np.einsum('ij,ij->j', quaternions, quaternions))
+    poses = np.zeros((len(values), 4, 4))
+    for row, entries in enumerate(_rotation_rows(*quaternions)):
+        for column, entry in enumerate(entries):
+            poses[:, row, column] = entry
+        poses[:, row, 3] = columns[row]
+    poses[:, 3, 3] = 1.0
+    return poses, bad
 
 
 def pose_error(tip_in_base, target_in_base):

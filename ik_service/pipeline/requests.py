@@ -43,7 +43,8 @@ class Request:
 
     tips: the tip frames ('' = the node's tip_frame), one per target; targets: StampedPoses
     (SolveIK: one per tip; a path: its waypoints, of tips[0]); poses: a batch's targets,
-    ((x, y, z), (x, y, z, w)) pairs in `frame` ('' = the base); seed_names and
+    rows (N, 7) of x y z [m] qx qy qz qw in `frame` ('' = the base), named `poses_field`
+    in the messages (row i is `poses_field`[i]); seed_names and
     seed_positions: the seed by joint name (empty: none given; a batch may give one seed
     per target, target by target); settings: the request fields of
     `ik_service.pipeline.options.FIELDS` it carries {field: value}; collisions: one of the
@@ -53,6 +54,7 @@ class Request:
     tips: tuple = ('',)
     targets: tuple = ()
     poses: tuple = ()
+    poses_field: str = 'targets'
     frame: str = ''
     seed_names: tuple = ()
     seed_positions: tuple = ()

@@ -18,7 +18,7 @@ import functools
 import os
 
 from ik_service.core.errors import InvalidInputError
-from ik_service.core.pose import pose_matrix
+from ik_service.core.pose import pose_matrices, pose_matrix
 from ik_service.pipeline.errors import Code, RequestError
 from ik_service.pipeline.options import overrides, PATH_FIELDS, SOLVER_FIELDS, with_parameters
 from ik_service.pipeline.requests import (
@@ -129,15 +129,16 @@ def seed(session, model, request, last_solution=None, robot_joints=None):
 
 def batch_seeds(session, model, request, count):
     """Return None, one seed (m,) or (count, m) seeds of a batch; RequestError if unfit."""
-    names, positions = list(request.seed_names), list(request.seed_positions)
-    if not names and not positions:
+    names = list(request.seed_names)
+    positions = np.asarray(request.seed_positions, dtype=float).reshape(-1)
+    if not names and not len(positions):
         return None
     if not names or len(positions) not in (len(names), count * len(names)):
         raise RequestError(Code.INVALID_ROBOT_STATE,
                            f'{len(positions)} seed_positions for {len(names)} seed_names and '
                            f'{count} targets: give one seed ({len(names)} values) or one per '
                            f'target ({count * len(names)} values)')
-    rows = np.array(positions, dtype=float).reshape(-1, len(names))
+    rows = positions.reshape(-1, len(names))
     first = seed_from_names(names, rows[0], model, session.all_joint_names)
     order = [names.index(joint) for joint in model.joint_names]  # checked by seed_from_names
     seeds = rows[:, order]
@@ -192,13 +193,8 @@ def batch_poses(request):
     A target that is not finite or has a zero quaternion is bad: its row is the identity
     (never solved) and its reason names it, so one bad target never refuses the others.
     """
-    poses, bad = np.empty((len(request.poses), 4, 4)), {}
-    for i, (position, quaternion) in enumerate(request.poses):
-        try:
-            poses[i] = _matrix(position, quaternion, f'targets[{i}]')
-        except RequestError as exc:
-            poses[i], bad[i] = np.eye(4), str(exc)
-    return poses, bad
+    poses, bad = pose_matrices(request.poses)
+    return poses, {i: f'{request.poses_field}[{i}]: {why}' for i, why in bad.items()}
 
 
 def solver_options(context, request):

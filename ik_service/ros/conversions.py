@@ -5,6 +5,7 @@ They are shared by the interface modules, which map messages and nothing else.
 """
 
 from array import array
+import collections.abc
 
 from geometry_msgs.msg import Pose
 from ik_service.core import InvalidInputError
@@ -23,6 +24,41 @@ def pose_values(pose):
     position, orientation = pose.position, pose.orientation
     return ((position.x, position.y, position.z),
             (orientation.x, orientation.y, orientation.z, orientation.w))
+
+
+def pose_row(pose):
+    """Return (x, y, z [m], qx, qy, qz, qw) of a geometry_msgs/Pose, one row of a batch."""
+    position, orientation = pose.position, pose.orientation
+    return (position.x, position.y, position.z,
+            orientation.x, orientation.y, orientation.z, orientation.w)
+
+
+class Converted(collections.abc.Sequence):
+    """
+    A message's sequence field read item by item through convert(index, item), when read.
+
+    len() converts nothing, so a request's size is checked before any item is converted;
+    numpy reads it as an array of the converted items (np.asarray).
+    """
+
+    def __init__(self, items, convert):
+        """Keep the items (a message's sequence) and convert(index, item)."""
+        self._items, self._convert = items, convert
+
+    def __len__(self):
+        """Return the number of items."""
+        return len(self._items)
+
+    def __getitem__(self, index):
+        """Return item `index` converted (IndexError past the end)."""
+        index = range(len(self._items))[index]
+        if isinstance(index, range):
+            return [self._convert(i, self._items[i]) for i in index]
+        return self._convert(index, self._items[index])
+
+    def __array__(self, dtype=None, copy=None):
+        """Return the converted items as a new array."""
+        return np.array(self[:], dtype=dtype)
 
 
 def pose_to_matrix(pose, what='target'):
@@ -46,6 +82,22 @@ def matrix_to_pose(matrix):
     pose.orientation.x, pose.orientation.y = float(x), float(y)
     pose.orientation.z, pose.orientation.w = float(z), float(w)
     return pose
+
+
+#: The numpy type of each array.array type code a message's number sequence takes.
+_TYPECODES = {'d': np.float64, 'i': np.int32}
+
+
+def sequence(values, typecode):
+    """
+    Return a numpy array's values, flat, as an array.array of `typecode` ('d' or 'i').
+
+    A float64[] or int32[] field takes an array.array of its type as it is, where a list is
+    checked element by element (for 1e5 targets, tens of milliseconds).
+    """
+    flat = array(typecode)
+    flat.frombytes(np.ascontiguousarray(values, dtype=_TYPECODES[typecode]).tobytes())
+    return flat
 
 
 def message_to_dict(message):
