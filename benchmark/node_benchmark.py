@@ -24,7 +24,9 @@ ik_testing.clients, ik_testing.numeric), as the tests use them.
 
 Usage: .venv/bin/python benchmark/node_benchmark.py [--calls 2000] [--stream-seconds 3]
        [--success-calls 2000] [--only success]
-Writes benchmark/results/node.md and node.json. Loopback only, a private ROS domain.
+       .venv/bin/python benchmark/node_benchmark.py --only solve_all [--solve-all-calls 500]
+Writes benchmark/results/node.md and node.json (--only solve_all: node_solve_all.md and
+node_solve_all.json). Loopback only, a private ROS domain.
 """
 
 import argparse
@@ -286,15 +288,16 @@ ARMS = (
 )
 
 
-def arm_robot(name, relative, base, tip, restarts=None):
-    """Return the Robot of an arm, its node started with the shipped arm YAML."""
+def arm_robot(name, relative, base, tip, restarts=None, namespace=None):
+    """Return the Robot of an arm, its node started with the shipped arm YAML (in namespace)."""
     path = os.path.join(example_robot_data_dir(), relative)
     overrides = [] if name == 'panda' else [
         '-p', f'robot_description_file:={path}', '-p', f'base_frame:={base}',
         '-p', f'tip_frame:={tip}']
     if restarts is not None:
         overrides += ['-p', f'solver.max_restarts:={restarts}']
-    return Robot(name, f'/success_{name}', path, base, tip, overrides, config=ARM_CONFIG)
+    return Robot(name, namespace or f'/success_{name}', path, base, tip, overrides,
+                 config=ARM_CONFIG)
 
 
 def success_rates(client, calls, rng, env, commands, restarts=None):
@@ -405,6 +408,96 @@ def verdicts(results):
     }
 
 
+def solve_all_figures(client, calls, rng, env, commands):
+    """
+    Return the solve_all figures on UR5: the service's own time and the round trip per call.
+
+    A UR5 node (6-D, the arm YAML), `calls` FK targets of random configurations, mid-range
+    seed; against ClosedForm.solve_all of the same targets in this process (the core's own
+    time), taking turns call by call. Medians over every call, and over the calls with 200
+    or more in-limit solutions (the issue's pose had 229).
+    """
+    from ik_service.analytic import closed_form_for
+    from ik_service_interfaces.srv import SolveAll
+
+    path, base, tips = example_robot('ur5')
+    robot = arm_robot('ur5', os.path.relpath(path, example_robot_data_dir()), base, tips[0],
+                      namespace='/solve_all_ur5')
+    closed_form = closed_form_for(robot.model)
+    mid = robot.model.mid_configuration()
+    process = robot.start(env)
+    commands.append('  child: ' + ' '.join(process.command))
+    rows = []
+    try:
+        service = client.client(SolveAll, f'{robot.namespace}/ik_service/solve_all')
+        if not service.wait_for_service(timeout_sec=60.0):
+            raise RuntimeError(f'no solve_all service:\n{process.output}')
+        for index in range(calls + 20):
+            pose = robot.random_tip_pose(rng)
+            request = SolveAll.Request(seed_names=list(robot.model.joint_names),
+                                       seed_positions=mid.tolist())
+            request.target.pose = matrix_to_pose(pose)
+            start = time.perf_counter()
+            solutions = closed_form.solve_all(pose, seed=mid)
+            inside = time.perf_counter() - start
+            start = time.perf_counter()
+            response = client.ask(service, request)
+            trip = time.perf_counter() - start
+            if index >= 20:  # warm-up
+                rows.append((response.count, len(solutions), response.solve_time, inside,
+                             trip))
+    finally:
+        process.stop()
+    rows = np.array(rows)
+    figures = {'calls': calls}
+    for name, chosen in (('every call', rows), ('200+ solutions', rows[rows[:, 0] >= 200])):
+        figures[name] = {
+            'calls': len(chosen), 'solutions': float(np.median(chosen[:, 0])),
+            'same_count_in_process': bool(np.all(chosen[:, 0] == chosen[:, 1])),
+            'service_ms': 1e3 * float(np.median(chosen[:, 2])),
+            'in_process_ms': 1e3 * float(np.median(chosen[:, 3])),
+            'round_trip_ms': 1e3 * float(np.median(chosen[:, 4]))}
+    return figures
+
+
+def solve_all_table(figures):
+    """Return the markdown table of `solve_all_figures`."""
+    lines = ['| calls | n | solutions (median) | service solve_time ms | in process ms | '
+             'service - in process ms | round trip ms |', '|---|---|---|---|---|---|---|']
+    for name in ('every call', '200+ solutions'):
+        row = figures[name]
+        lines.append(f"| {name} | {row['calls']} | {row['solutions']:.0f} | "
+                     f"{row['service_ms']:.3f} | {row['in_process_ms']:.3f} | "
+                     f"{row['service_ms'] - row['in_process_ms']:.3f} | "
+                     f"{row['round_trip_ms']:.3f} |")
+    return '\n'.join(lines)
+
+
+def write_solve_all(figures, commands):
+    """Write node_solve_all.md and node_solve_all.json into benchmark/results."""
+    with open(os.path.join(RESULTS, 'node_solve_all.json'), 'w') as output:
+        json.dump(dict(figures, machine=machine_notes(), commands=[
+            command.replace(REPO + os.sep, '') for command in commands]), output, indent=2)
+    command_lines = '\n'.join(commands).replace(REPO + os.sep, '')
+    with open(os.path.join(RESULTS, 'node_solve_all.md'), 'w') as output:
+        output.write(f"""# solve_all through the node (UR5)
+
+A UR5 node with the arm YAML (6-D), {figures['calls']} targets (FK of random configurations),
+the mid-range seed; the service's own time is the response's solve_time (the request's
+stages, the closed form with its FK verification, the response built), against
+ClosedForm.solve_all of the same target in the client's process (taking turns call by call),
+and the client's round trip (with rclpy's serialisation of the JointState[] both ways).
+Medians. Machine: {machine_notes()['cpu']}, {os.cpu_count()} cores, shared.
+
+{solve_all_table(figures)}
+
+Commands:
+```
+{command_lines}
+```
+""")
+
+
 def write_results(results, commands):
     """Write node.json and node.md into benchmark/results."""
     os.makedirs(RESULTS, exist_ok=True)
@@ -468,8 +561,9 @@ def main():
     parser.add_argument('--pings', type=int, default=500)
     parser.add_argument('--stream-seconds', type=float, default=3.0)
     parser.add_argument('--success-calls', type=int, default=2000)
-    parser.add_argument('--only', choices=('success',),
+    parser.add_argument('--only', choices=('success', 'solve_all'),
                         help='run one section and print it, writing no results')
+    parser.add_argument('--solve-all-calls', type=int, default=500)
     parser.add_argument('--restarts', type=int, default=None,
                         help='with --only success: solver.max_restarts instead of the '
                         'shipped default (10 was the former one)')
@@ -498,6 +592,16 @@ def main():
         try:
             print(success_table(success_rates(client, arguments.success_calls, rng, env,
                                               commands, arguments.restarts)))
+        finally:
+            client.close()
+            rclpy.try_shutdown()
+        return
+    if arguments.only == 'solve_all':
+        client = BenchmarkClient()
+        try:
+            figures = solve_all_figures(client, arguments.solve_all_calls, rng, env, commands)
+            print(solve_all_table(figures))
+            write_solve_all(figures, commands)
         finally:
             client.close()
             rclpy.try_shutdown()

@@ -6,10 +6,13 @@ from ik_service.analytic import closed_form_for
 from ik_service.core import RobotModel
 from ik_service.core.pinocchio_backend import PinocchioBackend
 from ik_service.core.pose import matrix_to_quaternion, pose_error
+from ik_service.ros.conversions import joint_state_messages, JOINT_STATE_SLOTS
 from ik_service_interfaces.srv import SolveAll
 from ik_testing.processes import example_node
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
 Response = SolveAll.Response
 SERVICE = '/analytic/ik_service/solve_all'
@@ -128,3 +131,19 @@ def test_a_zero_quaternion_is_an_invalid_request(panda_node, ros_client, panda):
     response = ros_client.call(SolveAll, SERVICE, request)
     assert response.error_code == Response.INVALID_REQUEST
     assert 'quaternion is zero' in response.message
+
+
+def test_the_solutions_messages_are_the_generated_ones_built_faster():
+    """joint_state_messages fills the generated class's slots: equal to its constructor's."""
+    assert sorted(JointState.__slots__) == sorted(JOINT_STATE_SLOTS)
+    names = [f'joint{i}' for i in range(6)]
+    thetas = np.random.default_rng(2).uniform(-6.0, 6.0, (229, 6))
+    messages = joint_state_messages(names, thetas)
+    assert len(messages) == 229 and not joint_state_messages(names, np.empty((0, 6)))
+    for message, theta in zip(messages, thetas):
+        built = JointState(name=names, position=theta.tolist())
+        assert message == built
+        assert deserialize_message(serialize_message(message), JointState) == built
+    response = SolveAll.Response(solutions=messages)
+    answer = deserialize_message(serialize_message(response), SolveAll.Response)
+    assert [list(m.position) for m in answer.solutions] == thetas.tolist()

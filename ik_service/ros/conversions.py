@@ -14,6 +14,7 @@ from ik_service.pipeline.errors import Code, RequestError
 from ik_service.pipeline.requests import StampedPose
 import numpy as np
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 # The name of every error code of the interfaces, {value: name}.
 CODE_NAMES = {int(code): code.name for code in Code}
@@ -108,6 +109,33 @@ def message_to_dict(message):
     if isinstance(message, (list, tuple, array, np.ndarray)):
         return [message_to_dict(item) for item in message]
     return message
+
+
+#: The slots of a generated sensor_msgs/JointState (rosidl_generator_py), which
+#: `joint_state_messages` fills.
+JOINT_STATE_SLOTS = ('_header', '_name', '_position', '_velocity', '_effort', '_check_fields')
+
+
+def joint_state_messages(names, thetas):
+    """
+    Return one sensor_msgs/JointState per row of thetas (k, m) [rad | m] (k >= 0), named `names`.
+
+    Built without the generated constructor, which imports, builds a Header and three
+    arrays for every message (11 ms for 229 UR5 solutions here, against 0.15 ms): the
+    slots are filled directly, every message sharing one zero Header and one name list
+    (messages are only read once built); the field checks are off, rclpy's default.
+    """
+    header, names, empty = Header(), list(names), array('d')
+    thetas = np.atleast_2d(np.ascontiguousarray(thetas, dtype=np.float64))
+    flat, m = sequence(thetas, 'd'), max(thetas.shape[1], 1)
+    messages = []
+    for start in range(0, len(flat), m):
+        message = JointState.__new__(JointState)
+        message._header, message._name, message._check_fields = header, names, False
+        message._position, message._velocity, message._effort = (
+            flat[start:start + m], empty, empty)
+        messages.append(message)
+    return messages
 
 
 def joint_state_message(model, theta, stamp):

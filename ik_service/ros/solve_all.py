@@ -11,14 +11,14 @@ code of NoClosedFormError). It runs on the solve thread: the closed forms it kee
 
 import time
 
-from builtin_interfaces.msg import Time
 from ik_service.pipeline import run
 from ik_service.pipeline.closed_forms import ClosedForms
 from ik_service.pipeline.errors import Code
 from ik_service.pipeline.requests import Request
 from ik_service.ros.boundary import serve
-from ik_service.ros.conversions import joint_state_message, stamped_pose
+from ik_service.ros.conversions import joint_state_messages, stamped_pose
 from ik_service_interfaces.srv import SolveAll
+import numpy as np
 
 Response = SolveAll.Response
 
@@ -56,8 +56,11 @@ def fill(response, found, started):
     response.family = closed_form.family
     response.joint_names = list(model.joint_names)
     response.count = len(solutions)
-    response.solutions = [joint_state_message(model, s.theta, Time()) for s in solutions]
-    response.branches = [str(s.branch) for s in solutions]
+    response.solutions = joint_state_messages(
+        model.joint_names, [s.theta for s in solutions] or np.empty((0, model.m)))
+    branches = [s.branch for s in solutions]
+    texts = {branch: str(branch) for branch in set(branches)}  # a few branches, many angles
+    response.branches = [texts[branch] for branch in branches]
     response.success = bool(solutions)
     if solutions:
         response.error_code = int(Code.SUCCESS)
