@@ -108,8 +108,13 @@ def batch(context, request):
         poses = np.einsum('ij,njk->nik', placed, poses)
     options = solver_options(context, request)
     collisions = checker(session, model, context, request.collisions)
-    good = np.array([i not in invalid for i in range(count)])
     per_target = seeds is not None and np.ndim(seeds) == 2
+    if not invalid:  # every target solved as it is
+        result = solve_batch(session.solver_for(model), poses, seeds, options,
+                             model.tip_frames[0], collisions=collisions)
+        return Batched(model, result, invalid)
+    good = np.ones(count, dtype=bool)
+    good[list(invalid)] = False
     rows = seeds if per_target else np.tile(at, (count, 1))  # the seed of every row
     if not good.any():
         return Batched(model, _unsolved(rows, count), invalid)
