@@ -18,8 +18,9 @@ the oracle and the solvers and, like them, never imports ROS.
 import collections
 import ctypes
 import threading
+import time
 
-from ik_service.collision.checker import CollisionChecker
+from ik_service.collision.checker import CollisionChecker, SceneGeometry
 from ik_service.collision.geometry import RobotGeometry
 from ik_service.core.errors import CollisionGeometryError, CollisionUnavailableError
 from ik_service.core.model import build_full_model, RobotModel
@@ -32,6 +33,12 @@ import numpy as np
 #: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
 #: two-tip model with its solved solver takes about 0.7 MiB.
 MODEL_CACHE_SIZE = 8
+#: Scene geometries kept per session (the current scene's and the one before, per model in
+#: use): a 1,000-box Panda scene's takes a few MiB.
+SCENE_GEOMETRIES = 4
+#: The threads that check collisions with the default model: the solve service's, the
+#: planner's two lanes and following's (each takes a checker's data made in advance).
+PREPARED_THREADS = 4
 #: `RobotSession.geometry_problem` of a URDF without collision elements.
 NO_COLLISION_GEOMETRY = 'the URDF has no <collision> geometry'
 
@@ -132,7 +139,9 @@ class RobotSession:
         self._cache_size = cache_size
         self._models = _LeastRecentlyUsed(cache_size)
         self._robot_geometries = _LeastRecentlyUsed(cache_size + 1)
+        self._scene_geometries = _LeastRecentlyUsed(SCENE_GEOMETRIES)
         self._lock = threading.Lock()
+        self._build_lock = threading.Lock()
         self._local = threading.local()
 
     def model_for(self, tip_frames):
@@ -181,24 +190,56 @@ class RobotSession:
         Raises CollisionUnavailableError (with `geometry_problem`) if the robot has no
         collision geometry. Checkers hold Pinocchio data: one per thread, a few kept.
         """
-        if self.geometry is None:
-            raise CollisionUnavailableError(
-                f'collision checking is unavailable for this robot: {self.geometry_problem}')
         checkers = getattr(self._local, 'checkers', None)
         if checkers is None:
             checkers = self._local.checkers = _LeastRecentlyUsed(self._cache_size + 1)
         key = (model, scene, float(padding))
         checker = checkers.get(key)
         if checker is None:
-            with self._lock:
-                robot_geometry = self._robot_geometries.get(model)
-            if robot_geometry is None:
-                robot_geometry = self.geometry.for_model(model)
-                with self._lock:
-                    self._robot_geometries.put(model, robot_geometry)
-            checker = CollisionChecker(model, robot_geometry, scene, padding)
+            built = self.scene_geometry(model, scene)  # CollisionUnavailableError first
+            checker = CollisionChecker(model, None, scene, padding, built)
             checkers.put(key, checker)
         return checker
+
+    def _robot_geometry(self, model):
+        """Return the reduced geometry of `model` (`RobotGeometry.for_model`), kept."""
+        with self._lock:
+            robot_geometry = self._robot_geometries.get(model)
+        if robot_geometry is None:
+            robot_geometry = self.geometry.for_model(model)
+            with self._lock:
+                self._robot_geometries.put(model, robot_geometry)
+        return robot_geometry
+
+    def scene_geometry(self, model, scene):
+        """
+        Return the SceneGeometry of `model` (one of ours) in `scene`, built once for all threads.
+
+        The last SCENE_GEOMETRIES are kept; one thread builds, others wanting it wait.
+        CollisionUnavailableError as `checker_for`.
+        """
+        if self.geometry is None:
+            raise CollisionUnavailableError(
+                f'collision checking is unavailable for this robot: {self.geometry_problem}')
+        with self._build_lock:
+            built = self._scene_geometries.get((model, scene))
+            if built is None:
+                built = SceneGeometry(model, self._robot_geometry(model), scene)
+                self._scene_geometries.put((model, scene), built)
+        return built
+
+    def prepare_scene(self, scene, threads=PREPARED_THREADS):
+        """
+        Build the default model's SceneGeometry of `scene` now; return the seconds it took.
+
+        Called before a new scene is served, so that no solve's clock pays for the build:
+        the geometry model, and the data of the first checkers of `threads` threads (0.0
+        for a robot without collision geometry).
+        """
+        started = time.perf_counter()
+        if self.geometry is not None:
+            self.scene_geometry(self.model, scene).make_spares(threads)
+        return time.perf_counter() - started
 
     def warm_up(self, options):
         """

@@ -497,3 +497,33 @@ def test_append_adds_shapes_to_an_obstacle():
     assert [shape.kind for shape in scene.obstacle('a').shapes] == ['box', 'cone']
     with pytest.raises(UnknownObstacleError):
         scene.append('b', [Shape.of('cone', (0.5, 0.2))])
+
+
+def test_every_thread_checks_one_scene_geometry_built_once():
+    """A session builds a scene's geometry once, with spare data; each thread its checker."""
+    import threading
+
+    from ik_service.core.robots import example_robot
+    from ik_service.session import RobotSession
+
+    path, base, tips = example_robot('panda')
+    with open(path, encoding='utf-8') as stream:
+        session = RobotSession(stream.read(), base, tips[0], path, urdf_path=path)
+    scene = Scene(session.model.frame_names).add(Obstacle.of(
+        'box', session.base_frame, _translation(0.5, 0.0, 0.3),
+        [Shape.of('box', (0.1, 0.1, 0.1), np.eye(4), 'box')]))
+    assert session.prepare_scene(scene, threads=2) > 0.0
+    built = session.scene_geometry(session.model, scene)
+    assert session.scene_geometry(session.model, scene) is built
+    checkers = []
+    threads = [threading.Thread(target=lambda: checkers.append(
+        session.checker_for(session.model, scene, 0.0))) for _ in range(3)]
+    for thread in threads:
+        thread.start()
+        thread.join()
+    assert len({id(checker) for checker in checkers}) == 3
+    assert all(checker._geometry is built.geometry for checker in checkers)
+    theta = session.model.mid_configuration()
+    assert [checker.colliding_pairs(theta) for checker in checkers] == [
+        CollisionChecker(session.model, RobotGeometry(*_read(path), path).for_model(
+            session.model), scene, 0.0).colliding_pairs(theta)] * 3

@@ -244,3 +244,19 @@ def test_a_failed_scene_change_leaves_the_scene_as_it_was():
         store.change(broken)
     assert store.scene is before and published == [before]
     assert isinstance(store.change(lambda scene: scene), Scene)
+
+
+def test_a_new_scene_is_prepared_before_it_is_served():
+    store = SceneStore()
+    store.for_robot(('base', 'link1'))
+    before, seen = store.scene, []
+
+    def prepare(scene):
+        seen.append(store.scene)  # while it is prepared, the old scene still serves
+        raise InvalidInputError('cannot build')
+
+    with pytest.raises(InvalidInputError):
+        store.change(lambda scene: scene.clear(), prepare)
+    assert seen == [before] and store.scene is before
+    after = store.change(lambda scene: scene.clear(), seen.append)
+    assert seen[-1] is after and store.scene is after

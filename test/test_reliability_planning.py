@@ -2,24 +2,38 @@
 Hardening of the planning interfaces (issue 24), over real ROS with bounded loops.
 
 Each test repeats one attack of the issue on a real ik_node and asserts the bound: a robot
-swapped in by the topic is never undone by a concurrent parameter set.
+swapped in by the topic is never undone by a concurrent parameter set; a scene of 1,000
+obstacles is built before it is served, so a solve keeps its timeout.
 """
 
+import re
 import signal
 import threading
 
-from ik_service_interfaces.srv import SolveIK
+from geometry_msgs.msg import Pose
+from ik_service.collision.scene import MAX_OBSTACLES
+from ik_service.ros.conversions import matrix_to_pose
+from ik_service_interfaces.msg import Obstacle
+from ik_service_interfaces.srv import ApplyObstacles, SolveIK
 from ik_testing.clients import CallingClient, set_parameter, value_of, wait_for
 from ik_testing.judge import RobotCheck
-from ik_testing.processes import topic_node
+from ik_testing.processes import example_node, topic_node
 from ik_testing.reliability import LATCHED, reachable_request
 from ik_testing.robots import three_link_urdf, two_link_xml
 import numpy as np
+import pytest
 from rcl_interfaces.msg import Parameter
 from rcl_interfaces.srv import SetParameters
+from shape_msgs.msg import SolidPrimitive
 from std_msgs.msg import String
 
 SWAPS = 30
+NAMESPACE = '/plan_hard'
+NODE = f'{NAMESPACE}/ik_service'
+START = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
+#: The most a solve's solve_time may exceed its timeout by (docs/design.md): the last
+#: iteration, the collision check of its answer in a full scene, the request's stages.
+TIMEOUT_MARGIN = 0.25
 
 
 def _damping_storm(namespace, stop, results):
@@ -114,3 +128,53 @@ def test_a_topic_swap_between_a_parameter_check_and_its_apply_stands(ros_client)
         assert model.joint_names == ('x', 'y') and model.tip_frames == ('l2',)
     finally:
         node.destroy_node()
+
+
+@pytest.fixture(scope='module')
+def panda_node():
+    """Yield a Panda node in /plan_hard, 6-D, the solver's timeout at the YAML's 0.05 s."""
+    node = example_node('panda', NAMESPACE, ['-p', 'solver.timeout:=0.05'])
+    yield node
+    node.assert_stops_cleanly(signal.SIGINT)
+
+
+def _box(name, position):
+    """Return an ADD Obstacle of a 2 cm box at position (x, y, z) [m] in the base frame."""
+    message = Obstacle(id=name, operation=Obstacle.ADD)
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = position
+    message.primitives = [SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[0.02] * 3)]
+    message.primitive_poses = [Pose()]
+    return message
+
+
+def _fk_request(model, backend, rng, **fields):
+    """Return a SolveIK request of the FK pose of a random configuration, seeded at START."""
+    request = SolveIK.Request(**fields)
+    request.target.pose = matrix_to_pose(backend.tip_poses(model.random_configuration(rng))[0])
+    request.seed_names, request.seed_positions = list(model.joint_names), list(START)
+    return request
+
+
+def test_a_full_scene_is_built_before_it_is_served_and_solves_keep_their_timeout(
+        panda_node, ros_client, panda):
+    model, backend = panda
+    rng = np.random.default_rng(3)
+    # a wall of boxes behind the robot, 2 m away: every one is checked, none is in the way
+    obstacles = [_box(f'box{i}', (-2.0, -1.0 + 0.05 * (i % 40), 0.05 * (i // 40)))
+                 for i in range(MAX_OBSTACLES)]
+    response = ros_client.call(ApplyObstacles, f'{NODE}/apply_obstacles',
+                               ApplyObstacles.Request(obstacles=obstacles), timeout=300.0)
+    assert response.success, response.message
+    built = float(re.search(r'collision geometry built in ([0-9.e+-]+) s',
+                            response.message).group(1))
+    assert built > 0.0 and len(response.ids) == MAX_OBSTACLES
+    for _ in range(5):
+        request = _fk_request(model, backend, rng, collisions=SolveIK.Request.COLLISIONS_AVOID)
+        answer = ros_client.call(SolveIK, f'{NODE}/solve', request, timeout=60.0)
+        assert answer.error_code in (SolveIK.Response.SUCCESS, SolveIK.Response.TIMED_OUT,
+                                     SolveIK.Response.NO_IK_SOLUTION), answer.message
+        assert answer.solve_time <= 0.05 + TIMEOUT_MARGIN, (answer.solve_time, built)
+    cleared = ros_client.call(ApplyObstacles, f'{NODE}/apply_obstacles',
+                              ApplyObstacles.Request(obstacles=[Obstacle(
+                                  operation=Obstacle.REMOVE)]))
+    assert cleared.success and not cleared.ids

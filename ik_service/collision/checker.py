@@ -1,16 +1,20 @@
 """
 The collision check of one robot model in one scene, exact on the real geometry.
 
-A `CollisionChecker` holds a pinocchio.GeometryModel of the robot's collision geometry
-(reduced as its `RobotModel` is) and the scene's obstacles, with a Pinocchio Data and a
-GeometryData of its own. `colliding_pairs` is coal's boolean check of every pair on the
-meshes as loaded (through their BVH), at a security margin of `padding` [m] (a pair closer
-than the padding collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
+A `CollisionChecker` reads a `SceneGeometry`, the pinocchio.GeometryModel of the robot's
+collision geometry (reduced as its `RobotModel` is) and the scene's obstacles, built once
+and shared by every thread, with a Pinocchio Data and a GeometryData of its own.
+`colliding_pairs` is coal's boolean check of every pair on the meshes as loaded (through
+their BVH), at a security margin of `padding` [m] (a pair closer than the padding
+collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
 robot's (`RobotGeometry.for_model`), and every obstacle against every robot geometry that
 the solved joints can move relative to it (but the obstacle's touch links), and every two
 obstacles on bodies that move relative to each other (an object in the hand and a table);
-the scene's allowed collisions are never checked. One checker per thread, like the backend.
+the scene's allowed collisions are never checked. One checker per thread, like the backend;
+in a scene of 1,000 obstacles (16,083 Panda pairs) a check took 70-100 ms here, under load.
 """
+
+import queue
 
 import coal
 from ik_service.collision.scene import BOX, CONE, CYLINDER, MESH, SPHERE
@@ -40,22 +44,21 @@ def _coal_shape(shape):
     raise ValueError(f'unknown shape kind {shape.kind!r}')
 
 
-class CollisionChecker:
+class SceneGeometry:
     """
-    The geometry collision check of a `RobotModel` in a `Scene`; see the module.
+    The pinocchio.GeometryModel of a `RobotModel`'s geometry and a `Scene`'s obstacles.
 
-    model: the RobotModel; robot_geometry: its reduced pinocchio.GeometryModel
-    (`RobotGeometry.for_model(model)`), not changed; scene: the Scene; padding [m] >= 0:
-    the clearance a configuration must keep. Attributes: model, scene, padding, pairs (the
-    number of pairs checked; `describe` names one: its geometries' links, or
-    "obstacle '<id>'").
+    Built once per model and scene (pinocchio's addGeometryObject is quadratic in the
+    objects: seconds for 1,000 obstacles) and then only read, so every thread's
+    CollisionChecker shares it. Attributes: model, scene, geometry (the GeometryModel with
+    its pairs), labels (of each geometry: its link, or "obstacle '<id>'"), pairs (their
+    number).
     """
 
-    def __init__(self, model, robot_geometry, scene, padding):
-        """Build the geometry model with the scene's obstacles, and its data."""
-        self.model, self.scene, self.padding = model, scene, float(padding)
+    def __init__(self, model, robot_geometry, scene):
+        """Build it from robot_geometry (`RobotGeometry.for_model(model)`, not changed)."""
+        self.model, self.scene = model, scene
         pin_model = model.pinocchio_model
-        self._pin_model = pin_model
         geometry = robot_geometry.copy()
         robot_count = geometry.ngeoms
         labels = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
@@ -98,10 +101,48 @@ class CollisionChecker:
             active[robot_count:index, index] = others
         geometry.setCollisionPairs(active, True)
         self.pairs = len(geometry.collisionPairs)
-        self._geometry = geometry
-        self._labels = labels
-        self._data = pin_model.createData()
-        self._geometry_data = geometry.createData()
+        self.geometry = geometry
+        self.labels = tuple(labels)
+        self._spares = queue.SimpleQueue()
+
+    def make_spares(self, count):
+        """
+        Make `count` GeometryData now, for the first checkers to take.
+
+        Half a second each at 1,000 obstacles here: made before a scene is served, so that
+        no solve pays for it.
+        """
+        for _ in range(count):
+            self._spares.put(self.geometry.createData())
+
+    def take_data(self):
+        """Return a fresh GeometryData of the geometry: a spare if one is left, else a new one."""
+        try:
+            return self._spares.get_nowait()
+        except queue.Empty:
+            return self.geometry.createData()
+
+
+class CollisionChecker:
+    """
+    The geometry collision check of a `RobotModel` in a `Scene`; see the module.
+
+    model: the RobotModel; robot_geometry: its reduced pinocchio.GeometryModel
+    (`RobotGeometry.for_model(model)`), not changed; scene: the Scene; padding [m] >= 0:
+    the clearance a configuration must keep; built: their SceneGeometry, if already built
+    (None: built here). Attributes: model, scene, padding, pairs (the number of pairs
+    checked; `describe` names one: its geometries' links, or "obstacle '<id>'").
+    """
+
+    def __init__(self, model, robot_geometry, scene, padding, built=None):
+        """Take (or build) the scene's geometry model; make this checker's own data."""
+        if built is None:
+            built = SceneGeometry(model, robot_geometry, scene)
+        self.model, self.scene, self.padding = model, scene, float(padding)
+        self._pin_model = model.pinocchio_model
+        self._geometry, self._labels, self.pairs = built.geometry, built.labels, built.pairs
+        self._data = self._pin_model.createData()
+        self._geometry_data = built.take_data()
         if self.padding:
             for request in self._geometry_data.collisionRequests:
                 request.security_margin = self.padding

@@ -46,13 +46,18 @@ class SceneStore:
             self._published(self._scene)
         return dropped
 
-    def change(self, change):
+    def change(self, change, prepare=lambda scene: None):
         """
         Replace the scene by what `change` makes of it (a Scene); return the new scene.
 
-        Whatever change raises leaves the scene as it was (and is raised).
+        prepare(scene): called with the new scene before it replaces the old (the collision
+        geometry is built there, so a solve meanwhile keeps the old scene and never waits on
+        the build). Whatever change or prepare raises leaves the scene as it was (and is
+        raised).
         """
         with self._lock:
-            self._scene = change(self._scene)
+            scene = change(self._scene)
+            prepare(scene)
+            self._scene = scene
             self._published(self._scene)
             return self._scene

@@ -46,17 +46,27 @@ class ObstacleInterfaces:
                                  self._on_message, OBSTACLES_QOS, callback_group=group)
 
     def _apply(self, messages):
-        """Apply Obstacle operations to the scene as a whole; return its new Scene."""
+        """
+        Apply Obstacle operations to the scene as a whole; return (its new Scene, seconds).
+
+        The robot's collision geometry in the new scene is built before the scene is served
+        (seconds: that build's time), so no solve's timeout pays for it.
+        """
         session = robot(self._host.call_context())
-        return self._store.change(lambda scene: scene_after(scene, messages,
-                                                            session.base_frame))
+        built = []
+        scene = self._store.change(
+            lambda scene: scene_after(scene, messages, session.base_frame),
+            lambda scene: built.append(session.prepare_scene(scene)))
+        return scene, built[0]
 
     def _on_call(self, request, response):
         """Serve ~/apply_obstacles; every failure is an error code, the scene unchanged."""
         def call():
-            response.ids = list(self._apply(request.obstacles).ids)
+            scene, seconds = self._apply(request.obstacles)
+            response.ids = list(scene.ids)
             response.success, response.error_code = True, int(Code.SUCCESS)
-            response.message = f'{len(response.ids)} obstacles'
+            response.message = (f'{len(response.ids)} obstacles; collision geometry built '
+                                f'in {seconds:.3g} s')
             return response
 
         def refused(answer):
