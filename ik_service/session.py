@@ -33,12 +33,9 @@ import numpy as np
 #: Models (one per tip combination) kept per session, and solvers kept per thread. A PR2
 #: two-tip model with its solved solver takes about 0.7 MiB.
 MODEL_CACHE_SIZE = 8
-#: Scene geometries kept per session (the current scene's and the one before, per model in
-#: use): a 1,000-box Panda scene's takes a few MiB.
-SCENE_GEOMETRIES = 4
-#: The threads that check collisions with the default model: the solve service's, the
-#: planner's two lanes and following's (each takes a checker's data made in advance).
-PREPARED_THREADS = 4
+#: Scene geometries kept per session: the current scene's and the one before (solves may
+#: still run on it). A 1,000-box Panda scene's takes 86 MiB with its data (per padding).
+SCENE_GEOMETRIES = 2
 #: `RobotSession.geometry_problem` of a URDF without collision elements.
 NO_COLLISION_GEOMETRY = 'the URDF has no <collision> geometry'
 
@@ -185,21 +182,14 @@ class RobotSession:
 
     def checker_for(self, model, scene, padding):
         """
-        Return this thread's CollisionChecker of `model` (one of ours) in `scene` at `padding` [m].
+        Return a CollisionChecker of `model` (one of ours) in `scene` at `padding` [m].
 
         Raises CollisionUnavailableError (with `geometry_problem`) if the robot has no
-        collision geometry. Checkers hold Pinocchio data: one per thread, a few kept.
+        collision geometry. Its geometry and data are the scene's (`scene_geometry`),
+        shared by every thread.
         """
-        checkers = getattr(self._local, 'checkers', None)
-        if checkers is None:
-            checkers = self._local.checkers = _LeastRecentlyUsed(self._cache_size + 1)
-        key = (model, scene, float(padding))
-        checker = checkers.get(key)
-        if checker is None:
-            built = self.scene_geometry(model, scene)  # CollisionUnavailableError first
-            checker = CollisionChecker(model, None, scene, padding, built)
-            checkers.put(key, checker)
-        return checker
+        built = self.scene_geometry(model, scene)  # CollisionUnavailableError first
+        return CollisionChecker(model, None, scene, padding, built)
 
     def _robot_geometry(self, model):
         """Return the reduced geometry of `model` (`RobotGeometry.for_model`), kept."""
@@ -228,17 +218,19 @@ class RobotSession:
                 self._scene_geometries.put((model, scene), built)
         return built
 
-    def prepare_scene(self, scene, threads=PREPARED_THREADS):
+    def prepare_scene(self, scene, padding):
         """
         Build the default model's SceneGeometry of `scene` now; return the seconds it took.
 
         Called before a new scene is served, so that no solve's clock pays for the build:
-        the geometry model, and the data of the first checkers of `threads` threads (0.0
-        for a robot without collision geometry).
+        the geometry model and its data at `padding` [m] (0.0 for a robot without
+        collision geometry).
         """
         started = time.perf_counter()
         if self.geometry is not None:
-            self.scene_geometry(self.model, scene).make_spares(threads)
+            built = self.scene_geometry(self.model, scene)
+            with built.lock:
+                built.data(float(padding))
         return time.perf_counter() - started
 
     def warm_up(self, options):

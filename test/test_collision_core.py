@@ -500,7 +500,7 @@ def test_append_adds_shapes_to_an_obstacle():
 
 
 def test_every_thread_checks_one_scene_geometry_built_once():
-    """A session builds a scene's geometry once, with spare data; each thread its checker."""
+    """A session builds a scene's geometry and its data once; every thread checks on them."""
     import threading
 
     from ik_service.core.robots import example_robot
@@ -512,7 +512,7 @@ def test_every_thread_checks_one_scene_geometry_built_once():
     scene = Scene(session.model.frame_names).add(Obstacle.of(
         'box', session.base_frame, _translation(0.5, 0.0, 0.3),
         [Shape.of('box', (0.1, 0.1, 0.1), np.eye(4), 'box')]))
-    assert session.prepare_scene(scene, threads=2) > 0.0
+    assert session.prepare_scene(scene, 0.0) > 0.0
     built = session.scene_geometry(session.model, scene)
     assert session.scene_geometry(session.model, scene) is built
     checkers = []

@@ -36,6 +36,7 @@ INTERFACE_MODULES = ('solve_ik', 'solve_path', 'solve_batch', 'solve_all', 'appl
 VALUES = {'path.max_step': 0.01, 'path.max_rotation_step': 0.05, 'path.jump_threshold': 0.5,
           'path.velocity_scaling': 1.0, 'path.acceleration_scaling': 1.0,
           'path.max_acceleration': 1.0, 'path.joint_limits_file': '', 'path.max_points': 100000,
+          'path.max_waypoints': 10000,
           'batch.max_targets': 10, 'collision.avoid': False, 'collision.padding': 0.0}
 
 

@@ -3,18 +3,20 @@ Hardening of the planning interfaces (issue 24), over real ROS with bounded loop
 
 Each test repeats one attack of the issue on a real ik_node and asserts the bound: a robot
 swapped in by the topic is never undone by a concurrent parameter set; a scene of 1,000
-obstacles is built before it is served, so a solve keeps its timeout.
+obstacles is built before it is served, so a solve keeps its timeout; the worst accepted
+requests raise the node's peak RSS by less than MEMORY_BOUND.
 """
 
 import re
 import signal
 import threading
 
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.collision.scene import MAX_OBSTACLES
+from ik_service.core.pose import matrix_to_quaternion
 from ik_service.ros.conversions import matrix_to_pose
 from ik_service_interfaces.msg import Obstacle
-from ik_service_interfaces.srv import ApplyObstacles, SolveIK
+from ik_service_interfaces.srv import ApplyObstacles, SolveBatch, SolveIK, SolvePath
 from ik_testing.clients import CallingClient, set_parameter, value_of, wait_for
 from ik_testing.judge import RobotCheck
 from ik_testing.processes import example_node, topic_node
@@ -34,6 +36,8 @@ START = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 #: The most a solve's solve_time may exceed its timeout by (docs/design.md): the last
 #: iteration, the collision check of its answer in a full scene, the request's stages.
 TIMEOUT_MARGIN = 0.25
+#: The most one accepted request may raise the node's peak RSS by (docs/design.md).
+MEMORY_BOUND = 256 * 2 ** 20
 
 
 def _damping_storm(namespace, stop, results):
@@ -162,6 +166,7 @@ def test_a_full_scene_is_built_before_it_is_served_and_solves_keep_their_timeout
     # a wall of boxes behind the robot, 2 m away: every one is checked, none is in the way
     obstacles = [_box(f'box{i}', (-2.0, -1.0 + 0.05 * (i % 40), 0.05 * (i // 40)))
                  for i in range(MAX_OBSTACLES)]
+    _clear(ros_client)
     response = ros_client.call(ApplyObstacles, f'{NODE}/apply_obstacles',
                                ApplyObstacles.Request(obstacles=obstacles), timeout=300.0)
     assert response.success, response.message
@@ -174,7 +179,82 @@ def test_a_full_scene_is_built_before_it_is_served_and_solves_keep_their_timeout
         assert answer.error_code in (SolveIK.Response.SUCCESS, SolveIK.Response.TIMED_OUT,
                                      SolveIK.Response.NO_IK_SOLUTION), answer.message
         assert answer.solve_time <= 0.05 + TIMEOUT_MARGIN, (answer.solve_time, built)
+    _clear(ros_client)
+
+
+def _clear(ros_client):
+    """
+    Remove every obstacle; assert it was done.
+
+    The first call to a service name is sent again until answered (RosClient.call): a
+    scene's call made first would be sent again while its geometry is built, and built
+    again for every copy.
+    """
     cleared = ros_client.call(ApplyObstacles, f'{NODE}/apply_obstacles',
                               ApplyObstacles.Request(obstacles=[Obstacle(
-                                  operation=Obstacle.REMOVE)]))
+                                  operation=Obstacle.REMOVE)]), timeout=120.0)
     assert cleared.success and not cleared.ids
+
+
+def _memory(process):
+    """Return (RSS, peak RSS) [bytes] of a node process, from /proc."""
+    with open(f'/proc/{process.process.pid}/status', encoding='ascii') as stream:
+        fields = dict(line.split(':', 1) for line in stream)
+    return tuple(int(fields[name].split()[0]) * 1024 for name in ('VmRSS', 'VmHWM'))
+
+
+def _reset_peak(process):
+    """Reset the node's peak RSS to its RSS (Linux: write 5 to clear_refs)."""
+    with open(f'/proc/{process.process.pid}/clear_refs', 'w', encoding='ascii') as stream:
+        stream.write('5')
+
+
+def _rows(model, backend, rng, count):
+    """Return SolveBatch target_values of `count` FK poses of random configurations."""
+    rows = np.empty((count, 7))
+    for row in rows:
+        pose = backend.tip_poses(model.random_configuration(rng))[0]
+        row[:3], row[3:] = pose[:3, 3], matrix_to_quaternion(pose[:3, :3])
+    return rows
+
+
+def test_the_worst_accepted_requests_raise_the_peak_rss_by_less_than_the_bound(
+        panda_node, ros_client, panda):
+    model, backend = panda
+    rng = np.random.default_rng(5)
+    limit = 100000  # batch.max_targets' default (path.max_waypoints': 10,000)
+    rows = _rows(model, backend, rng, 2000)
+    flat = np.tile(rows, (limit // len(rows), 1))
+    line = PoseStamped()
+    line.pose = matrix_to_pose(backend.tip_poses(np.array(START))[0])
+    wall = [_box(f'm{i}', (-2.0, -1.0 + 0.05 * (i % 40), 0.05 * (i // 40)))
+            for i in range(MAX_OBSTACLES)]
+    requests = {
+        'a batch of batch.max_targets flat targets': (
+            SolveBatch, 'solve_batch',
+            SolveBatch.Request(target_values=flat.reshape(-1).tolist(), timeout=1e-4)),
+        'a batch of batch.max_targets Pose targets': (
+            SolveBatch, 'solve_batch',
+            SolveBatch.Request(targets=[matrix_to_pose(np.eye(4))] * limit, timeout=1e-4)),
+        'path.max_waypoints waypoints where the tip is': (
+            SolvePath, 'solve_path',
+            SolvePath.Request(waypoints=[line] * 10000, seed_names=list(model.joint_names),
+                              seed_positions=START)),
+        'a scene of 1,000 obstacles': (
+            ApplyObstacles, 'apply_obstacles', ApplyObstacles.Request(obstacles=wall)),
+    }
+    grown = {}
+    _clear(ros_client)
+    # a small call to each service first: a first call is sent again until answered
+    ros_client.call(SolveBatch, f'{NODE}/solve_batch',
+                    SolveBatch.Request(target_values=flat[0].tolist()))
+    ros_client.call(SolvePath, f'{NODE}/solve_path', SolvePath.Request(
+        waypoints=[line], seed_names=list(model.joint_names), seed_positions=START))
+    for name, (kind, service, request) in requests.items():
+        _reset_peak(panda_node)
+        before, _ = _memory(panda_node)
+        answer = ros_client.call(kind, f'{NODE}/{service}', request, timeout=300.0)
+        assert answer.success or name.startswith('a batch'), (name, answer.message)
+        grown[name] = _memory(panda_node)[1] - before
+    _clear(ros_client)
+    assert all(growth < MEMORY_BOUND for growth in grown.values()), grown

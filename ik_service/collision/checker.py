@@ -3,18 +3,18 @@ The collision check of one robot model in one scene, exact on the real geometry.
 
 A `CollisionChecker` reads a `SceneGeometry`, the pinocchio.GeometryModel of the robot's
 collision geometry (reduced as its `RobotModel` is) and the scene's obstacles, built once
-and shared by every thread, with a Pinocchio Data and a GeometryData of its own.
+and shared by every thread with its data (one per padding, under a lock).
 `colliding_pairs` is coal's boolean check of every pair on the meshes as loaded (through
 their BVH), at a security margin of `padding` [m] (a pair closer than the padding
 collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
 robot's (`RobotGeometry.for_model`), and every obstacle against every robot geometry that
 the solved joints can move relative to it (but the obstacle's touch links), and every two
 obstacles on bodies that move relative to each other (an object in the hand and a table);
-the scene's allowed collisions are never checked. One checker per thread, like the backend;
-in a scene of 1,000 obstacles (16,083 Panda pairs) a check took 70-100 ms here, under load.
+the scene's allowed collisions are never checked. In a scene of 1,000 obstacles (16,083
+Panda pairs) a check took 70-100 ms here, under load.
 """
 
-import queue
+import threading
 
 import coal
 from ik_service.collision.scene import BOX, CONE, CYLINDER, MESH, SPHERE
@@ -103,24 +103,26 @@ class SceneGeometry:
         self.pairs = len(geometry.collisionPairs)
         self.geometry = geometry
         self.labels = tuple(labels)
-        self._spares = queue.SimpleQueue()
+        self._data = {}  # padding [m] -> (pinocchio Data, GeometryData)
+        self.lock = threading.Lock()
 
-    def make_spares(self, count):
+    def data(self, padding):
         """
-        Make `count` GeometryData now, for the first checkers to take.
+        Return (pinocchio Data, GeometryData) of the checks at `padding` [m]; hold `lock`.
 
-        Half a second each at 1,000 obstacles here: made before a scene is served, so that
-        no solve pays for it.
+        One pair per padding, made on first use (86 MiB and half a second at 1,000 obstacles
+        and 16,083 Panda pairs here: coal keeps a solver's scratch per pair), shared by every
+        thread under `lock`: Pinocchio's collision calls hold the GIL, so threads would not
+        check in parallel anyway, and a copy per thread multiplied the memory.
         """
-        for _ in range(count):
-            self._spares.put(self.geometry.createData())
-
-    def take_data(self):
-        """Return a fresh GeometryData of the geometry: a spare if one is left, else a new one."""
-        try:
-            return self._spares.get_nowait()
-        except queue.Empty:
-            return self.geometry.createData()
+        found = self._data.get(padding)
+        if found is None:
+            found = (self.model.pinocchio_model.createData(), self.geometry.createData())
+            if padding:
+                for request in found[1].collisionRequests:
+                    request.security_margin = padding
+            self._data[padding] = found
+        return found
 
 
 class CollisionChecker:
@@ -135,17 +137,15 @@ class CollisionChecker:
     """
 
     def __init__(self, model, robot_geometry, scene, padding, built=None):
-        """Take (or build) the scene's geometry model; make this checker's own data."""
+        """Take (or build) the scene's geometry model, whose data it checks on."""
         if built is None:
             built = SceneGeometry(model, robot_geometry, scene)
         self.model, self.scene, self.padding = model, scene, float(padding)
         self._pin_model = model.pinocchio_model
+        self._built = built
         self._geometry, self._labels, self.pairs = built.geometry, built.labels, built.pairs
-        self._data = self._pin_model.createData()
-        self._geometry_data = built.take_data()
-        if self.padding:
-            for request in self._geometry_data.collisionRequests:
-                request.security_margin = self.padding
+        with built.lock:
+            built.data(self.padding)
 
     def describe(self, pair):
         """Return the text of collision pair number `pair`, e.g. "panda_link7 vs obstacle 't'"."""
@@ -164,16 +164,17 @@ class CollisionChecker:
         if self.pairs == 0:
             return ()
         q = self.model.to_pinocchio_q(np.asarray(theta, dtype=np.float64))
-        geometry, geometry_data = self._geometry, self._geometry_data
-        if suspects:
-            pin.updateGeometryPlacements(self._pin_model, self._data, geometry, geometry_data,
-                                         q)
-            hits = tuple(pair for pair in suspects
-                         if pin.computeCollision(geometry, geometry_data, pair))
-            if hits:
-                return hits
-        if not pin.computeCollisions(self._pin_model, self._data, geometry, geometry_data, q,
-                                     False):
-            return ()
-        return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
-                     if result.isCollision())
+        geometry = self._geometry
+        with self._built.lock:
+            data, geometry_data = self._built.data(self.padding)
+            if suspects:
+                pin.updateGeometryPlacements(self._pin_model, data, geometry, geometry_data, q)
+                hits = tuple(pair for pair in suspects
+                             if pin.computeCollision(geometry, geometry_data, pair))
+                if hits:
+                    return hits
+            if not pin.computeCollisions(self._pin_model, data, geometry, geometry_data, q,
+                                         False):
+                return ()
+            return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
+                         if result.isCollision())

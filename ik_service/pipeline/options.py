@@ -46,6 +46,8 @@ PLANNING_OPTIONS = (
                      'none')),
     ('path.', Option('max_points', int, 100000, 'most points a path may be cut into', low=1,
                      high=10 ** 7)),
+    ('path.', Option('max_waypoints', int, 10000, 'most waypoints of one path request',
+                     low=1, high=10 ** 6)),
     ('batch.', Option('max_targets', int, 100000, 'most targets of one solve_batch request',
                       low=1, high=10 ** 7)),
     ('collision.', Option('avoid', bool, False,

@@ -71,8 +71,12 @@ def path(context, request, progress=None):
     progress: None or the core's progress callback (feedback and cancellation).
     """
     session = robot(context)
-    if not request.targets:
+    count, limit = len(request.targets), context.values['path.max_waypoints']
+    if not count:
         raise RequestError(Code.INVALID_REQUEST, 'waypoints is empty: give at least one pose')
+    if count > limit:  # before any waypoint is converted
+        raise RequestError(Code.INVALID_REQUEST, f'{count} waypoints: a path takes at most '
+                           f'{limit} (parameter path.max_waypoints)')
     model = model_for_tips(session, request.tips[:1])
     tip = model.tip_frames[0]
     theta = seed(session, model, request, context.last_solution, context.robot_joints)

@@ -52,11 +52,12 @@ class ObstacleInterfaces:
         The robot's collision geometry in the new scene is built before the scene is served
         (seconds: that build's time), so no solve's timeout pays for it.
         """
-        session = robot(self._host.call_context())
+        context = self._host.call_context()
+        session, padding = robot(context), context.values['collision.padding']
         built = []
         scene = self._store.change(
             lambda scene: scene_after(scene, messages, session.base_frame),
-            lambda scene: built.append(session.prepare_scene(scene)))
+            lambda scene: built.append(session.prepare_scene(scene, padding)))
         return scene, built[0]
 
     def _on_call(self, request, response):

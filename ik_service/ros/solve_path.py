@@ -15,7 +15,7 @@ from ik_service.pipeline.errors import code_of_reason
 from ik_service.pipeline.options import PATH_FIELDS, SOLVER_FIELDS
 from ik_service.pipeline.requests import Request
 from ik_service.ros.boundary import serve
-from ik_service.ros.conversions import stamped_pose
+from ik_service.ros.conversions import Converted, stamped_pose
 from ik_service.solvers.path import SUCCESS
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolvePath
@@ -97,8 +97,8 @@ def request_of(message):
     """Return the pipeline's Request of a SolvePath request or goal."""
     return Request(
         tips=(message.tip_frame,),
-        targets=tuple(stamped_pose(pose, f'waypoints[{i}]')
-                      for i, pose in enumerate(message.waypoints)),
+        targets=Converted(message.waypoints,
+                          lambda i, pose: stamped_pose(pose, f'waypoints[{i}]')),
         seed_names=tuple(message.seed_names), seed_positions=tuple(message.seed_positions),
         settings={name: getattr(message, name) for name in SOLVER_FIELDS + PATH_FIELDS},
         collisions=message.collisions)
