@@ -4,17 +4,20 @@ Hardening of the planning interfaces (issue 24), over real ROS with bounded loop
 Each test repeats one attack of the issue on a real ik_node and asserts the bound: a robot
 swapped in by the topic is never undone by a concurrent parameter set; a scene of 1,000
 obstacles is built before it is served, so a solve keeps its timeout; the worst accepted
-requests raise the node's peak RSS by less than MEMORY_BOUND.
+requests raise the node's peak RSS by less than MEMORY_BOUND; SIGINT ends the node within
+2 s whatever runs.
 """
 
 import re
 import signal
 import threading
+import time
 
 from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.collision.scene import MAX_OBSTACLES
 from ik_service.core.pose import matrix_to_quaternion
 from ik_service.ros.conversions import matrix_to_pose
+from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.msg import Obstacle
 from ik_service_interfaces.srv import ApplyObstacles, SolveBatch, SolveIK, SolvePath
 from ik_testing.clients import CallingClient, set_parameter, value_of, wait_for
@@ -26,6 +29,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter
 from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
 from shape_msgs.msg import SolidPrimitive
 from std_msgs.msg import String
 
@@ -258,3 +262,41 @@ def test_the_worst_accepted_requests_raise_the_peak_rss_by_less_than_the_bound(
         grown[name] = _memory(panda_node)[1] - before
     _clear(ros_client)
     assert all(growth < MEMORY_BOUND for growth in grown.values()), grown
+
+
+def test_sigint_ends_the_node_within_2_s_during_a_big_batch_and_long_paths(ros_client, panda):
+    model, backend = panda
+    namespace = '/plan_stop'
+    process = example_node('panda', namespace, ['-p', 'solver.timeout:=0.05'])
+    client = ActionClient(ros_client.node, SolvePathAction, f'{namespace}/ik_service/solve_path')
+    try:
+        assert client.wait_for_server(timeout_sec=30.0), process.output
+        rows = _rows(model, backend, np.random.default_rng(6), 1000)
+        unreachable = np.tile(rows, (100, 1))
+        unreachable[:, 0] += 5.0  # out of reach: each target takes its whole 5 ms timeout
+        batch = SolveBatch.Request(target_values=unreachable.reshape(-1).tolist(),
+                                   timeout=0.005)
+        batch_client = ros_client.client(SolveBatch, f'{namespace}/ik_service/solve_batch')
+        assert batch_client.wait_for_service(timeout_sec=30.0)
+        batch_client.call_async(batch)  # 100,000 targets: minutes of work
+        end = backend.tip_poses(np.array(START))[0]
+        end[:3, 3] += (0.0, 0.25, 0.0)
+        goal = SolvePathAction.Goal(seed_names=list(model.joint_names), seed_positions=START,
+                                    max_step=3e-6)  # 83,334 points
+        goal.waypoints = [PoseStamped(pose=matrix_to_pose(end))]
+        feedback = threading.Event()
+        for _ in range(2):
+            client.send_goal_async(goal, feedback_callback=lambda _: feedback.set())
+        assert feedback.wait(30.0), process.output
+        time.sleep(1.0)
+        assert process.process.poll() is None
+        signalled = time.monotonic()
+        process.process.send_signal(signal.SIGINT)
+        code = process.process.wait(timeout=30.0)
+        seconds = time.monotonic() - signalled
+    finally:
+        client.destroy()
+        final = process.stop(signal.SIGINT)
+    assert code == 0 == final, process.output
+    assert seconds <= 2.0, (seconds, process.output)
+    assert 'Traceback' not in process.output, process.output

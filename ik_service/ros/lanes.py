@@ -6,10 +6,11 @@ time, the rest waiting in its queue in order; the short lane takes the solve_pat
 and small batches. A callback hands its work to a lane and awaits it as a coroutine, so the
 planner's executor threads are never held by the work: an action's cancel is answered
 while its goal runs, and a small request never waits behind long work. `stopping` is set
-when the node stops, so a path in a lane ends at its next point.
+when the node stops, so a path in a lane ends at its next point; the lanes' threads are
+daemons, so work that cannot stop midway (a batch's solve) never holds up the process's exit.
 """
 
-import concurrent.futures
+import queue
 import threading
 
 from rclpy.task import Future
@@ -26,10 +27,11 @@ class Lanes:
     """The long and the short lane of a node's planning interfaces."""
 
     def __init__(self):
-        """Start both lanes (their threads start with their first job)."""
+        """Make both lanes (each one's thread starts with its first job)."""
         self.stopping = threading.Event()
-        self._lanes = {lane: concurrent.futures.ThreadPoolExecutor(
-            max_workers=1, thread_name_prefix=f'ik_{lane}_lane') for lane in ('long', 'short')}
+        self._jobs = {lane: queue.SimpleQueue() for lane in ('long', 'short')}
+        self._threads = {}
+        self._lock = threading.Lock()
 
     async def run(self, node, job, long):
         """
@@ -47,11 +49,29 @@ class Lanes:
             except BaseException as exc:  # noqa: B902 - handed to the awaiting callback
                 done.set_exception(exc)
 
-        self._lanes['long' if long else 'short'].submit(work)
+        self._submit('long' if long else 'short', work)
         return await done
+
+    def _submit(self, lane, work):
+        """Queue work() on `lane`, starting its thread with its first job."""
+        with self._lock:
+            if lane not in self._threads:
+                self._threads[lane] = threading.Thread(
+                    target=self._serve, args=(self._jobs[lane],), name=f'ik_{lane}_lane',
+                    daemon=True)
+                self._threads[lane].start()
+        self._jobs[lane].put(work)
+
+    def _serve(self, jobs):
+        """Run a lane's jobs in order until the lanes stop (the queued ones are dropped)."""
+        while True:
+            work = jobs.get()
+            if work is None or self.stopping.is_set():
+                return
+            work()
 
     def shutdown(self):
         """Stop taking jobs, drop the queued ones and tell running paths to end."""
         self.stopping.set()
-        for lane in self._lanes.values():
-            lane.shutdown(wait=False, cancel_futures=True)
+        for jobs in self._jobs.values():
+            jobs.put(None)

@@ -48,6 +48,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 from ik_service.collision.store import SceneStore
 from ik_service.core import IKError
@@ -87,6 +88,10 @@ KEEP_ROBOT = object()
 # Calls are answered one at a time: up to 100 requests (and replies) wait in line, where the
 # services default (keep last 10) would drop requests of an eleventh concurrent caller.
 SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# After SIGINT or SIGTERM, the node is destroyed within SHUTDOWN_SECONDS, and the process
+# has ended EXIT_SECONDS later whatever still runs (issue 24: within 2 s of the signal).
+SHUTDOWN_SECONDS = 1.2
+EXIT_SECONDS = 0.5
 # robot_description and its SRDF: the last one, kept for a late node.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -346,15 +351,22 @@ class IKServiceNode(Node):
                 return
             self._swap(session, 'reloaded with the SRDF of the topic:')
 
-    def destroy_node(self):
-        """Stop the lanes and the companion threads, destroy their nodes, then the node."""
+    def destroy_node(self, deadline=None):
+        """
+        Stop the lanes and the companion threads, destroy their nodes, then the node.
+
+        deadline: the time.monotonic() by which to give up waiting for a companion thread
+        still in a callback (None: 5 s from now); its node is then left to the process's
+        exit (a node destroyed under a spinning thread breaks that thread).
+        """
+        deadline = time.monotonic() + 5.0 if deadline is None else deadline
         self._lanes.shutdown()
         for _, executor, _ in self._companions:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=0.0)
         for node, _, thread in self._companions:
             if thread.is_alive():
-                thread.join(timeout=5.0)
-            if not thread.is_alive():  # a node destroyed under a spinning thread breaks it
+                thread.join(timeout=max(deadline - time.monotonic(), 0.0))
+            if not thread.is_alive():
                 node.destroy_node()
         return super().destroy_node()
 
@@ -375,10 +387,22 @@ def spin(executor):
 
 
 def main(args=None):
-    """Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start."""
+    """
+    Run the node until SIGINT or SIGTERM; exit 1 with one log line if it cannot start.
+
+    The node stops within SHUTDOWN_SECONDS of the signal whatever runs: paths end at their
+    next point; waits are bounded; work that cannot stop midway (a batch's solve, a scene's
+    build) is abandoned with the process at the deadline (`_exit_by`).
+    """
     stop = threading.Event()
+    stopped_at = []
+
+    def on_signal(*_):
+        stopped_at.append(time.monotonic())
+        stop.set()
+
     for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
+        signal.signal(number, on_signal)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = spinner = None
     executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
@@ -398,13 +422,32 @@ def main(args=None):
         rclpy.logging.get_logger('ik_service').fatal(f'cannot start: {exc}')
         code = 1
     finally:
-        executor.shutdown(timeout_sec=5.0)
+        deadline = (stopped_at[0] if stopped_at else time.monotonic()) + SHUTDOWN_SECONDS
+        executor.shutdown(timeout_sec=0.0)
         if spinner is not None:
-            spinner.join(timeout=5.0)
+            spinner.join(timeout=max(deadline - time.monotonic(), 0.0))
         if node is not None:
-            node.destroy_node()
+            node.destroy_node(deadline)
         rclpy.try_shutdown()
+        _exit_by(deadline + EXIT_SECONDS, code)
     return code
+
+
+def _exit_by(deadline, code):
+    """
+    End the process with `code` at `deadline` (time.monotonic()) if it has not ended by then.
+
+    A daemon thread: Python's exit waits for its worker threads (rclpy's executors' pools,
+    the batch's solvers), which finish their current job first; one that cannot stop midway
+    would hold the process for as long as that job runs.
+    """
+    def watch():
+        time.sleep(max(deadline - time.monotonic(), 0.0))
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    threading.Thread(target=watch, name='ik_exit', daemon=True).start()
 
 
 if __name__ == '__main__':
