@@ -65,14 +65,19 @@ def successes(backend, thetas, poses):
     return count
 
 
-def batch_runs(robot, n, rounds):
-    """Return the batch, single-loop and ik_LM-loop figures of one robot over `rounds` rounds."""
+def random_targets(robot, n, random_seed):
+    """Return (model, backend, poses (n, 4, 4)): FK of n random configurations of `robot`."""
     model = load_example_robot(robot)
     backend = PinocchioBackend(model)
+    rng = np.random.default_rng(random_seed)
+    return model, backend, np.array([backend.tip_poses(model.random_configuration(rng))[0]
+                                     for _ in range(n)])
+
+
+def batch_runs(robot, n, rounds):
+    """Return the batch, single-loop and ik_LM-loop figures of one robot over `rounds` rounds."""
+    model, backend, poses = random_targets(robot, n, 0)
     checking = PinocchioBackend(model)
-    rng = np.random.default_rng(0)
-    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
-                      for _ in range(n)])
     seed = model.mid_configuration()
     solver = Solver(backend, options())
     frame = model.tip_frames[0]
@@ -162,11 +167,7 @@ def ros_batch_runs(robot, n, rounds):
     from ik_testing.processes import example_node
     import rclpy
 
-    model = load_example_robot(robot)
-    backend = PinocchioBackend(model)
-    rng = np.random.default_rng(1)
-    poses = np.array([backend.tip_poses(model.random_configuration(rng))[0]
-                      for _ in range(n)])
+    model, backend, poses = random_targets(robot, n, 1)
     seed = model.mid_configuration()
     namespace = f'/batch_bench_{robot}'
     node = example_node(robot, namespace, (
