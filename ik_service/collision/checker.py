@@ -1,16 +1,20 @@
 """
 The collision check of one robot model in one scene, exact on the real geometry.
 
-A `CollisionChecker` holds a pinocchio.GeometryModel of the robot's collision geometry
-(reduced as its `RobotModel` is) and the scene's obstacles, with a Pinocchio Data and a
-GeometryData of its own. `colliding_pairs` is coal's boolean check of every pair on the
-meshes as loaded (through their BVH), at a security margin of `padding` [m] (a pair closer
-than the padding collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
+A `CollisionChecker` reads a `SceneGeometry`, the pinocchio.GeometryModel of the robot's
+collision geometry (reduced as its `RobotModel` is) and the scene's obstacles, built once
+and shared by every thread with its data (one per padding, under a lock).
+`colliding_pairs` is coal's boolean check of every pair on the meshes as loaded (through
+their BVH), at a security margin of `padding` [m] (a pair closer than the padding
+collides): about 0.1 ms for Panda's 44 pairs and two boxes. Pairs: the
 robot's (`RobotGeometry.for_model`), and every obstacle against every robot geometry that
 the solved joints can move relative to it (but the obstacle's touch links), and every two
 obstacles on bodies that move relative to each other (an object in the hand and a table);
-the scene's allowed collisions are never checked. One checker per thread, like the backend.
+the scene's allowed collisions are never checked. In a scene of 1,000 obstacles (16,083
+Panda pairs) a check took 70-100 ms here, under load.
 """
+
+import threading
 
 import coal
 from ik_service.collision.scene import BOX, CONE, CYLINDER, MESH, SPHERE
@@ -40,22 +44,21 @@ def _coal_shape(shape):
     raise ValueError(f'unknown shape kind {shape.kind!r}')
 
 
-class CollisionChecker:
+class SceneGeometry:
     """
-    The geometry collision check of a `RobotModel` in a `Scene`; see the module.
+    The pinocchio.GeometryModel of a `RobotModel`'s geometry and a `Scene`'s obstacles.
 
-    model: the RobotModel; robot_geometry: its reduced pinocchio.GeometryModel
-    (`RobotGeometry.for_model(model)`), not changed; scene: the Scene; padding [m] >= 0:
-    the clearance a configuration must keep. Attributes: model, scene, padding, pairs (the
-    number of pairs checked; `describe` names one: its geometries' links, or
-    "obstacle '<id>'").
+    Built once per model and scene (pinocchio's addGeometryObject is quadratic in the
+    objects: seconds for 1,000 obstacles) and then only read, so every thread's
+    CollisionChecker shares it. Attributes: model, scene, geometry (the GeometryModel with
+    its pairs), labels (of each geometry: its link, or "obstacle '<id>'"), pairs (their
+    number).
     """
 
-    def __init__(self, model, robot_geometry, scene, padding):
-        """Build the geometry model with the scene's obstacles, and its data."""
-        self.model, self.scene, self.padding = model, scene, float(padding)
+    def __init__(self, model, robot_geometry, scene):
+        """Build it from robot_geometry (`RobotGeometry.for_model(model)`, not changed)."""
+        self.model, self.scene = model, scene
         pin_model = model.pinocchio_model
-        self._pin_model = pin_model
         geometry = robot_geometry.copy()
         robot_count = geometry.ngeoms
         labels = [pin_model.frames[g.parentFrame].name for g in geometry.geometryObjects]
@@ -98,13 +101,51 @@ class CollisionChecker:
             active[robot_count:index, index] = others
         geometry.setCollisionPairs(active, True)
         self.pairs = len(geometry.collisionPairs)
-        self._geometry = geometry
-        self._labels = labels
-        self._data = pin_model.createData()
-        self._geometry_data = geometry.createData()
-        if self.padding:
-            for request in self._geometry_data.collisionRequests:
-                request.security_margin = self.padding
+        self.geometry = geometry
+        self.labels = tuple(labels)
+        self._data = {}  # padding [m] -> (pinocchio Data, GeometryData)
+        self.lock = threading.Lock()
+
+    def data(self, padding):
+        """
+        Return (pinocchio Data, GeometryData) of the checks at `padding` [m]; hold `lock`.
+
+        One pair per padding, made on first use (86 MiB and half a second at 1,000 obstacles
+        and 16,083 Panda pairs here: coal keeps a solver's scratch per pair), shared by every
+        thread under `lock`: Pinocchio's collision calls hold the GIL, so threads would not
+        check in parallel anyway, and a copy per thread multiplied the memory.
+        """
+        found = self._data.get(padding)
+        if found is None:
+            found = (self.model.pinocchio_model.createData(), self.geometry.createData())
+            if padding:
+                for request in found[1].collisionRequests:
+                    request.security_margin = padding
+            self._data[padding] = found
+        return found
+
+
+class CollisionChecker:
+    """
+    The geometry collision check of a `RobotModel` in a `Scene`; see the module.
+
+    model: the RobotModel; robot_geometry: its reduced pinocchio.GeometryModel
+    (`RobotGeometry.for_model(model)`), not changed; scene: the Scene; padding [m] >= 0:
+    the clearance a configuration must keep; built: their SceneGeometry, if already built
+    (None: built here). Attributes: model, scene, padding, pairs (the number of pairs
+    checked; `describe` names one: its geometries' links, or "obstacle '<id>'").
+    """
+
+    def __init__(self, model, robot_geometry, scene, padding, built=None):
+        """Take (or build) the scene's geometry model, whose data it checks on."""
+        if built is None:
+            built = SceneGeometry(model, robot_geometry, scene)
+        self.model, self.scene, self.padding = model, scene, float(padding)
+        self._pin_model = model.pinocchio_model
+        self._built = built
+        self._geometry, self._labels, self.pairs = built.geometry, built.labels, built.pairs
+        with built.lock:
+            built.data(self.padding)
 
     def describe(self, pair):
         """Return the text of collision pair number `pair`, e.g. "panda_link7 vs obstacle 't'"."""
@@ -123,16 +164,17 @@ class CollisionChecker:
         if self.pairs == 0:
             return ()
         q = self.model.to_pinocchio_q(np.asarray(theta, dtype=np.float64))
-        geometry, geometry_data = self._geometry, self._geometry_data
-        if suspects:
-            pin.updateGeometryPlacements(self._pin_model, self._data, geometry, geometry_data,
-                                         q)
-            hits = tuple(pair for pair in suspects
-                         if pin.computeCollision(geometry, geometry_data, pair))
-            if hits:
-                return hits
-        if not pin.computeCollisions(self._pin_model, self._data, geometry, geometry_data, q,
-                                     False):
-            return ()
-        return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
-                     if result.isCollision())
+        geometry = self._geometry
+        with self._built.lock:
+            data, geometry_data = self._built.data(self.padding)
+            if suspects:
+                pin.updateGeometryPlacements(self._pin_model, data, geometry, geometry_data, q)
+                hits = tuple(pair for pair in suspects
+                             if pin.computeCollision(geometry, geometry_data, pair))
+                if hits:
+                    return hits
+            if not pin.computeCollisions(self._pin_model, data, geometry, geometry_data, q,
+                                         False):
+                return ()
+            return tuple(pair for pair, result in enumerate(geometry_data.collisionResults)
+                         if result.isCollision())

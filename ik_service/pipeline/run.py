@@ -73,8 +73,12 @@ def path(context, request, progress=None):
     progress: None or the core's progress callback (feedback and cancellation).
     """
     session = robot(context)
-    if not request.targets:
+    count, limit = len(request.targets), context.values['path.max_waypoints']
+    if not count:
         raise RequestError(Code.INVALID_REQUEST, 'waypoints is empty: give at least one pose')
+    if count > limit:  # before any waypoint is converted
+        raise RequestError(Code.INVALID_REQUEST, f'{count} waypoints: a path takes at most '
+                           f'{limit} (parameter path.max_waypoints)')
     model = model_for_tips(session, group_tips(session, request)[:1])
     tip = model.tip_frames[0]
     theta = seed(session, model, request, context.last_solution, context.robot_joints)
@@ -112,8 +116,13 @@ def batch(context, request):
         poses = np.einsum('ij,njk->nik', placed, poses)
     options = solver_options(context, request)
     collisions = checker(session, model, context, request.collisions)
-    good = np.array([i not in invalid for i in range(count)])
     per_target = seeds is not None and np.ndim(seeds) == 2
+    if not invalid:  # every target solved as it is
+        result = solve_batch(session.solver_for(model), poses, seeds, options,
+                             model.tip_frames[0], collisions=collisions)
+        return Batched(model, result, invalid)
+    good = np.ones(count, dtype=bool)
+    good[list(invalid)] = False
     rows = seeds if per_target else np.tile(at, (count, 1))  # the seed of every row
     if not good.any():
         return Batched(model, _unsolved(rows, count), invalid)

@@ -5,6 +5,7 @@ They are shared by the interface modules, which map messages and nothing else.
 """
 
 from array import array
+import collections.abc
 
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Pose
@@ -16,6 +17,7 @@ from ik_service.pipeline.requests import StampedPose
 import numpy as np
 from sensor_msgs.msg import JointState
 from shape_msgs.msg import SolidPrimitive
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 # The name of every error code of the interfaces, {value: name}.
@@ -32,6 +34,41 @@ def pose_values(pose):
     position, orientation = pose.position, pose.orientation
     return ((position.x, position.y, position.z),
             (orientation.x, orientation.y, orientation.z, orientation.w))
+
+
+def pose_row(pose):
+    """Return (x, y, z [m], qx, qy, qz, qw) of a geometry_msgs/Pose, one row of a batch."""
+    position, orientation = pose.position, pose.orientation
+    return (position.x, position.y, position.z,
+            orientation.x, orientation.y, orientation.z, orientation.w)
+
+
+class Converted(collections.abc.Sequence):
+    """
+    A message's sequence field read item by item through convert(index, item), when read.
+
+    len() converts nothing, so a request's size is checked before any item is converted;
+    numpy reads it as an array of the converted items (np.asarray).
+    """
+
+    def __init__(self, items, convert):
+        """Keep the items (a message's sequence) and convert(index, item)."""
+        self._items, self._convert = items, convert
+
+    def __len__(self):
+        """Return the number of items."""
+        return len(self._items)
+
+    def __getitem__(self, index):
+        """Return item `index` converted (IndexError past the end)."""
+        index = range(len(self._items))[index]
+        if isinstance(index, range):
+            return [self._convert(i, self._items[i]) for i in index]
+        return self._convert(index, self._items[index])
+
+    def __array__(self, dtype=None, copy=None):
+        """Return the converted items as a new array."""
+        return np.array(self[:], dtype=dtype)
 
 
 def pose_to_matrix(pose, what='target'):
@@ -57,6 +94,22 @@ def matrix_to_pose(matrix):
     return pose
 
 
+#: The numpy type of each array.array type code a message's number sequence takes.
+_TYPECODES = {'d': np.float64, 'i': np.int32}
+
+
+def sequence(values, typecode):
+    """
+    Return a numpy array's values, flat, as an array.array of `typecode` ('d' or 'i').
+
+    A float64[] or int32[] field takes an array.array of its type as it is, where a list is
+    checked element by element (for 1e5 targets, tens of milliseconds).
+    """
+    flat = array(typecode)
+    flat.frombytes(np.ascontiguousarray(values, dtype=_TYPECODES[typecode]).tobytes())
+    return flat
+
+
 def message_to_dict(message):
     """Return a ROS message as plain Python data (dicts, lists, numbers, strings) for JSON."""
     if hasattr(message, 'get_fields_and_field_types'):
@@ -65,6 +118,33 @@ def message_to_dict(message):
     if isinstance(message, (list, tuple, array, np.ndarray)):
         return [message_to_dict(item) for item in message]
     return message
+
+
+#: The slots of a generated sensor_msgs/JointState (rosidl_generator_py), which
+#: `joint_state_messages` fills.
+JOINT_STATE_SLOTS = ('_header', '_name', '_position', '_velocity', '_effort', '_check_fields')
+
+
+def joint_state_messages(names, thetas):
+    """
+    Return one sensor_msgs/JointState per row of thetas (k, m) [rad | m] (k >= 0), named `names`.
+
+    Built without the generated constructor, which imports, builds a Header and three
+    arrays for every message (11 ms for 229 UR5 solutions here, against 0.15 ms): the
+    slots are filled directly, every message sharing one zero Header and one name list
+    (messages are only read once built); the field checks are off, rclpy's default.
+    """
+    header, names, empty = Header(), list(names), array('d')
+    thetas = np.atleast_2d(np.ascontiguousarray(thetas, dtype=np.float64))
+    flat, m = sequence(thetas, 'd'), max(thetas.shape[1], 1)
+    messages = []
+    for start in range(0, len(flat), m):
+        message = JointState.__new__(JointState)
+        message._header, message._name, message._check_fields = header, names, False
+        message._position, message._velocity, message._effort = (
+            flat[start:start + m], empty, empty)
+        messages.append(message)
+    return messages
 
 
 def joint_state_message(model, theta, stamp):

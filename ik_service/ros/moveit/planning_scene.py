@@ -98,7 +98,9 @@ class PlanningSceneInterfaces:
                                  lambda what: allowed_change(scene, matrix, what))
             return scene
 
-        return self._store.change(change)
+        padding = context.values['collision.padding']
+        # the collision geometry is built before the scene is served (no solve waits on it)
+        return self._store.change(change, lambda scene: session.prepare_scene(scene, padding))
 
     def _topic(self, what, call):
         """Run a topic's change; a refused one is logged and changes nothing."""
