@@ -65,7 +65,7 @@ from ik_service.ros.solve_ik import SolveIKService
 from ik_service.ros.solve_path import SolvePathInterfaces
 from ik_service.ros.target_pose import TargetFollowing
 from ik_service.session import NO_COLLISION_GEOMETRY
-from ik_service.solvers import SolverOptions
+from ik_service.solvers import SolverOptions, timing
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer
@@ -154,7 +154,8 @@ class IKServiceNode(Node):
         self._companions = []
         self._warm_ups = []
         solver = self._companion('solver')
-        planner = self._companion('planner', threads=2)
+        # the planner's warm-up also imports the path timing's toppra (seconds, once)
+        planner = self._companion('planner', threads=2, prepare=timing.prepare)
         follower = self._companion('follower')
         self._monitor = Monitor(self, self._companion('monitor'), values)
         self._scene = SceneStore(self._monitor.publish_obstacles)
@@ -207,7 +208,7 @@ class IKServiceNode(Node):
             getattr(self, 'destroy_' + kind)(entity)
         self._wired, self._companions, self._following, self._monitor = None, [], None, None
 
-    def _companion(self, role, threads=1):
+    def _companion(self, role, threads=1, prepare=None):
         """
         Return a companion node `<name>_<role>` with an executor and a thread.
 
@@ -215,7 +216,8 @@ class IKServiceNode(Node):
         (for callbacks that must run while another one does, such as an action's cancel).
         Same namespace and context, no parameters and no global arguments of its own (names
         are resolved by this node, remappings included). The thread starts at the end of
-        __init__; `destroy_node` stops it.
+        __init__; `destroy_node` stops it. prepare: None, or a callable its warm-up calls
+        too (once a robot is loaded), on its thread.
         """
         node = rclpy.create_node(
             f'{self.get_name()}_{role}', namespace=self.get_namespace(), context=self.context,
@@ -225,7 +227,7 @@ class IKServiceNode(Node):
         executor.add_node(node)
         thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
         self._companions.append((node, executor, thread))
-        self._warm_ups.append(node.create_guard_condition(self._warm_up))
+        self._warm_ups.append(node.create_guard_condition(lambda: self._warm_up(prepare)))
         return node
 
     def call_context(self):
@@ -278,13 +280,19 @@ class IKServiceNode(Node):
         for guard in self._warm_ups:
             guard.trigger()
 
-    def _warm_up(self):
-        """Solve once on this thread with the current robot and settings (a guard condition)."""
+    def _warm_up(self, prepare=None):
+        """
+        Solve once on this thread with the current robot and settings (a guard condition).
+
+        prepare: None, or what this thread sets up besides (`_companion`'s).
+        """
         session = self._session
         if session is None:
             return
         try:
             session.warm_up(self._settings.options)
+            if prepare is not None:
+                prepare()
         except Exception as exc:  # noqa: B902 - the boundary: a callback must not raise
             self.get_logger().error(f'warm-up failed: {exc!r}')
 

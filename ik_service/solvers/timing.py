@@ -21,7 +21,8 @@ m/s^2; the URDF has no acceleration limits), and per joint a MoveIt `joint_limit
 timed as if it could move infinitely fast.
 
 toppra is imported on the first call (it pulls in scipy and matplotlib, seconds of start-up
-that a node which never times a path should not pay).
+that a program which never times a path should not pay), or by `prepare`: the node's
+planner thread calls it in its warm-up, so that no first path waits seconds for the import.
 """
 
 import logging
@@ -136,6 +137,11 @@ def _toppra():
         logging.getLogger('toppra').setLevel(logging.ERROR)  # its info lines per path
         _TOPPRA.append((toppra, toppra.algorithm, toppra.constraint))
     return _TOPPRA[0]
+
+
+def prepare():
+    """Import toppra now (seconds, once per process), so that no path's timing waits on it."""
+    _toppra()
 
 
 def _limits(name, limits, m):
