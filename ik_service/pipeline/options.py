@@ -68,6 +68,12 @@ ROWS = dict([(SOLVER_PREFIX + option.name, option) for option in SOLVER_OPTIONS
                                      for prefix, option in PLANNING_OPTIONS])
 
 
+#: The rows request fields are validated by, {parameter name: Option}: ROWS without their
+#: markers. A row's marker is not a field's value: the field's unset value stands in its
+#: place (it takes the parameter, which may hold the marker).
+FIELD_ROWS = {name: dataclasses.replace(row, marker=None) for name, row in ROWS.items()}
+
+
 @dataclasses.dataclass(frozen=True)
 class Field:
     """A request field that overrides parameter `parameter` unless it is `unset`."""
@@ -81,12 +87,10 @@ class Field:
         Return a set `value` of this field, valid by the parameter's row.
 
         InvalidInputError names the range and the unset value (an unknown method raises
-        UnknownMethodError, which lists the methods). A row's marker is not a field's
-        value: the field's unset value stands in its place (it takes the parameter, which
-        may hold the marker).
+        UnknownMethodError, which lists the methods). The row is its `FIELD_ROWS` copy.
         """
         try:
-            return dataclasses.replace(ROWS[self.parameter], marker=None).validate(value)
+            return FIELD_ROWS[self.parameter].validate(value)
         except UnknownMethodError:
             raise
         except InvalidInputError as exc:
