@@ -473,8 +473,7 @@ def test_the_compiled_verification_is_python_verify(robot, weights, tolerances):
         if np.isnan(theta).any():
             assert not success
             continue
-        expected = verify(backend, aimed, search.problem.weights, theta,
-                          Criterion(search.problem, options))
+        expected = verify(backend, aimed, theta, Criterion(search.problem, options))
         assert success == expected[0]
         np.testing.assert_allclose([position, orientation], expected[1:3], rtol=1e-12,
                                    atol=1e-15)
@@ -496,7 +495,7 @@ def test_results_carry_the_errors_of_their_own_theta():
     for targets in cases:
         result = solver.solve(targets)
         problem = search_of(solver, targets).problem
-        expected = verify(backend, tuple(targets), problem.weights, result.theta,
+        expected = verify(backend, tuple(targets), result.theta,
                           Criterion(problem, solver.options))
         assert result.success == expected[0]
         assert result.position_error == pytest.approx(expected[1], rel=1e-12, abs=1e-15)

@@ -66,8 +66,8 @@ class ClosedFormSearch:
             solution = self.closed_form.closest(target, seed)
             if solution is not None:
                 problem = self.problem
-                checked = verify(problem.backend, problem.targets, problem.weights,
-                                 solution.theta, self.criterion)
+                checked = verify(problem.backend, problem.targets, solution.theta,
+                                 self.criterion)
                 if checked[0]:
                     return search_result(start_time, solution.theta, checked, True, False,
                                          0, 0, self.name)

@@ -127,12 +127,12 @@ def _tip_errors(backend, targets, theta):
     return errors
 
 
-def verify(backend, targets, weights, theta, criterion):
+def verify(backend, targets, theta, criterion):
     """
     Check theta against the targets with a fresh FK of the backend's model.
 
-    backend: KinematicsBackend; targets: tuple of IKTarget; weights: (k, 6) resolved weights;
-    theta: (m,); criterion: the problem's `Criterion` (the tolerance rule).
+    backend: KinematicsBackend; targets: tuple of IKTarget; theta: (m,); criterion: the
+    problem's `Criterion` (the tolerance rule, and its mask of the weighted axes).
     Returns (success, position_error [m], orientation_error [rad], tip_errors (k, 6)):
     success needs the criterion to hold on the fresh FK's error and theta finite, of the
     model's length and within the limits. The errors are the norms over the weighted axes,
@@ -149,11 +149,13 @@ def verify(backend, targets, weights, theta, criterion):
     errors = _tip_errors(backend, targets, theta)
     success = success and criterion.met(errors.reshape(-1))
     position_error = orientation_error = 0.0
+    mask = criterion.mask.tolist()
     for t in range(len(targets)):
-        axis_weights = weights[t].tolist()
+        axis_mask = mask[6 * t:6 * t + 6]
         masked = errors[t].tolist()
-        if min(axis_weights) <= 0:
-            masked = [value if weight > 0 else 0.0 for value, weight in zip(masked, axis_weights)]
+        if min(axis_mask) <= 0:
+            masked = [value if weighted > 0 else 0.0
+                      for value, weighted in zip(masked, axis_mask)]
         position_error = max(position_error, math.sqrt(
             masked[0] * masked[0] + masked[1] * masked[1] + masked[2] * masked[2]))
         orientation_error = max(orientation_error, math.sqrt(

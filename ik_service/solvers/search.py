@@ -201,7 +201,7 @@ class Search:
     def verify(self, theta):
         """Return `verify`'s (success, position_error, orientation_error, tip_errors) of theta."""
         problem = self.problem
-        return verify(problem.backend, problem.targets, problem.weights, theta, self.criterion)
+        return verify(problem.backend, problem.targets, theta, self.criterion)
 
     def keep_solution(self, theta, solution, solution_distance, closest):
         """
