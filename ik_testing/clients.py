@@ -197,3 +197,21 @@ def wait_for(predicate, timeout=20.0, interval=0.01):
         time.sleep(interval)
         value = predicate()
     return value
+
+
+def goal_result(client, goal, feedback_callback=None):
+    """
+    Send `goal` on `client` (an rclpy ActionClient whose server is up); return its Result.
+
+    Asserts that the goal is accepted within 20 s and that its result comes within 30 s.
+    feedback_callback: None, or what each feedback message is handed to.
+    """
+    accepted = threading.Event()
+    sent = client.send_goal_async(goal, feedback_callback=feedback_callback)
+    sent.add_done_callback(lambda _: accepted.set())
+    assert accepted.wait(20.0) and sent.result().accepted
+    finished = threading.Event()
+    result = sent.result().get_result_async()
+    result.add_done_callback(lambda _: finished.set())
+    assert finished.wait(30.0)
+    return result.result().result

@@ -10,14 +10,13 @@ that was wrong ("target: ...", "waypoints[0]: ..."), the rest of the message is 
 import math
 import re
 import signal
-import threading
 
 from geometry_msgs.msg import Pose, PoseStamped
 from ik_service.core.pose import matrix_to_quaternion
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.msg import Obstacle
 from ik_service_interfaces.srv import ApplyObstacles, SolveAll, SolveBatch, SolveIK, SolvePath
-from ik_testing.clients import wait_for
+from ik_testing.clients import goal_result, wait_for
 from ik_testing.processes import example_node, NodeProcess
 import numpy as np
 import pytest
@@ -107,15 +106,7 @@ def solve_path_action(ros_client, namespace, target, seed, bad):
     client = ActionClient(ros_client.node, SolvePathAction, namespace + '/ik_service/solve_path')
     try:
         assert client.wait_for_server(timeout_sec=20.0)
-        done = threading.Event()
-        sent = client.send_goal_async(goal)
-        sent.add_done_callback(lambda _: done.set())
-        assert done.wait(20.0) and sent.result().accepted
-        done.clear()
-        result = sent.result().get_result_async()
-        result.add_done_callback(lambda _: done.set())
-        assert done.wait(30.0)
-        return result.result().result
+        return goal_result(client, goal)
     finally:
         client.destroy()
 

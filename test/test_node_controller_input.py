@@ -2,13 +2,13 @@
 
 import math
 import signal
-import threading
 
 from geometry_msgs.msg import PoseStamped
 from ik_service.core.pose import matrix_to_quaternion
 from ik_service.solvers.timing import joint_limits
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolvePath
+from ik_testing.clients import goal_result
 from ik_testing.controllers import (
     assert_within_limits,
     optimal_duration,
@@ -89,15 +89,7 @@ def test_the_actions_trajectory_passes_the_controllers_checks(panda_node, ros_cl
         assert client.wait_for_server(timeout_sec=20.0)
         goal = turned_line(model, backend, SolvePathAction.Goal(), from_start=True,
                            velocity_scaling=0.5)
-        done = threading.Event()
-        sent = client.send_goal_async(goal)
-        sent.add_done_callback(lambda _: done.set())
-        assert done.wait(20.0) and sent.result().accepted
-        finished = threading.Event()
-        result = sent.result().get_result_async()
-        result.add_done_callback(lambda _: finished.set())
-        assert finished.wait(30.0)
-        answer = result.result().result
+        answer = goal_result(client, goal)
         assert answer.success, answer.message
         assert_a_controller_takes_it(answer.trajectory, model, 0.5, 1.0)
     finally:

@@ -11,7 +11,7 @@ from ik_service.core.pose import matrix_to_quaternion, pose_matrix
 from ik_service.solvers import IKTarget, Solver, SolverOptions
 from ik_service_interfaces.action import SolvePath as SolvePathAction
 from ik_service_interfaces.srv import SolveBatch, SolvePath
-from ik_testing.clients import wait_for
+from ik_testing.clients import goal_result, wait_for
 from ik_testing.processes import example_node
 import numpy as np
 import pytest
@@ -123,17 +123,10 @@ def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_cli
     client = ActionClient(ros_client.node, SolvePathAction, NODE + '/solve_path')
     assert client.wait_for_server(timeout_sec=20.0)
     feedback = []
-    done = threading.Event()
     goal = line_request(model, backend, [0.0, 0.2, 0.0], request=SolvePathAction.Goal())
-    sent = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(
+    answer = goal_result(client, goal, feedback_callback=lambda f: feedback.append(
         (f.feedback.points_done, f.feedback.points, f.feedback.fraction)))
-    sent.add_done_callback(lambda _: done.set())
-    assert done.wait(20.0) and sent.result().accepted
-    finished = threading.Event()
-    result = sent.result().get_result_async()
-    result.add_done_callback(lambda _: finished.set())
-    assert finished.wait(30.0)
-    assert result.result().result.success and result.result().result.fraction == 1.0
+    assert answer.success and answer.fraction == 1.0
     # feedback is a topic: the last messages may come after the result, so only its order
     # and its contents are checked
     assert feedback and [f[0] for f in feedback] == sorted(f[0] for f in feedback)
@@ -149,7 +142,7 @@ def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_cli
         later.append(message.feedback.points_done)
         first.set()
 
-    done.clear()
+    done = threading.Event()
     sent = client.send_goal_async(long_goal, feedback_callback=on_feedback)
     sent.add_done_callback(lambda _: done.set())
     assert done.wait(20.0) and sent.result().accepted
@@ -157,7 +150,7 @@ def test_the_action_reports_progress_and_stops_when_canceled(panda_node, ros_cli
     canceled = threading.Event()
     sent.result().cancel_goal_async().add_done_callback(lambda _: canceled.set())
     assert canceled.wait(20.0)
-    finished.clear()
+    finished = threading.Event()
     result = sent.result().get_result_async()
     result.add_done_callback(lambda _: finished.set())
     assert finished.wait(30.0)
