@@ -45,7 +45,7 @@ from moveit_msgs.srv import GetPositionIK  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
-from shared import machine_notes  # noqa: E402
+from shared import machine_notes, relative_commands, target_lines  # noqa: E402
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 ARM_CONFIG = os.path.join(REPO, 'config', 'panda.yaml')
@@ -176,7 +176,7 @@ def success(client, check, calls, rng):
 def write_results(results, commands):
     """Write moveit.json and moveit.md into benchmark/results."""
     os.makedirs(RESULTS, exist_ok=True)
-    commands = [command.replace(REPO + os.sep, '') for command in commands]
+    commands = relative_commands(commands)
     with open(os.path.join(RESULTS, 'moveit.json'), 'w') as output:
         json.dump(dict(results, commands=commands), output, indent=2)
     machine = results['machine']
@@ -188,8 +188,7 @@ def write_results(results, commands):
         f"| {name} | {row['calls']} | {row['solved']} | {row['success_percent']:.2f} % | "
         f"{row['false_successes']} | {row['codes']} |"
         for name, row in results['success'].items())
-    targets = '\n'.join(f"- {name}: {'met' if met else 'NOT met'}"
-                        for name, met in results['targets'].items())
+    targets = target_lines(results['targets'])
     command_lines = '\n'.join(commands)
     text = f"""# MoveIt's /compute_ik on the ik_service node
 

@@ -57,7 +57,7 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from shared import machine_notes  # noqa: E402
+from shared import machine_notes, relative_commands, target_lines  # noqa: E402
 from std_srvs.srv import Empty  # noqa: E402
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
@@ -476,9 +476,9 @@ def solve_all_table(figures):
 def write_solve_all(figures, commands):
     """Write node_solve_all.md and node_solve_all.json into benchmark/results."""
     with open(os.path.join(RESULTS, 'node_solve_all.json'), 'w') as output:
-        json.dump(dict(figures, machine=machine_notes(), commands=[
-            command.replace(REPO + os.sep, '') for command in commands]), output, indent=2)
-    command_lines = '\n'.join(commands).replace(REPO + os.sep, '')
+        json.dump(dict(figures, machine=machine_notes(), commands=relative_commands(commands)),
+                  output, indent=2)
+    command_lines = '\n'.join(relative_commands(commands))
     with open(os.path.join(RESULTS, 'node_solve_all.md'), 'w') as output:
         output.write(f"""# solve_all through the node (UR5)
 
@@ -502,12 +502,10 @@ def write_results(results, commands):
     """Write node.json and node.md into benchmark/results."""
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, 'node.json'), 'w') as output:
-        json.dump(dict(results, commands=[command.replace(REPO + os.sep, '')
-                                          for command in commands]), output, indent=2)
+        json.dump(dict(results, commands=relative_commands(commands)), output, indent=2)
     machine = results['machine']
-    targets = '\n'.join(f"- {name}: {'met' if met else 'NOT met'}"
-                        for name, met in results['targets'].items())
-    command_lines = '\n'.join(commands).replace(REPO + os.sep, '')
+    targets = target_lines(results['targets'])
+    command_lines = '\n'.join(relative_commands(commands))
     text = f"""# ik_service node benchmark
 
 Date: {results['date']}. Machine: {machine['cpu']}, {machine['cores']} cores (shared by the

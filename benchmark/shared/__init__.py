@@ -31,3 +31,13 @@ def machine_notes():
             'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
             'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0'), 'commit': commit,
             'load_average_at_start': [round(value, 2) for value in os.getloadavg()]}
+
+
+def relative_commands(commands):
+    """Return the commands (strings) with this repository's path left out of them."""
+    return [command.replace(REPO + os.sep, '') for command in commands]
+
+
+def target_lines(targets):
+    """Return the markdown lines of {target name: met}: '- name: met' or 'NOT met'."""
+    return '\n'.join(f"- {name}: {'met' if met else 'NOT met'}" for name, met in targets.items())
