@@ -421,18 +421,20 @@ def test_following_figures_count_the_targets(ros_client):
         # best effort: a sample sent before the node has matched the publisher is lost
         assert wait_for(lambda: publisher.publish(target(1.0)) or states.wait_for(
             timeout=1.0), timeout=20.0)
-        # the retries above may have sent more than one target: let them all arrive, then
-        # count from the figures that include every one of them (one joint state each)
+        # the retries above may have sent more than one target, and on a loaded machine the
+        # last one's joint state may come late: every followed target publishes one joint
+        # state, so the figures are counted against the joint states received
         time.sleep(0.5)
         joined = len(states.messages)
         before = figures(lambda found: int(found['targets_total']) >= joined)
-        start = int(before['targets_total'])
         for count in range(1, 6):
             received = len(states.messages)
             publisher.publish(target(1.0 + 0.1 * count))
             assert wait_for(lambda received=received: len(states.messages) > received)
-        following = figures(lambda found: int(found['targets_total']) >= start + 5)
-        assert int(following['targets_total']) == start + 5
+        followed = len(states.messages)
+        assert followed >= joined + 5
+        following = figures(lambda found: int(found['targets_total']) >= followed)
+        assert int(following['targets_total']) == followed
         assert float(following['success_rate_percent']) == 100.0
         assert int(following['targets_dropped']) == int(before['targets_dropped'])
         assert level(inbox.wait_for(lambda a: name in statuses(a)), name) == ord(

@@ -480,25 +480,40 @@ def main(args=None, node_class=None):
         if node is not None:
             node.destroy_node(deadline)
         rclpy.try_shutdown()
-        _exit_by(deadline + EXIT_SECONDS, code)
+        watcher = _exit_by(deadline + EXIT_SECONDS, code)
+        if any(thread.is_alive() for thread in threading.enumerate()
+               if thread not in (threading.current_thread(), watcher)):
+            # work abandoned at the deadline (a warm-up's solve, a batch): Python must not
+            # finalize under it, since a daemon thread that comes back from compiled code
+            # to an interpreter being finalized is ended by pthread_exit, which aborts the
+            # process through the C++ frames it unwinds ("terminate called without an
+            # active exception")
+            _end(code)
     return code
 
 
 def _exit_by(deadline, code):
     """
-    End the process with `code` at `deadline` (time.monotonic()) if it has not ended by then.
+    Start and return a thread that ends the process with `code` at `deadline`.
 
-    A daemon thread: Python's exit waits for its worker threads (rclpy's executors' pools,
-    the batch's solvers), which finish their current job first; one that cannot stop midway
-    would hold the process for as long as that job runs.
+    deadline: time.monotonic() [s]. A daemon thread: Python's exit waits for its worker
+    threads (rclpy's executors' pools, the batch's solvers), which finish their current job
+    first; one that cannot stop midway would hold the process for as long as that job runs.
     """
     def watch():
         time.sleep(max(deadline - time.monotonic(), 0.0))
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        _end(code)
 
-    threading.Thread(target=watch, name='ik_exit', daemon=True).start()
+    watcher = threading.Thread(target=watch, name='ik_exit', daemon=True)
+    watcher.start()
+    return watcher
+
+
+def _end(code):
+    """End the process now with `code`, its output flushed, whatever its threads are doing."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == '__main__':
