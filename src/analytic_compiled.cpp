@@ -17,15 +17,19 @@
 // A port of ThreeParallel.solve (ik_service/analytic/families.py), which stays the
 // reference (test/test_analytic_compiled.py checks that both give the same candidates), and
 // of the check of every candidate: a product-of-exponentials FK of the 6 joints and its
-// position and orientation errors (closed_form.py's `_pose_errors`). Python builds the
-// constants once (ThreeParallel.native_constants) and keeps the polishing, the limits and
-// the results. Plain CPython API: floats in, tuples out, no numpy, no Pinocchio.
+// position and orientation errors (closed_form.py's `_pose_errors`), and of the limits'
+// expansion (ClosedForm._equivalents: every in-limit equivalent, nearest the seed first).
+// Python builds the constants once (ThreeParallel.compiled_spec) and keeps the polishing
+// and the results. Plain CPython API: floats and bytes in, tuples and bytes out, no numpy,
+// no Pinocchio.
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <vector>
 
 namespace
@@ -597,6 +601,119 @@ PyObject * ranked(PyObject *, PyObject * args)
   return result;
 }
 
+// The in-limit equivalents of one joint's angle: angle + 2 pi n for n in [first, last];
+// ClosedForm._equivalents' rule (a ratio's rounding corrected both ways, in its order).
+void turns_within(double angle, double low, double high, double * first, double * last)
+{
+  const double turn = 2.0 * kPi;
+  double n = std::ceil((low - angle) / turn);
+  n -= (angle + turn * (n - 1.0) >= low) ? 1.0 : 0.0;
+  n += (angle + turn * n < low) ? 1.0 : 0.0;
+  double m = std::floor((high - angle) / turn);
+  m += (angle + turn * (m + 1.0) <= high) ? 1.0 : 0.0;
+  m -= (angle + turn * m > high) ? 1.0 : 0.0;
+  *first = n;
+  *last = m;
+}
+
+// equivalents(capsule, thetas, seed) -> (rows, origin): the compiled
+// ClosedForm._equivalents. thetas: k x 6 float64 bytes; seed: 6 floats or None. Every
+// in-limit equivalent of each row (a continuous joint's nearest the seed, or 0), per row in
+// itertools.product order (first joint slowest), then nearest the seed first (stable, by the
+// squared distance) when a seed is given. rows: float64 bytes (n x 6); origin: int64 bytes,
+// the row of thetas each came from.
+PyObject * equivalents(PyObject *, PyObject * args)
+{
+  PyObject * capsule, * seed_sequence;
+  Py_buffer thetas;
+  if (!PyArg_ParseTuple(args, "Oy*O", &capsule, &thetas, &seed_sequence)) {
+    return nullptr;
+  }
+  const auto * family =
+    static_cast<const ThreeParallel *>(PyCapsule_GetPointer(capsule, kCapsule));
+  double seed[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  const bool seeded = seed_sequence != Py_None;
+  if (family == nullptr || thetas.len % (6 * sizeof(double)) != 0 ||
+    (seeded && !read_floats(seed_sequence, seed, 6, "the seed")))
+  {
+    if (!PyErr_Occurred()) {
+      PyErr_SetString(PyExc_ValueError, "thetas: k x 6 float64 bytes expected");
+    }
+    PyBuffer_Release(&thetas);
+    return nullptr;
+  }
+  const std::size_t k = static_cast<std::size_t>(thetas.len) / (6 * sizeof(double));
+  std::vector<double> source(6 * k);
+  std::memcpy(source.data(), thetas.buf, source.size() * sizeof(double));
+  PyBuffer_Release(&thetas);
+  std::vector<double> rows;
+  std::vector<std::int64_t> origin;
+  for (std::size_t c = 0; c < k; ++c) {
+    double value[6], first[6];
+    int count[6];
+    bool empty = false;
+    for (int j = 0; j < 6; ++j) {
+      value[j] = source[6 * c + j];
+      first[j] = 0.0;
+      count[j] = 1;
+      if (!std::isfinite(family->low[j]) || !std::isfinite(family->high[j])) {
+        value[j] = seed[j] + wrap(value[j] - seed[j]);
+        continue;
+      }
+      double last;
+      turns_within(value[j], family->low[j], family->high[j], &first[j], &last);
+      count[j] = static_cast<int>(last - first[j] + 1.0);
+      empty = empty || count[j] <= 0;
+    }
+    if (empty) {
+      continue;
+    }
+    int offset[6] = {0, 0, 0, 0, 0, 0};
+    while (true) {
+      for (int j = 0; j < 6; ++j) {
+        rows.push_back(value[j] + 2.0 * kPi * (first[j] + offset[j]));
+      }
+      origin.push_back(static_cast<std::int64_t>(c));
+      int j = 5;
+      while (j >= 0 && ++offset[j] == count[j]) {
+        offset[j--] = 0;
+      }
+      if (j < 0) {
+        break;
+      }
+    }
+  }
+  const std::size_t n = origin.size();
+  std::vector<std::size_t> order(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    order[i] = i;
+  }
+  if (seeded) {
+    std::vector<double> distance(n, 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int j = 0; j < 6; ++j) {
+        const double d = rows[6 * i + j] - seed[j];
+        distance[i] += d * d;
+      }
+    }
+    std::stable_sort(order.begin(), order.end(),
+      [&distance](std::size_t a, std::size_t b) {return distance[a] < distance[b];});
+  }
+  std::vector<double> sorted_rows(6 * n);
+  std::vector<std::int64_t> sorted_origin(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::copy(&rows[6 * order[i]], &rows[6 * order[i]] + 6, &sorted_rows[6 * i]);
+    sorted_origin[i] = origin[order[i]];
+  }
+  // never a null pointer: "y#" makes None of one (no row is n == 0)
+  static const char kNone[1] = {0};
+  return Py_BuildValue("y#y#",
+    n ? reinterpret_cast<const char *>(sorted_rows.data()) : kNone,
+    static_cast<Py_ssize_t>(sorted_rows.size() * sizeof(double)),
+    n ? reinterpret_cast<const char *>(sorted_origin.data()) : kNone,
+    static_cast<Py_ssize_t>(sorted_origin.size() * sizeof(std::int64_t)));
+}
+
 PyMethodDef kMethods[] = {
   {"three_parallel", make, METH_VARARGS,
     "three_parallel(spec) -> capsule of a ThreeParallelSpec (ThreeParallel.compiled_spec())."},
@@ -606,6 +723,9 @@ PyMethodDef kMethods[] = {
   {"ranked", ranked, METH_VARARGS,
     "ranked(capsule, target_rows, seed) -> the candidates at their in-limit equivalents "
     "nearest the seed, nearest first."},
+  {"equivalents", equivalents, METH_VARARGS,
+    "equivalents(capsule, k x 6 float64 bytes, seed or None) -> (n x 6 float64 bytes, n int64 "
+    "bytes): every in-limit equivalent of each row, nearest the seed first."},
   {nullptr, nullptr, 0, nullptr}};
 
 PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_compiled",

@@ -195,7 +195,7 @@ def test_an_unreachable_pose_has_no_solution(ur5):
     ik, _ = ur5
     target = np.eye(4)
     target[:3, 3] = (5.0, 0.0, 0.0)
-    assert ik.solve_all(target) == ()
+    assert len(ik.solve_all(target)) == 0
     assert ik.closest(target, np.zeros(6)) is None
 
 
@@ -203,10 +203,10 @@ def test_absurd_targets_have_no_solution(ur5):
     ik, _ = ur5
     huge = np.eye(4)
     huge[:3, 3] = 1e300
-    assert ik.solve_all(huge) == () and ik.closest(huge, np.zeros(6)) is None
+    assert len(ik.solve_all(huge)) == 0 and ik.closest(huge, np.zeros(6)) is None
     skewed = np.eye(4)
     skewed[0, 1] = 0.5    # not a rotation: no FK reaches it
-    assert ik.solve_all(skewed, limits=False) == ()
+    assert len(ik.solve_all(skewed, limits=False)) == 0
 
 
 def test_a_malformed_target_or_seed_is_rejected(ur5):

@@ -47,6 +47,23 @@ def test_every_solution_is_the_same(pair):
             assert_same((a,), (b,))
 
 
+def test_the_equivalents_are_the_reference_s_to_the_bit(pair):
+    compiled, python, _ = pair
+    rng = np.random.default_rng(5)
+    model = compiled.model
+    found = 0
+    for index in range(100):
+        thetas = rng.uniform(-np.pi, np.pi, (8, 6))
+        thetas[index % 8] = (0.0, np.pi, -np.pi, 0.0, np.pi, 0.5)  # limits met exactly
+        for seed in (None, model.random_configuration(rng).tolist()):
+            rows, origin = compiled._equivalents(thetas, seed)
+            expected_rows, expected_origin = python._equivalents(thetas, seed)
+            assert np.array_equal(rows, expected_rows) and np.array_equal(origin, expected_origin)
+            assert np.all((rows >= model.lower) & (rows <= model.upper))
+            found += len(rows)
+    assert found > 50
+
+
 @pytest.mark.parametrize('theta', [[0.3, -1.0, 1.2, 0.4, 0.0, 0.5],     # wrist aligned
                                    [0.3, -1.0, 0.0, 0.4, 0.9, 0.5]])    # arm stretched
 def test_singular_poses_are_the_same(theta):

@@ -26,7 +26,15 @@ Solution is checked by a fresh FK of the whole chain (within 1e-10 m and 1e-10 r
 after up to two Newton steps when the closed form left it above the floating-point floor.
 """
 
-from ik_service.analytic.closed_form import Branch, closed_form_for, ClosedForm, Solution
+from ik_service.analytic.closed_form import (
+    Branch,
+    BRANCHES,
+    closed_form_for,
+    ClosedForm,
+    Solution,
+    Solutions,
+)
 from ik_service.core.errors import NoClosedFormError
 
-__all__ = ['Branch', 'ClosedForm', 'closed_form_for', 'NoClosedFormError', 'Solution']
+__all__ = ['Branch', 'BRANCHES', 'ClosedForm', 'closed_form_for', 'NoClosedFormError', 'Solution',
+           'Solutions']

@@ -5,6 +5,7 @@ Conventions: poses are (4, 4) `tip_in_base` (positions [m]); theta is the model'
 vector (m,) [rad], in `model.joint_names` order, locked joints at their held value.
 """
 
+from collections.abc import Sequence
 import itertools
 import math
 from typing import NamedTuple
@@ -78,6 +79,44 @@ class Solution(NamedTuple):
     singular: bool
 
 
+class Solutions(Sequence):
+    """
+    The solutions of one pose: a read-only sequence of `Solution`, held as arrays.
+
+    thetas: (k, m) [rad], read-only; ranks: (k,) each row's branch rank (its index in
+    BRANCHES); position_errors [m], orientation_errors [rad]: (k,) of each row's FK to the
+    target; singular: (k,) bool. An item is the `Solution` of a row, built when read.
+    """
+
+    __slots__ = ('thetas', 'ranks', 'position_errors', 'orientation_errors', 'singular')
+
+    def __init__(self, thetas, ranks, position_errors, orientation_errors, singular):
+        """Hold the arrays (thetas (k, m) and four of (k,)), made read-only."""
+        fields = (np.asarray(thetas, dtype=np.float64), np.asarray(ranks, dtype=np.int64),
+                  np.asarray(position_errors, dtype=np.float64),
+                  np.asarray(orientation_errors, dtype=np.float64),
+                  np.asarray(singular, dtype=bool))
+        for name, array in zip(self.__slots__, fields):
+            array.flags.writeable = False
+            setattr(self, name, array)
+
+    def __len__(self):
+        """Return the number of solutions k."""
+        return len(self.ranks)
+
+    def __getitem__(self, index):
+        """Return the `Solution` of row `index` (a slice: the `Solutions` of those rows)."""
+        if isinstance(index, slice):
+            return Solutions(*(getattr(self, name)[index] for name in self.__slots__))
+        return Solution(self.thetas[index], BRANCHES[self.ranks[index]],
+                        float(self.position_errors[index]),
+                        float(self.orientation_errors[index]), bool(self.singular[index]))
+
+    def __repr__(self):
+        """Return e.g. 'Solutions(8 of 6 joints)'."""
+        return f'Solutions({len(self)} of {self.thetas.shape[1]} joints)'
+
+
 class ClosedForm:
     """
     The closed-form IK of one tip of a RobotModel (see `closed_form_for`).
@@ -126,12 +165,17 @@ class ClosedForm:
         self._upper = model.upper.tolist()
         self._continuous = [kind == 'continuous' for kind in model.joint_types]
         self._fixed = [name in self.locked for name in model.joint_names]
+        self._continuous_column = np.array(self._continuous) & ~np.array(self._fixed, bool)
+        self._bounded_column = ~np.array(self._continuous) & ~np.array(self._fixed, bool)
+        self._lower_bound = np.where(self._bounded_column, model.lower, 0.0)
+        self._upper_bound = np.where(self._bounded_column, model.upper, 0.0)
+        self._grids = {}
 
     # -- the public calls -------------------------------------------------------------
 
     def solve_all(self, target_in_base, seed=None, limits=True):
         """
-        Return every solution of `target_in_base` (4, 4) as a tuple of `Solution`.
+        Return every solution of `target_in_base` (4, 4) as `Solutions` (of `Solution`).
 
         limits=True: every solution within the joint limits; a joint whose limits span
         more than 2 pi gives one solution per in-limit equivalent angle (theta + 2 pi k);
@@ -141,15 +185,13 @@ class ClosedForm:
         limits=False: one solution per branch, angles in (-pi, pi], limits not applied
         (the set other closed-form solvers return), in branch order.
         Every solution's FK is within POSITION_TOLERANCE, ORIENTATION_TOLERANCE of the
-        target. An unreachable pose gives ().
+        target. An unreachable pose gives no solution (an empty `Solutions`).
         """
         target, seed = self._check(target_in_base, seed)
         thetas, meta, worst = self._candidates(target, seed)
-        if not limits and worst <= POLISHED:     # the candidates as they are: no copy
-            return tuple([_new(Solution, (theta, BRANCHES[rank], position, orientation,
-                                          singular))
-                          for theta, (rank, singular, position, orientation)
-                          in zip(thetas, meta)])
+        if not limits and worst <= POLISHED:     # the candidates as they are
+            rank, singular, position, orientation = zip(*meta) if meta else ((),) * 4
+            return Solutions(thetas, rank, position, orientation, singular)
         rows, kinds = [], []
         for theta, (rank, singular, position, orientation) in zip(thetas, meta):
             errors = (position, orientation)
@@ -158,23 +200,15 @@ class ClosedForm:
                 if theta is None:
                     continue
                 theta = self._wrapped(theta)
-            if not limits:
-                rows.append(theta)
-                kinds.append((rank, errors, singular))
-                continue
-            equivalents = self._equivalents(theta.tolist(), seed)
-            rows.extend(equivalents)
-            kinds.extend([(rank, errors, singular)] * len(equivalents))
-        if not rows:
-            return ()
-        thetas = np.array(rows)     # (k, m): one array, each Solution a row of it
-        thetas.flags.writeable = False
-        solutions = [_new(Solution, (theta, BRANCHES[rank], errors[0], errors[1], singular))
-                     for theta, (rank, errors, singular) in zip(thetas, kinds)]
-        if seed is None or not limits:
-            return tuple(solutions)
-        order = np.argsort(np.linalg.norm(thetas - seed, axis=1), kind='stable')
-        return tuple(solutions[i] for i in order.tolist())
+            rows.append(theta)
+            kinds.append((rank, *errors, singular))
+        rank, position, orientation, singular = zip(*kinds) if kinds else ((),) * 4
+        rows = np.array(rows).reshape(-1, self.model.m)
+        if not limits:
+            return Solutions(rows, rank, position, orientation, singular)
+        rows, origin = self._equivalents(rows, seed)
+        return Solutions(rows, np.take(rank, origin), np.take(position, origin),
+                         np.take(orientation, origin), np.take(singular, origin))
 
     def closest(self, target_in_base, seed):
         """
@@ -307,21 +341,55 @@ class ClosedForm:
         theta[free] -= np.linalg.lstsq(jacobians[0][:, free], error, rcond=None)[0]
         return theta.tolist()
 
-    def _equivalents(self, theta, seed):
-        """Return every in-limit joint vector equivalent to theta modulo 2 pi (lists)."""
-        choices = []
-        for i, angle in enumerate(theta):
-            if self._fixed[i]:
-                choices.append((angle,))
-            elif self._continuous[i]:
-                centre = 0.0 if seed is None else seed[i]
-                choices.append((centre + wrap(angle - centre),))
-            else:
-                values = self._in_limits(i, angle)
-                if not values:
-                    return []
-                choices.append(values)
-        return [list(combination) for combination in itertools.product(*choices)]
+    def _equivalents(self, thetas, seed):
+        """
+        Return (rows (k, m), origin (k,)): every in-limit equivalent of the rows of thetas.
+
+        thetas: (c, m) [rad], solved joints in (-pi, pi]. A bounded joint takes every
+        angle + 2 pi n within its limits; a continuous one the equivalent nearest the seed
+        (list or None: 0); a locked one its value. Per row, the combinations in
+        itertools.product order (first joint slowest); then, given a seed, nearest it first
+        (a stable sort by the squared distance). origin: the row of thetas each came from.
+        The compiled path runs src/analytic_compiled.cpp's `equivalents`, the same rule.
+        """
+        values = np.array(thetas, dtype=np.float64).reshape(-1, self.model.m)
+        if self._compiled is not None:
+            rows, origin = _compiled.equivalents(self._compiled, values, seed)
+            return np.frombuffer(rows).reshape(-1, 6), np.frombuffer(origin, dtype=np.int64)
+        for i in np.flatnonzero(self._continuous_column):
+            centre = 0.0 if seed is None else seed[i]
+            values[:, i] = [centre + wrap(angle - centre) for angle in values[:, i].tolist()]
+        lower, upper, turns = self._lower_bound, self._upper_bound, TWO_PI
+        first = np.ceil((lower - values) / turns)
+        first -= values + turns * (first - 1.0) >= lower     # a ratio rounded above n
+        first += values + turns * first < lower
+        last = np.floor((upper - values) / turns)
+        last += values + turns * (last + 1.0) <= upper
+        last -= values + turns * last > upper
+        counts = np.where(self._bounded_column, last - first + 1.0, 1.0).astype(np.int64)
+        first = np.where(self._bounded_column, first, 0.0)
+        offsets = self._grid(tuple(counts.max(axis=0, initial=0).tolist()))
+        inside = np.all(offsets[None, :, :] < counts[:, None, :], axis=2)   # (c, g)
+        origin, combination = np.nonzero(inside)
+        rows = values[origin] + turns * (first[origin] + offsets[combination])
+        if seed is not None:
+            order = np.argsort(np.sum((rows - seed) ** 2, axis=1), kind='stable')
+            rows, origin = rows[order], origin[order]
+        return rows, origin
+
+    def _grid(self, widest):
+        """
+        Return every offset combination (g, m) int below `widest` (m ints), C order.
+
+        Made once per `widest` and kept (a few shapes per robot: most joints give one or two
+        equivalents).
+        """
+        grid = self._grids.get(widest)
+        if grid is None:
+            grid = np.indices(np.maximum(widest, 0)).reshape(len(widest), -1).T
+            grid.flags.writeable = False
+            self._grids[widest] = grid
+        return grid
 
     def _in_limits(self, i, angle):
         """Return the angles angle + 2 pi k within joint i's limits, ascending."""
@@ -406,9 +474,6 @@ def _pose_errors(pose, target):
     trace = (a * ta + b * tb + c * tc) + (d * td + e * te + f * tf) + (g * tg + h * th + i * ti)
     sine = 0.5 * math.sqrt((d21 - d12) ** 2 + (d02 - d20) ** 2 + (d10 - d01) ** 2)
     return position, math.atan2(sine, 0.5 * (trace - 1.0))
-
-
-_new = tuple.__new__     # a NamedTuple without its Python-level __new__: the hot path
 
 
 def _distance(theta, seed):

@@ -11,6 +11,7 @@ code of NoClosedFormError). It runs on the solve thread: the closed forms it kee
 
 import time
 
+from ik_service.analytic import BRANCHES
 from ik_service.pipeline import run
 from ik_service.pipeline.closed_forms import ClosedForms
 from ik_service.pipeline.errors import Code
@@ -21,6 +22,8 @@ from ik_service_interfaces.srv import SolveAll
 import numpy as np
 
 Response = SolveAll.Response
+# each branch's text (e.g. 'shoulder+ elbow- wrist+'), by rank: made once
+BRANCH_TEXTS = tuple(str(branch) for branch in BRANCHES)
 
 
 class SolveAllService:
@@ -56,15 +59,12 @@ def fill(response, found, started):
     response.family = closed_form.family
     response.joint_names = list(model.joint_names)
     response.count = len(solutions)
-    response.solutions = joint_state_messages(
-        model.joint_names, [s.theta for s in solutions] or np.empty((0, model.m)))
-    branches = [s.branch for s in solutions]
-    texts = {branch: str(branch) for branch in set(branches)}  # a few branches, many angles
-    response.branches = [texts[branch] for branch in branches]
+    response.solutions = joint_state_messages(model.joint_names, solutions.thetas)
+    response.branches = [BRANCH_TEXTS[rank] for rank in solutions.ranks.tolist()]
     response.success = bool(solutions)
     if solutions:
         response.error_code = int(Code.SUCCESS)
-        singular = sum(s.singular for s in solutions)
+        singular = int(np.count_nonzero(solutions.singular))
         response.message = (f'{len(solutions)} solutions ({closed_form.family}), nearest '
                             'the seed first' + (f'; {singular} at a singular pose'
                                                 if singular else ''))
