@@ -70,6 +70,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (
     ExternalShutdownException,
     MultiThreadedExecutor,
@@ -182,8 +183,8 @@ class IKServiceNode(Node):
         else:
             topic = values[URDF + '_topic']
             self.get_logger().info(f"no robot named by parameters: waiting on '{topic}'")
-        for _, _, thread in self._companions:
-            thread.start()
+        for _, spinner in self._companions:
+            spinner.start()
 
     def _unwire(self, deadline=None):
         """
@@ -195,12 +196,10 @@ class IKServiceNode(Node):
             return
         deadline = time.monotonic() + 5.0 if deadline is None else deadline
         self._lanes.shutdown()
-        for _, executor, _ in self._companions:
-            executor.shutdown(timeout_sec=0.0)
-        for node, _, thread in self._companions:
-            if thread.is_alive():
-                thread.join(timeout=max(deadline - time.monotonic(), 0.0))
-            if not thread.is_alive():  # a node destroyed under a spinning thread breaks it
+        for _, spinner in self._companions:
+            spinner.stop()
+        for node, spinner in self._companions:
+            if spinner.join(deadline):  # a node destroyed under a spinning thread breaks it
                 for server in [w for w in node.waitables if isinstance(w, ActionServer)]:
                     server.destroy()  # it holds the node's handle: the node would outlive it
                 node.destroy_node()
@@ -225,8 +224,7 @@ class IKServiceNode(Node):
         executor = (SingleThreadedExecutor(context=self.context) if threads == 1 else
                     MultiThreadedExecutor(num_threads=threads, context=self.context))
         executor.add_node(node)
-        thread = threading.Thread(target=spin, args=(executor,), name=f'ik_{role}', daemon=True)
-        self._companions.append((node, executor, thread))
+        self._companions.append((node, Spinner(executor, f'ik_{role}')))
         self._warm_ups.append(node.create_guard_condition(lambda: self._warm_up(prepare)))
         return node
 
@@ -421,19 +419,53 @@ class IKServiceNode(Node):
         return super().destroy_node()
 
 
-def spin(executor):
+class Spinner:
     """
-    Spin `executor` until it is shut down (or its context is).
+    An executor spun on a daemon thread, from `start` until `stop`.
 
     No timeout: with one, rclpy's executors create and destroy a timer for every wait,
     which costs each callback tens of microseconds. The node handles SIGINT and SIGTERM
     itself, on the main thread, and stops the executors by shutting them down (which wakes
-    them), so a signal is acted on at once whatever an executor was waiting for.
+    them), so a signal is acted on at once whatever an executor was waiting for. That
+    shutdown destroys the executor's guard condition, which a callback still running
+    triggers as it ends (rclpy's InvalidHandle, raised on the spinning thread): after
+    `stop`, that is the end of spinning, not an error.
     """
-    try:
-        executor.spin()
-    except ExternalShutdownException:
-        pass
+
+    def __init__(self, executor, name):
+        """Prepare to spin `executor` (rclpy) on a thread named `name`."""
+        self.executor = executor
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=name, daemon=True)
+
+    def start(self):
+        """Start the thread."""
+        self._thread.start()
+
+    def stop(self):
+        """Shut the executor down (its thread ends after the callback it runs, if any)."""
+        self._stopping.set()
+        self.executor.shutdown(timeout_sec=0.0)
+
+    def join(self, deadline):
+        """Wait for the thread until deadline (time.monotonic()); return whether it ended."""
+        if self._thread.is_alive():
+            self._thread.join(timeout=max(deadline - time.monotonic(), 0.0))
+        return not self._thread.is_alive()
+
+    def is_alive(self):
+        """Return whether the thread runs (started and not ended)."""
+        return self._thread.is_alive()
+
+    def _spin(self):
+        """Spin until the executor or its context is shut down."""
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+        except InvalidHandle:
+            if not self._stopping.is_set():
+                raise
 
 
 def main(args=None, node_class=None):
@@ -455,14 +487,13 @@ def main(args=None, node_class=None):
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, on_signal)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = spinner = None
-    executor = MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1))
+    node = None
+    spinner = Spinner(MultiThreadedExecutor(num_threads=max(4, os.cpu_count() or 1)),
+                      'ik_executor')
     code = 0
     try:
         node = (node_class or IKServiceNode)()
-        executor.add_node(node)
-        spinner = threading.Thread(target=spin, args=(executor,), name='ik_executor',
-                                   daemon=True)
+        spinner.executor.add_node(node)
         spinner.start()
         while not stop.wait(0.1) and spinner.is_alive():
             pass
@@ -474,9 +505,8 @@ def main(args=None, node_class=None):
         code = 1
     finally:
         deadline = (stopped_at[0] if stopped_at else time.monotonic()) + SHUTDOWN_SECONDS
-        executor.shutdown(timeout_sec=0.0)
-        if spinner is not None:
-            spinner.join(timeout=max(deadline - time.monotonic(), 0.0))
+        spinner.stop()
+        spinner.join(deadline)
         if node is not None:
             node.destroy_node(deadline)
         rclpy.try_shutdown()
