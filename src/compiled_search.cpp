@@ -24,7 +24,7 @@
 //   verify                      result.verify, on a Data of its own (never the loop's)
 //   search, resume, attempts_from, finish    Search.run
 //   LevenbergMarquardtStep      levenberg_marquardt.py (its Cholesky as L D L^T)
-//   BacktrackingStep            line_search.py (BacktrackingMethod, LeastSquaresMethod)
+//   BacktrackingStep            line_search.py (BacktrackingMethod)
 //   JacobianTransposeStep       jacobian_transpose.py
 //   GaussNewtonStep             gauss_newton.py (a QR; numpy's lstsq as an SVD with its cut-off)
 //   DampedLeastSquaresStep      damped_least_squares.py
@@ -461,52 +461,6 @@ private:
   bool stale_ = true, given_up_ = false;
 };
 
-// A backtracking step that re-solves its least-squares step with joints held:
-// LeastSquaresMethod (line_search.py).
-class LeastSquaresStep : public BacktrackingStep
-{
-public:
-  using BacktrackingStep::BacktrackingStep;
-
-protected:
-  // The step of the free joints for min |block d + residual|.
-  virtual VectorXd free_step(const MatrixXd & block, const VectorXd & residual) = 0;
-
-  bool held_direction(
-    const State & state, const VectorXd &, const std::vector<Index> & held,
-    const VectorXd & held_step, VectorXd & d) override
-  {
-    std::vector<bool> is_held(m_, false);
-    for (std::size_t i = 0; i < held.size(); ++i) {
-      is_held[held[i]] = true;
-      d[held[i]] = held_step[static_cast<Index>(i)];
-    }
-    std::vector<Index> free;
-    for (Index j = 0; j < m_; ++j) {
-      if (!is_held[j]) {
-        free.push_back(j);
-      }
-    }
-    if (free.empty()) {
-      return true;
-    }
-    const MatrixXd & jacobian = state.J;
-    VectorXd residual = state.e;
-    for (std::size_t i = 0; i < held.size(); ++i) {
-      residual += jacobian.col(held[i]) * held_step[static_cast<Index>(i)];
-    }
-    MatrixXd block(jacobian.rows(), static_cast<Index>(free.size()));
-    for (std::size_t i = 0; i < free.size(); ++i) {
-      block.col(static_cast<Index>(i)) = jacobian.col(free[i]);
-    }
-    VectorXd solved = free_step(block, residual);
-    for (std::size_t i = 0; i < free.size(); ++i) {
-      d[free[i]] = solved[static_cast<Index>(i)];
-    }
-    return true;
-  }
-};
-
 // Gradient descent along -J^T e with alternating Barzilai-Borwein lengths and a
 // nonmonotone Armijo test: JacobianTranspose (jacobian_transpose.py).
 class JacobianTransposeStep : public Step
@@ -701,11 +655,11 @@ private:
 };
 
 // A fixed damping lambda: DampedLeastSquares (damped_least_squares.py).
-class DampedLeastSquaresStep : public LeastSquaresStep
+class DampedLeastSquaresStep : public BacktrackingStep
 {
 public:
   explicit DampedLeastSquaresStep(const StepContext & context)
-  : LeastSquaresStep(context), cholesky_(m_), normal_(MatrixXd::Zero(m_, m_)),
+  : BacktrackingStep(context), cholesky_(m_), normal_(MatrixXd::Zero(m_, m_)),
     gradient_(VectorXd::Zero(m_)), solved_(VectorXd::Zero(m_))
   {
   }
@@ -722,7 +676,45 @@ protected:
     }
   }
 
-  VectorXd free_step(const MatrixXd & block, const VectorXd & residual) override
+  // The direction with the held joints on their limit, the others re-solved
+  // (DampedLeastSquares.held_direction).
+  bool held_direction(
+    const State & state, const VectorXd &, const std::vector<Index> & held,
+    const VectorXd & held_step, VectorXd & d) override
+  {
+    std::vector<bool> is_held(m_, false);
+    for (std::size_t i = 0; i < held.size(); ++i) {
+      is_held[held[i]] = true;
+      d[held[i]] = held_step[static_cast<Index>(i)];
+    }
+    std::vector<Index> free;
+    for (Index j = 0; j < m_; ++j) {
+      if (!is_held[j]) {
+        free.push_back(j);
+      }
+    }
+    if (free.empty()) {
+      return true;
+    }
+    const MatrixXd & jacobian = state.J;
+    VectorXd residual = state.e;
+    for (std::size_t i = 0; i < held.size(); ++i) {
+      residual += jacobian.col(held[i]) * held_step[static_cast<Index>(i)];
+    }
+    MatrixXd block(jacobian.rows(), static_cast<Index>(free.size()));
+    for (std::size_t i = 0; i < free.size(); ++i) {
+      block.col(static_cast<Index>(i)) = jacobian.col(free[i]);
+    }
+    VectorXd solved = free_step(block, residual);
+    for (std::size_t i = 0; i < free.size(); ++i) {
+      d[free[i]] = solved[static_cast<Index>(i)];
+    }
+    return true;
+  }
+
+private:
+  // The damped step of the free joints for min |block d + residual|^2 + lambda^2 |d|^2.
+  VectorXd free_step(const MatrixXd & block, const VectorXd & residual)
   {
     MatrixXd damped = block.transpose() * block;
     damped.diagonal().array() += spec_.damping * spec_.damping;
@@ -736,7 +728,6 @@ protected:
     return least_squares(damped, -rhs);
   }
 
-private:
   Cholesky cholesky_;
   MatrixXd normal_;
   VectorXd gradient_, solved_;

@@ -1,13 +1,13 @@
 """Damped least squares: a fixed damping lambda, the step of min |J d + e|^2 + lambda^2 |d|^2."""
 
 import eigenpy
-from ik_service.solvers.line_search import LeastSquaresMethod
+from ik_service.solvers.line_search import BacktrackingMethod
 import numpy as np
 
 _SUCCESS = eigenpy.ComputationInfo.Success
 
 
-class DampedLeastSquares(LeastSquaresMethod):
+class DampedLeastSquares(BacktrackingMethod):
     """
     d = -(J^T J + lambda^2 I)^-1 J^T e with lambda = damping, fixed for the whole solve.
 
@@ -38,8 +38,25 @@ class DampedLeastSquares(LeastSquaresMethod):
         super().reset(state)
         self._llt = eigenpy.LLT(self.model.m)
 
-    def free_step(self, block, residual):
-        """Return the damped step of the free joints: (B^T B + lambda^2 I)^-1 (-B^T r)."""
+    def held_direction(self, state, gradient, held, held_step):
+        """Return the direction with the held joints on their limit, the others re-solved."""
+        direction = np.empty(self.model.m)
+        direction[held] = held_step
+        free = ~held
+        if free.any():
+            jacobian = state.J
+            residual = state.e + jacobian[:, held] @ held_step
+            direction[free] = self._free_step(jacobian[:, free], residual)
+        return direction
+
+    def _free_step(self, block, residual):
+        """
+        Return the step (number free,) of the free joints: min |B d + r|^2 + lambda^2 |d|^2.
+
+        block: B (n, number free), the Jacobian columns of the free joints; residual: r (n,),
+        the error once the held joints have moved onto their limits. The step is
+        (B^T B + lambda^2 I)^-1 (-B^T r).
+        """
         damped = block.T @ block
         damped.flat[::damped.shape[0] + 1] += self.damping ** 2
         llt = eigenpy.LLT(damped)

@@ -93,27 +93,3 @@ class BacktrackingMethod(Step):
             return True
         self._step_length *= self.backtrack_factor
         return False
-
-
-class LeastSquaresMethod(BacktrackingMethod):
-    """A backtracking method that re-solves its least-squares step with joints held."""
-
-    def free_step(self, block, residual):
-        """
-        Return the step (number free,) of the free joints for min |block d + residual|.
-
-        block: (n, number free) the Jacobian columns of the free joints; residual: (n,) the
-        error once the held joints have moved onto their limits.
-        """
-        raise NotImplementedError
-
-    def held_direction(self, state, gradient, held, held_step):
-        """Return the direction with the held joints on their limit, the others re-solved."""
-        direction = np.empty(self.model.m)
-        direction[held] = held_step
-        free = ~held
-        if free.any():
-            jacobian = state.J
-            residual = state.e + jacobian[:, held] @ held_step
-            direction[free] = self.free_step(jacobian[:, free], residual)
-        return direction
