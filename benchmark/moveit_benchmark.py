@@ -24,7 +24,6 @@ import argparse
 import datetime
 import json
 import os
-import random
 import signal
 import sys
 import time
@@ -45,7 +44,13 @@ from moveit_msgs.srv import GetPositionIK  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
-from shared import machine_notes, relative_commands, target_lines  # noqa: E402
+from shared import (  # noqa: E402
+    command_block,
+    machine_notes,
+    private_ros_domain,
+    relative_commands,
+    target_lines,
+)
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
 ARM_CONFIG = os.path.join(REPO, 'config', 'panda.yaml')
@@ -176,9 +181,8 @@ def success(client, check, calls, rng):
 def write_results(results, commands):
     """Write moveit.json and moveit.md into benchmark/results."""
     os.makedirs(RESULTS, exist_ok=True)
-    commands = relative_commands(commands)
     with open(os.path.join(RESULTS, 'moveit.json'), 'w') as output:
-        json.dump(dict(results, commands=commands), output, indent=2)
+        json.dump(dict(results, commands=relative_commands(commands)), output, indent=2)
     machine = results['machine']
     rows = '\n'.join(
         f"| {name} | {row['n']} | {row['p50_ms']:.3f} | {row['p99_ms']:.3f} | "
@@ -189,7 +193,6 @@ def write_results(results, commands):
         f"{row['false_successes']} | {row['codes']} |"
         for name, row in results['success'].items())
     targets = target_lines(results['targets'])
-    command_lines = '\n'.join(commands)
     text = f"""# MoveIt's /compute_ik on the ik_service node
 
 Date: {results['date']}. Machine: {machine['cpu']}, {machine['cores']} cores (shared by the
@@ -218,11 +221,7 @@ values for /compute_ik, the node's for SolveIK.
 Targets:
 {targets}
 
-Commands:
-```
-{command_lines}
-```
-"""
+{command_block(commands)}"""
     with open(os.path.join(RESULTS, 'moveit.md'), 'w') as output:
         output.write(text)
 
@@ -238,13 +237,10 @@ def main():
     if arguments.empty_server:
         run_empty_server()
         return
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    commands = [private_ros_domain()]
     env = dict(os.environ)
     rng = np.random.default_rng(22)
     check = RobotCheck.from_file(URDF, 'panda_link0', TIP, orientation_weight=1.0)
-    commands = [f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
-                f"{sys.executable} {' '.join(sys.argv)}"]
     processes = [
         NodeProcess(['-r', f'__ns:={NAMESPACE}', '-p', f'robot_description_semantic_file:={SRDF}',
                      '-p', 'moveit.require:=true'], params_file=ARM_CONFIG, solver_timeout=None,

@@ -33,7 +33,6 @@ import argparse
 import datetime
 import json
 import os
-import random
 import signal
 import sys
 import threading
@@ -57,7 +56,13 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from shared import machine_notes, relative_commands, target_lines  # noqa: E402
+from shared import (  # noqa: E402
+    command_block,
+    machine_notes,
+    private_ros_domain,
+    relative_commands,
+    target_lines,
+)
 from std_srvs.srv import Empty  # noqa: E402
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
@@ -478,7 +483,6 @@ def write_solve_all(figures, commands):
     with open(os.path.join(RESULTS, 'node_solve_all.json'), 'w') as output:
         json.dump(dict(figures, machine=machine_notes(), commands=relative_commands(commands)),
                   output, indent=2)
-    command_lines = '\n'.join(relative_commands(commands))
     with open(os.path.join(RESULTS, 'node_solve_all.md'), 'w') as output:
         output.write(f"""# solve_all through the node (UR5)
 
@@ -491,11 +495,7 @@ Medians. Machine: {machine_notes()['cpu']}, {os.cpu_count()} cores, shared.
 
 {solve_all_table(figures)}
 
-Commands:
-```
-{command_lines}
-```
-""")
+{command_block(commands)}""")
 
 
 def write_results(results, commands):
@@ -505,7 +505,6 @@ def write_results(results, commands):
         json.dump(dict(results, commands=relative_commands(commands)), output, indent=2)
     machine = results['machine']
     targets = target_lines(results['targets'])
-    command_lines = '\n'.join(relative_commands(commands))
     text = f"""# ik_service node benchmark
 
 Date: {results['date']}. Machine: {machine['cpu']}, {machine['cores']} cores (shared by the
@@ -542,11 +541,7 @@ threads when it loads a robot, so the first is not slower).
 Targets:
 {targets}
 
-Commands:
-```
-{command_lines}
-```
-"""
+{command_block(commands)}"""
     with open(os.path.join(RESULTS, 'node.md'), 'w') as output:
         output.write(text)
 
@@ -570,8 +565,7 @@ def main():
     if arguments.empty_server:
         run_empty_server()
         return
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    commands = [private_ros_domain()]
     rng = np.random.default_rng(0)
     panda_path, panda_base, panda_tips = example_robot('panda')
     robots = [
@@ -579,8 +573,6 @@ def main():
         Robot('panda', '/panda', panda_path, panda_base, panda_tips[0], config=ARM_CONFIG),
     ]
     env = dict(os.environ)
-    commands = [f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
-                f"{sys.executable} {' '.join(sys.argv)}"]
     processes = []
     client = None
     rclpy.init()

@@ -18,7 +18,6 @@ Writes benchmark/results/reliability_planning.md and reliability_planning.json.
 import argparse
 import json
 import os
-import random
 import signal
 import sys
 import threading
@@ -46,6 +45,7 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from shape_msgs.msg import SolidPrimitive  # noqa: E402
+from shared import private_ros_domain  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 RESULTS = os.path.join(REPO, 'benchmark', 'results')
@@ -343,8 +343,7 @@ def main():
     parser.add_argument('--only', choices=('cancels',),
                         help='run one attack and print its figures, writing nothing')
     arguments = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    private_ros_domain()
     model = load_example_robot('panda')
     backend = PinocchioBackend(model)
     results = {'date': time.strftime('%Y-%m-%dT%H:%M:%S'), 'load': os.getloadavg()[0]}

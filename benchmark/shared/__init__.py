@@ -1,5 +1,5 @@
 """
-The machine notes of the benchmark results.
+What the benchmarks share: the machine notes, a private ROS domain, the results files' parts.
 
 The support code the benchmarks share with test/ is the package ik_testing at the
 repository root.
@@ -10,7 +10,9 @@ run as `python benchmark/<name>.py`, which puts benchmark/ on the path.
 
 import os
 import platform
+import random
 import subprocess
+import sys
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -36,6 +38,25 @@ def machine_notes():
 def relative_commands(commands):
     """Return the commands (strings) with this repository's path left out of them."""
     return [command.replace(REPO + os.sep, '') for command in commands]
+
+
+def private_ros_domain():
+    """
+    Put this process and its children on a loopback ROS domain of their own; return its command.
+
+    ROS_DOMAIN_ID is kept if set, else drawn in 1..101; discovery stays on this machine.
+    Returns the line that reruns this script so ('ROS_DOMAIN_ID=... python script args').
+    """
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+            f"{sys.executable} {' '.join(sys.argv)}")
+
+
+def command_block(commands):
+    """Return the markdown 'Commands:' section: the commands, relative, in a fenced block."""
+    lines = '\n'.join(relative_commands(commands))
+    return f'Commands:\n```\n{lines}\n```\n'
 
 
 def target_lines(targets):
