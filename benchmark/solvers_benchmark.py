@@ -181,8 +181,10 @@ def measure(solvers, targets, checker, chunk=100):
     The targets are split in chunks of `chunk`; each solver runs a whole chunk in turn, in
     an order that rotates from chunk to chunk, so that a change of the machine's load
     during the run falls on all of them alike (their ratios stay comparable), while each
-    solver still runs back to back on warm caches, as a node serving a stream would. Each
-    solver is warmed on the first target first.
+    solver still runs back to back on warm caches, as a node serving a stream would: the
+    answers of a chunk are checked after it, not between its calls (a check between calls
+    evicts the caches each solve then starts from, and the more so the more of the solve
+    is Python). Each solver is warmed on the first target first.
     """
     names = list(solvers)
     records = {name: ([], [], [], []) for name in names}
@@ -194,10 +196,12 @@ def measure(solvers, targets, checker, chunk=100):
             name = names[(index + offset) % len(names)]
             solve = solvers[name]
             times, successes, stricts, counts = records[name]
+            answers = []
             for target in targets[first:first + chunk]:
                 start = clock()
-                theta, iterations = solve(target)
+                answers.append(solve(target))
                 times.append(clock() - start)
+            for target, (theta, iterations) in zip(targets[first:first + chunk], answers):
                 success, strict = checker(theta, target)
                 successes.append(success)
                 stricts.append(strict)

@@ -260,13 +260,54 @@ VectorXd minimum_norm_solution(
 
 // Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
 // (levenberg_marquardt.py), step for step.
+// Step.hold_limits (step.py): a trial theta + d of a step that solves a d = -g, re-solved
+// with the joints it moves past a limit held on that limit by a penalty hold_penalty *
+// scale on their diagonal: (a + shift I + P) d = P (clamped - theta) - g, clamped again.
+class LimitHold
+{
+public:
+  explicit LimitHold(const StepContext & context)
+  : context_(context), clamped_(VectorXd::Zero(context.spec.m)),
+    penalty_(VectorXd::Zero(context.spec.m)), rhs_(VectorXd::Zero(context.spec.m)),
+    step_(VectorXd::Zero(context.spec.m))
+  {
+  }
+
+  // trial (m,): theta + d in, held and clamped out (left as it is when every joint stays
+  // within its limits); cholesky: refactored with the penalty when a joint is held.
+  void apply(
+    Cholesky & cholesky, const MatrixXd & a, double shift, double scale,
+    const VectorXd & gradient, const VectorXd & theta, VectorXd & trial)
+  {
+    if (!context_.has_limits) {
+      return;
+    }
+    const SearchSpec & spec = context_.spec;
+    clamped_ = trial.cwiseMax(spec.lower).cwiseMin(spec.upper);
+    bool any_held = false;
+    for (Index j = 0; j < spec.m; ++j) {
+      penalty_[j] = clamped_[j] != trial[j] ? spec.constants.hold_penalty * scale : 0.0;
+      any_held = any_held || penalty_[j] != 0.0;
+    }
+    if (any_held) {
+      cholesky.compute(a, shift, penalty_.data());
+      rhs_ = penalty_.cwiseProduct(clamped_ - theta) - gradient;
+      cholesky.solve(rhs_, step_);
+      trial = (theta + step_).cwiseMax(spec.lower).cwiseMin(spec.upper);
+    }
+  }
+
+private:
+  const StepContext & context_;
+  VectorXd clamped_, penalty_, rhs_, step_;
+};
+
 class LevenbergMarquardtStep : public Step
 {
 public:
   explicit LevenbergMarquardtStep(const StepContext & context)
-  : context_(context), spec_(context.spec), m_(spec_.m), cholesky_(m_),
+  : spec_(context.spec), m_(spec_.m), cholesky_(m_), hold_(context),
     normal_(MatrixXd::Zero(m_, m_)), gradient_(VectorXd::Zero(m_)), step_(VectorXd::Zero(m_)),
-    clamped_(VectorXd::Zero(m_)), penalty_(VectorXd::Zero(m_)), rhs_(VectorXd::Zero(m_)),
     normal_step_(VectorXd::Zero(m_))
   {
   }
@@ -297,20 +338,7 @@ public:
     const VectorXd & theta = state.theta;
     cholesky_.solve(gradient_, step_);
     trial = theta - step_;
-    if (context_.has_limits) {
-      clamped_ = trial.cwiseMax(spec_.lower).cwiseMin(spec_.upper);
-      bool any_held = false;
-      for (Index j = 0; j < m_; ++j) {
-        penalty_[j] = clamped_[j] != trial[j] ? c.hold_penalty * scale_ : 0.0;
-        any_held = any_held || penalty_[j] != 0.0;
-      }
-      if (any_held) {
-        cholesky_.compute(normal_, lambda_, penalty_.data());
-        rhs_ = penalty_.cwiseProduct(clamped_ - theta) - gradient_;
-        cholesky_.solve(rhs_, step_);
-        trial = (theta + step_).cwiseMax(spec_.lower).cwiseMin(spec_.upper);
-      }
-    }
+    hold_.apply(cholesky_, normal_, lambda_, scale_, gradient_, theta, trial);
     step_ = trial - theta;
     return true;
   }
@@ -346,12 +374,12 @@ private:
     stale_ = false;
   }
 
-  const StepContext & context_;
   const SearchSpec & spec_;
   Index m_;
   Cholesky cholesky_;
+  LimitHold hold_;
   MatrixXd normal_;
-  VectorXd gradient_, step_, clamped_, penalty_, rhs_, normal_step_;
+  VectorXd gradient_, step_, normal_step_;
   double lambda_ = 0.0, nu_ = 0.0, scale_ = 1.0;
   bool stale_ = true;
 };
@@ -762,7 +790,7 @@ class NewtonStep : public Step
 {
 public:
   explicit NewtonStep(const StepContext & context)
-  : context_(context), spec_(context.spec), m_(spec_.m), cholesky_(m_),
+  : context_(context), spec_(context.spec), m_(spec_.m), cholesky_(m_), hold_(context),
     hessian_(MatrixXd::Zero(m_, m_)), gradient_(VectorXd::Zero(m_)), step_(VectorXd::Zero(m_)),
     term_(MatrixXd::Zero(m_, m_)), u_(VectorXd::Zero(6 * spec_.k))
   {
@@ -795,6 +823,7 @@ public:
         step_ = -step_;
         if (step_.allFinite() && gradient_.dot(step_) < 0.0) {
           trial = state.theta + step_;
+          hold_.apply(cholesky_, hessian_, shift_, scale_, gradient_, state.theta, trial);
           context_.project(trial);
           return true;
         }
@@ -829,7 +858,8 @@ private:
       add_target_term(state, t);
     }
     hessian_ += 0.5 * (term_ + term_.transpose());
-    floor_ = spec_.constants.shift_floor * (1.0 + hessian_.diagonal().cwiseAbs().maxCoeff());
+    scale_ = 1.0 + hessian_.diagonal().cwiseAbs().maxCoeff();
+    floor_ = spec_.constants.shift_floor * scale_;
   }
 
   // Target t's part of S into term_ (unsymmetrised), from its geometric Jacobian: with
@@ -879,12 +909,13 @@ private:
   const SearchSpec & spec_;
   Index m_;
   Cholesky cholesky_;
+  LimitHold hold_;
   MatrixXd hessian_;
   VectorXd gradient_, step_;
   MatrixXd term_;
   VectorXd u_;
   std::vector<std::pair<Index, double>> weights_;
-  double shift_ = 0.0, floor_ = 0.0;
+  double shift_ = 0.0, floor_ = 0.0, scale_ = 1.0;
   bool stale_ = true;
 };
 

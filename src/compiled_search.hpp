@@ -58,7 +58,7 @@ using Clock = std::chrono::steady_clock;
 // jacobian_transpose.py, gauss_newton.py.
 struct StepConstants
 {
-  double hold_penalty = 0.0;  // held joints' diagonal penalty, times 1 + max diag J^T J
+  double hold_penalty = 0.0;  // held joints' diagonal penalty, times the step's scale
   double lambda_floor = 0.0;  // LM: lambda >= lambda_floor (1 + max diag J^T J)
   double lambda_ceiling = 0.0;  // LM: the attempt gives up once lambda > this
   double lambda_least_factor = 0.0;  // LM: lambda shrinks at most by this factor (1/3)

@@ -81,11 +81,14 @@ def test_every_newton_step_descends(seed, robot, damping):
     search.start(problem.model.clamp(theta))
     state = search.evaluate(problem.model.clamp(theta))
     newton.reset(state)
-    step, shift = newton.direction(state)
+    step, shifted = newton.direction(state)
     hessian, grad = newton.hessian(state)
     assert step is not None and np.all(np.isfinite(step))
     assert grad @ step < 0
-    assert np.linalg.eigvalsh(hessian + shift * np.eye(problem.m)).min() > 0
+    # H + r I, with r >= 0 the shift that made the step descend, is positive definite
+    shift = shifted[0, 0] - hessian[0, 0]
+    np.testing.assert_allclose(shifted - hessian, shift * np.eye(problem.m), atol=1e-9)
+    assert shift >= 0 and np.linalg.eigvalsh(shifted).min() > 0
     # a short move along the step lowers the energy
     raw, e, _ = problem.evaluate(state.theta + 1e-4 * step / max(1.0, np.abs(step).max()))
     assert 0.5 * e @ e < state.energy

@@ -33,7 +33,7 @@ from ik_service.solvers.newton import Newton
 from ik_service.solvers.registry import method_class
 from ik_service.solvers.result import Criterion, search_result
 from ik_service.solvers.search import RestartSequence
-from ik_service.solvers.step import attempt_budget, damping_of
+from ik_service.solvers.step import attempt_budget, damping_of, Step
 import numpy as np
 
 try:
@@ -52,8 +52,9 @@ class StepConstants:
     """
     The constants of the steps, read from the Python step classes (written there only).
 
-    hold_penalty, lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor,
-    nu_initial, nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step,
+    hold_penalty: `Step`'s (the limit hold of levenberg_marquardt and newton);
+    lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor, nu_initial,
+    nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step,
     backtrack_factor, largest_step: `BacktrackingMethod`'s (`JacobianTranspose` uses the
     first three); qr_rcond: `gauss_newton.QR_RCOND`; radius_initial, radius_floor,
     radius_shrink, radius_growth, poor_ratio, good_ratio, accept_ratio: `GaussNewton`'s;
@@ -94,7 +95,7 @@ class StepConstants:
         """Return the constants of the step classes."""
         lm, line, newton, jt = LevenbergMarquardt, BacktrackingMethod, Newton, JacobianTranspose
         gn = GaussNewton
-        return cls(hold_penalty=lm.hold_penalty, lambda_floor=lm.lambda_floor,
+        return cls(hold_penalty=Step.hold_penalty, lambda_floor=lm.lambda_floor,
                    lambda_ceiling=lm.lambda_ceiling, lambda_least_factor=lm.lambda_least_factor,
                    lambda_failed_factor=lm.lambda_failed_factor, nu_initial=lm.nu_initial,
                    nu_growth=lm.nu_growth, armijo_c=line.armijo_c,

@@ -47,8 +47,6 @@ class LevenbergMarquardt(Step):
     # iterations per solve by a third against 1% over 10, at the same success.
     stall_window = 3
     stall_ratio = 0.9
-    # a joint held on its limit: penalty hold_penalty (1 + max diag A) on its diagonal
-    hold_penalty = 1e10
     # lambda >= lambda_floor (1 + max diag A); the attempt gives up once lambda > lambda_ceiling
     lambda_floor = 1e-12
     lambda_ceiling = 1e12
@@ -97,15 +95,7 @@ class LevenbergMarquardt(Step):
             self._lambda *= self.lambda_failed_factor
         theta = state.theta
         trial = theta - llt.solve(gradient).reshape(-1)  # eigenpy gives (1, 1) at m = 1
-        if self._has_limits:
-            clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
-            held = clamped != trial
-            if held.any():
-                penalty = held * (self.hold_penalty * self._diagonal_scale)
-                damped.flat[::self.model.m + 1] += penalty
-                llt.compute(damped)
-                trial = theta + llt.solve(penalty * (clamped - theta) - gradient).reshape(-1)
-                trial = np.minimum(np.maximum(trial, self._lower), self._upper)
+        trial = self.hold_limits(damped, gradient, theta, trial, self._diagonal_scale, llt)
         self._step = trial - theta
         return trial
 

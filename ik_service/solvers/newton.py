@@ -14,7 +14,11 @@ class Newton(Step):
 
     For each state: starting from the current r, solve (H + r I) d = -g by Cholesky; while
     the factorisation fails (H + r I not positive definite) or g^T d >= 0, raise r
-    (r <- max(shift_up r, shift_floor (1 + max |diag H|))). The trial clamp(theta + d) is
+    (r <- max(shift_up r, shift_floor (1 + max |diag H|))). Where theta + d leaves the
+    limits, the joints it pushes out are held on them (`Step.hold_limits`, the scale
+    1 + max |diag H|), as Levenberg-Marquardt's are; a clamp alone leaves the free joints
+    aiming past the limit, and an attempt that meets one stalls (on the Panda, the two
+    targets of 1000 that took 100 to 175 restarts took 20 with the hold). The trial is
     accepted if E decreases (then r <- r / shift_down); otherwise r is raised the same way
     and the step is recomputed, so the step tends to -g / r (gradient descent) until it
     decreases E. The rest pull's Hessian is r_rest I (already in J^T J through the rest
@@ -50,19 +54,21 @@ class Newton(Step):
             u = problem.weights.reshape(-1) * state.raw
             hessian = state.J.T @ state.J + energy_hessian_term(problem, state.theta, u)
             self._hessian = (hessian, state.J.T @ state.e)
-            self._floor = self.shift_floor * (1.0 + float(np.abs(hessian.diagonal()).max()))
+            self._scale = 1.0 + float(np.abs(hessian.diagonal()).max())
+            self._floor = self.shift_floor * self._scale
             self._hessian_state = state
         return self._hessian
 
     def direction(self, state):
         """
-        Return (d (m,), r): the regularised Newton step and the shift that made it descend.
+        Return (d (m,), H + r I): the regularised Newton step and its shifted Hessian.
 
-        Returns (None, r) when r exceeds shift_ceiling or g = 0.
+        r is the shift that made the step descend; returns (None, None) when r exceeds
+        shift_ceiling or g = 0.
         """
         hessian, gradient = self.hessian(state)
         if not np.any(gradient):
-            return None, self._shift
+            return None, None
         while self._shift <= self.shift_ceiling:
             shifted = hessian.copy()
             shifted.flat[::self.model.m + 1] += self._shift
@@ -70,16 +76,19 @@ class Newton(Step):
             if self._llt.info() == _SUCCESS:
                 step = -self._llt.solve(gradient).reshape(-1)  # (1, 1) at m = 1
                 if np.all(np.isfinite(step)) and float(gradient @ step) < 0.0:
-                    return step, self._shift
+                    return step, shifted
             self._shift = max(self.shift_up * self._shift, self._floor)
-        return None, self._shift
+        return None, None
 
     def propose(self, state):
-        """Return clamp(theta + d) for the regularised Newton step, or None."""
-        step, _ = self.direction(state)
+        """Return theta + d, joints past a limit held on it, within the limits; or None."""
+        step, shifted = self.direction(state)
         if step is None:
             return None
-        return self.project(state.theta + step)
+        gradient = self.hessian(state)[1]
+        trial = self.hold_limits(shifted, gradient, state.theta, state.theta + step,
+                                 self._scale, self._llt)
+        return self.project(trial)
 
     def accept(self, state, trial):
         """Accept a decrease of E (r <- r / 3), else raise r (r <- 4 r)."""

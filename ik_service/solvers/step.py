@@ -41,6 +41,8 @@ class Step:
     stall_ratio = 0.99
     iteration_factor = 1
     default_damping = 0.01
+    # a joint held on its limit (`hold_limits`): penalty hold_penalty * scale on its diagonal
+    hold_penalty = 1e10
 
     def __init__(self, problem, options):
         """Prepare steps on `problem` (a `Problem`) with `options` (its damping)."""
@@ -55,6 +57,32 @@ class Step:
         """Return theta (m,) clamped to the joint limits, in place (continuous untouched)."""
         np.minimum(theta, self._upper, out=theta)
         return np.maximum(theta, self._lower, out=theta)
+
+    def hold_limits(self, matrix, gradient, theta, trial, scale, llt):
+        """
+        Return trial (m,) re-solved with the joints it moves past a limit held on that limit.
+
+        For the steps that solve matrix d = -g: matrix (m, m) is the step's positive
+        definite matrix (its damping or shift included; modified here), gradient g (m,),
+        theta (m,) the current joints and trial (m,) = theta + d. Where trial leaves the
+        limits, the step is solved again with a penalty P = hold_penalty * scale (scale: the
+        step's 1 + max diag of its matrix) on the diagonal of each such joint, pulling it to
+        its limit: (matrix + P) d = P (clamped - theta) - g, and the trial clamped again.
+        The free joints then move knowing where the held ones stop, where clamping alone
+        would leave them aiming past the limit. llt: an eigenpy.LLT(m) to factor with.
+        Returns trial itself when every joint stays within its limits.
+        """
+        if not self._has_limits:
+            return trial
+        clamped = np.minimum(np.maximum(trial, self._lower), self._upper)
+        held = clamped != trial
+        if not held.any():
+            return trial
+        penalty = held * (self.hold_penalty * scale)
+        matrix.flat[::self.model.m + 1] += penalty
+        llt.compute(matrix)
+        trial = theta + llt.solve(penalty * (clamped - theta) - gradient).reshape(-1)
+        return np.minimum(np.maximum(trial, self._lower), self._upper)
 
     def reset(self, state):
         """Start an attempt at `state`; subclasses reset their damping or step here."""
