@@ -205,8 +205,8 @@ SearchSpec spec_of(const bp::object & spec)
   return s;
 }
 
-// The SearchOutcome fields in the order of a row of search_many's out_outcomes (the
-// module's OUTCOME_FIELDS, by which the Python side reads the columns).
+// The SearchOutcome fields in the order of a row of search_many's out_outcomes and of the
+// tuple search and resume return (the module's OUTCOME_FIELDS, by which Python reads them).
 constexpr const char * kOutcomeFields[] = {
   "attempts_started", "iterations", "timed_out", "complete", "found", "success",
   "position_error", "orientation_error"};
@@ -222,6 +222,15 @@ void write_outcome(const SearchOutcome & outcome, double * row)
   row[5] = outcome.success;
   row[6] = outcome.position_error;
   row[7] = outcome.orientation_error;
+}
+
+// The outcome as a Python tuple in kOutcomeFields' order: unpacked by position, it costs a
+// solve a fifth of what reading eight attributes of a wrapped struct does.
+bp::tuple outcome_tuple(const SearchOutcome & outcome)
+{
+  return bp::make_tuple(
+    outcome.attempts_started, outcome.iterations, outcome.timed_out, outcome.complete,
+    outcome.found, outcome.success, outcome.position_error, outcome.orientation_error);
 }
 
 // The targets of one batch, shared by the worker threads that solve it: each takes the
@@ -246,23 +255,25 @@ public:
   }
 
   // Search.search for Python: poses (k, 4, 4), seed (m,), starts (a, m); out_theta (m,),
-  // out_errors (k, 6) written once the outcome is complete.
-  SearchOutcome search(
+  // out_errors (k, 6) written once the outcome is complete. Returns the outcome's fields
+  // (OUTCOME_FIELDS).
+  bp::tuple search(
     const bp::object & poses, const bp::object & seed, const bp::object & starts,
     long attempts, double remaining, const bp::object & out_theta, const bp::object & out_errors)
   {
     const SearchSpec & spec = search_.spec();
     Buffer pose_buffer(poses, 16 * spec.k, false, "poses");
     Buffer seed_buffer(seed, spec.m, false, "seed");
-    return run(&pose_buffer, &seed_buffer, attempts, starts, remaining, out_theta, out_errors);
+    return outcome_tuple(
+      run(&pose_buffer, &seed_buffer, attempts, starts, remaining, out_theta, out_errors));
   }
 
-  // Search.resume for Python: more starts (a, m).
-  SearchOutcome resume(
+  // Search.resume for Python: more starts (a, m); the outcome's fields as `search`'s.
+  bp::tuple resume(
     const bp::object & starts, double remaining, const bp::object & out_theta,
     const bp::object & out_errors)
   {
-    return run(nullptr, nullptr, 0, starts, remaining, out_theta, out_errors);
+    return outcome_tuple(run(nullptr, nullptr, 0, starts, remaining, out_theta, out_errors));
   }
 
   // One worker of a batch of independent searches, with the GIL released throughout:
@@ -407,17 +418,6 @@ void translate_invalid_argument(const std::invalid_argument & error)
 BOOST_PYTHON_MODULE(_compiled)
 {
   bp::register_exception_translator<std::invalid_argument>(&translate_invalid_argument);
-  bp::class_<SearchOutcome>(
-    "SearchOutcome", "How a compiled search ended, and the verification of its answer.",
-    bp::no_init)
-  .def_readonly("attempts_started", &SearchOutcome::attempts_started)
-  .def_readonly("iterations", &SearchOutcome::iterations)
-  .def_readonly("timed_out", &SearchOutcome::timed_out)
-  .def_readonly("complete", &SearchOutcome::complete)
-  .def_readonly("found", &SearchOutcome::found)
-  .def_readonly("success", &SearchOutcome::success)
-  .def_readonly("position_error", &SearchOutcome::position_error)
-  .def_readonly("orientation_error", &SearchOutcome::orientation_error);
   bp::list fields;
   for (const char * name : kOutcomeFields) {
     fields.append(name);

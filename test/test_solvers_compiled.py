@@ -423,12 +423,14 @@ def test_bad_buffers_raise_value_error():
         native.search(np.eye(3), good, rows, 3, 1.0, theta, errors)
     far = np.eye(4)
     far[:3, 3] = [5.0, 0.0, 0.0]  # unreachable: every attempt runs
-    outcome = native.search(far, good, rows, 5, 1.0, theta, errors)
-    assert (outcome.attempts_started, outcome.complete) == (3, False)  # 2 rows, 5 attempts
-    assert not outcome.found and np.isnan(outcome.position_error)  # nothing written yet
-    outcome = native.resume(rows, 1.0, theta, errors)
-    assert (outcome.attempts_started, outcome.complete, outcome.found) == (5, True, False)
-    assert not outcome.success and outcome.position_error > 1.0
+    fields = compiled._compiled.OUTCOME_FIELDS
+    outcome = dict(zip(fields, native.search(far, good, rows, 5, 1.0, theta, errors)))
+    assert (outcome['attempts_started'], outcome['complete']) == (3, False)  # 2 rows, 5 tries
+    assert not outcome['found'] and np.isnan(outcome['position_error'])  # nothing written yet
+    outcome = dict(zip(fields, native.resume(rows, 1.0, theta, errors)))
+    assert (outcome['attempts_started'], outcome['complete'], outcome['found']) == (5, True,
+                                                                                   False)
+    assert not outcome['success'] and outcome['position_error'] > 1.0
     with pytest.raises(ValueError, match='resume needs a search'):
         native.resume(rows, 1.0, theta, errors)
 

@@ -15,9 +15,9 @@ GIL for its first millisecond, then releases it, so a long search runs beside ot
 
 Its interface is named on both sides: the C++ kernel (src/compiled_search.hpp, no Python in
 it) runs on a plain spec struct, which the bindings (src/compiled_search_bindings.cpp) fill
-field by field from a `CompiledSearchSpec`; the answer is a `SearchOutcome` (named,
-read-only fields); a batch answers with one row of those fields per target, read by their
-names (`OUTCOME_FIELDS`). Every constant of a step (`StepConstants`) is read from the
+field by field from a `CompiledSearchSpec`; the answer is the tuple of the C++
+`SearchOutcome`'s fields, in the order their names (`OUTCOME_FIELDS`) give; a batch answers
+with one row of those fields per target. Every constant of a step (`StepConstants`) is read from the
 Python step classes, so each is written once.
 """
 
@@ -231,12 +231,14 @@ class CompiledSearch:
         except ValueError:
             self.problem.model.check_joint_vector(seed)  # InvalidInputError for a NaN seed
             raise
-        while not outcome.complete:  # past the kept rows: one restart at a time
-            row = self.restarts.row(outcome.attempts_started - 1).reshape(1, -1)
-            outcome = kernel.resume(row, deadline - clock(), theta, errors)
-        checked = (outcome.success, outcome.position_error, outcome.orientation_error, errors)
-        return search_result(start_time, theta, checked, outcome.found, outcome.timed_out,
-                             outcome.iterations, outcome.attempts_started - 1, self.name)
+        # OUTCOME_FIELDS, in their order
+        started, iterations, timed_out, complete, found, success, position, rotation = outcome
+        while not complete:  # past the kept rows: one restart at a time
+            row = self.restarts.row(started - 1).reshape(1, -1)
+            (started, iterations, timed_out, complete, found, success, position,
+             rotation) = kernel.resume(row, deadline - clock(), theta, errors)
+        return search_result(start_time, theta, (success, position, rotation, errors), found,
+                             timed_out, iterations, started - 1, self.name)
 
     def search_many(self, poses, seeds, workers):
         """

@@ -29,10 +29,12 @@ class Newton(Step):
     """
 
     name = 'newton'
-    # LM's stall rule (10% over 3 trials): the same median iterations per solve as 1% over
-    # 10 on UR5 (16), a shorter tail (p99 312 -> 148)
-    stall_window = 3
-    stall_ratio = 0.9
+    # 7% over 4 trials, measured with the limit hold on the benchmark's arms (1000 targets,
+    # mid seed, no timeout): the same median trials per solve as LM's 10% over 3, a shorter
+    # tail (the worst target of UR5 1435 -> 682 trials, of z1 1353 -> 289): on that UR5
+    # target, 1 single attempt in 300 random starts converged under 10% over 3, 12 do now
+    stall_window = 4
+    stall_ratio = 0.93
     # measured on the benchmark's arms (1000 targets, mid seed, no timeout): UR5's worst
     # target took 3,173 trials at 0.01 and 1,450 at 0.003
     default_damping = 0.003

@@ -168,9 +168,17 @@ BY_NAME = {option.name: option for option in OPTIONS}
 
 
 def _validate(self):
-    """Validate and normalise every field from its row; raise InvalidInputError."""
+    """Validate and normalise every field from its row (raise InvalidInputError); hash once."""
     for option in OPTIONS:
         object.__setattr__(self, option.name, option.validate(getattr(self, option.name)))
+    # the solver's cache keys on the options at every solve: hash the fields once, here
+    object.__setattr__(self, '_hash', hash(tuple(getattr(self, option.name)
+                                                 for option in OPTIONS)))
+
+
+def _hash(self):
+    """Return the hash of the fields, computed on construction (the options are frozen)."""
+    return self._hash
 
 
 def _replace(self, **changes):
@@ -191,6 +199,7 @@ def _docstring():
 SolverOptions = dataclasses.make_dataclass(
     'SolverOptions',
     [(option.name, object, dataclasses.field(default=option.default)) for option in OPTIONS],
-    namespace={'__post_init__': _validate, 'replace': _replace, '__doc__': _docstring(),
+    namespace={'__post_init__': _validate, '__hash__': _hash, 'replace': _replace,
+               '__doc__': _docstring(),
                '__module__': __name__},
     frozen=True)

@@ -59,7 +59,7 @@ class Solver:
         Raises InvalidInputError (malformed targets, seed or options), UnknownFrameError.
         """
         start = time.perf_counter()
-        options = self._options_of(options)
+        options = self.options if options is None else self._options_of(options)
         model = self.model
         targets = as_targets(model, targets)
         if seed is None:
@@ -71,7 +71,9 @@ class Solver:
             raise InvalidInputError(
                 f'rest_posture has {len(options.rest_posture)} values; the model has '
                 f'{model.m} joints: {list(model.joint_names)}')
-        return self._search(targets, options, collisions).run(seed, start)
+        search = (self._plain_search(targets, options) if collisions is None
+                  else self._search(targets, options, collisions))
+        return search.run(seed, start)
 
     def search_for(self, targets, options=None, collisions=None):
         """

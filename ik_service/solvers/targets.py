@@ -26,7 +26,7 @@ def _vector6(name, value, frame):
         raise InvalidInputError(
             f"{name} of target '{frame}' must be 6 finite numbers >= 0 "
             f'(x, y, z [m], rx, ry, rz [rad]), got {array.tolist()}')
-    array.flags.writeable = False
+    array.setflags(write=False)
     return array
 
 
@@ -43,10 +43,10 @@ def _is_rigid(pose):
 
     Plain Python on the 16 values: faster than numpy on arrays this small.
     """
-    (a, b, c, x), (d, e, f, y), (g, h, i, z), last = pose.tolist()
+    a, b, c, x, d, e, f, y, g, h, i, z, p, q, r, s = pose.ravel().tolist()
     if not math.isfinite(a + b + c + d + e + f + g + h + i + x + y + z):
         return False
-    if last != [0.0, 0.0, 0.0, 1.0]:
+    if p != 0.0 or q != 0.0 or r != 0.0 or s != 1.0:
         return False
     if (abs(a * a + d * d + g * g - 1.0) > 1e-6 or abs(b * b + e * e + h * h - 1.0) > 1e-6
             or abs(c * c + f * f + i * i - 1.0) > 1e-6 or abs(a * b + d * e + g * h) > 1e-6
@@ -132,7 +132,7 @@ class IKTarget:
             raise InvalidInputError(
                 f"the pose of target '{frame}' is not a rigid transform (its rotation must "
                 'be orthonormal to 1e-6 with determinant 1 and its last row [0, 0, 0, 1])')
-        pose.flags.writeable = False
+        pose.setflags(write=False)
         self.frame = frame
         self.target_in_base = pose
         self.weights = None if weights is None else _vector6('weights', weights, frame)
@@ -166,7 +166,7 @@ class IKTarget:
         """
         _check_frame(frame)
         target = cls.__new__(cls)
-        target_in_base.flags.writeable = False
+        target_in_base.setflags(write=False)
         target.frame, target.target_in_base = frame, target_in_base
         target.weights = target.tolerances = None
         return target
