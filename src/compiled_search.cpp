@@ -182,6 +182,12 @@ public:
         return cholesky_of<0>(a.rows(), values, shift, penalty, l, inverse, scaled_.data());
     }
   }
+  // Whether every pivot of the factor is above rcond times the largest.
+  bool conditioned(double rcond) const
+  {
+    const auto pivots = factor_.diagonal();
+    return pivots.minCoeff() > rcond * pivots.maxCoeff();
+  }
   // x = the factored matrix^-1 b.
   void solve(const VectorXd & b, VectorXd & x) const
   {
@@ -230,33 +236,75 @@ VectorXd least_squares(const MatrixXd & a, const VectorXd & b)
   return cod.solve(b);
 }
 
-// gauss_newton.py's minimum_norm_solution: the minimal-norm least-squares solution of
-// a (n, m) x = rhs by a Householder QR (of a^T for n <= m, of a for n > m) where R's
-// diagonal stays above rcond times its largest entry, else by `least_squares`.
-VectorXd minimum_norm_solution(
-  Eigen::HouseholderQR<MatrixXd> & qr, const MatrixXd & a, const VectorXd & rhs, double rcond)
+// gauss_newton.py's minimum_norm_solution: the minimal-norm least-squares solution x of
+// a (n, m) x = rhs. By the LDL^T factor of the Gram matrix G (a a^T for n <= m, x = a^T
+// G^-1 rhs; a^T a for n > m, x = G^-1 a^T rhs) where its pivots stay above gram_rcond times
+// the largest; else by a Householder QR (of a^T for n <= m, of a for n > m) where R's
+// diagonal stays above qr_rcond times its largest entry; else by `least_squares`.
+class MinimumNorm
 {
-  const Index rows = a.rows(), columns = a.cols();
-  const bool wide = rows <= columns;
-  if (wide) {
-    qr.compute(a.transpose());
-  } else {
-    qr.compute(a);
+public:
+  MinimumNorm(Index rows, Index columns, const StepConstants & constants)
+  : constants_(constants), cholesky_(std::min(rows, columns)),
+    gram_(MatrixXd::Zero(std::min(rows, columns), std::min(rows, columns))),
+    projected_(VectorXd::Zero(std::min(rows, columns))),
+    solved_(VectorXd::Zero(std::min(rows, columns)))
+  {
   }
-  const Index k = std::min(rows, columns);
-  const auto r = qr.matrixQR().topLeftCorner(k, k);
-  const VectorXd diagonal = r.diagonal().cwiseAbs();
-  if (k > 0 && diagonal.minCoeff() > rcond * diagonal.maxCoeff()) {
+
+  // x (m,) for a (n, m) and rhs (n,).
+  void solve(const MatrixXd & a, const VectorXd & rhs, VectorXd & x)
+  {
+    const bool wide = a.rows() <= a.cols();
     if (wide) {
-      VectorXd x = VectorXd::Zero(columns);
-      x.head(k) = r.transpose().template triangularView<Eigen::Lower>().solve(rhs);
-      return qr.householderQ() * x;
+      gram_.noalias() = a * a.transpose();
+    } else {
+      gram_.noalias() = a.transpose() * a;
     }
-    VectorXd turned = qr.householderQ().transpose() * rhs;
-    return r.template triangularView<Eigen::Upper>().solve(turned.head(k));
+    if (cholesky_.compute(gram_, 0.0) && cholesky_.conditioned(constants_.gram_rcond)) {
+      if (wide) {
+        cholesky_.solve(rhs, solved_);
+        x.noalias() = a.transpose() * solved_;
+      } else {
+        projected_.noalias() = a.transpose() * rhs;
+        cholesky_.solve(projected_, x);
+      }
+      return;
+    }
+    x = by_qr(a, rhs);
   }
-  return least_squares(a, rhs);
-}
+
+private:
+  VectorXd by_qr(const MatrixXd & a, const VectorXd & rhs)
+  {
+    const Index rows = a.rows(), columns = a.cols();
+    const bool wide = rows <= columns;
+    if (wide) {
+      qr_.compute(a.transpose());
+    } else {
+      qr_.compute(a);
+    }
+    const Index k = std::min(rows, columns);
+    const auto r = qr_.matrixQR().topLeftCorner(k, k);
+    const VectorXd diagonal = r.diagonal().cwiseAbs();
+    if (k > 0 && diagonal.minCoeff() > constants_.qr_rcond * diagonal.maxCoeff()) {
+      if (wide) {
+        VectorXd x = VectorXd::Zero(columns);
+        x.head(k) = r.transpose().template triangularView<Eigen::Lower>().solve(rhs);
+        return qr_.householderQ() * x;
+      }
+      VectorXd turned = qr_.householderQ().transpose() * rhs;
+      return r.template triangularView<Eigen::Upper>().solve(turned.head(k));
+    }
+    return least_squares(a, rhs);
+  }
+
+  const StepConstants & constants_;
+  Cholesky cholesky_;
+  MatrixXd gram_;
+  VectorXd projected_, solved_;
+  Eigen::HouseholderQR<MatrixXd> qr_;
+};
 
 // Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
 // (levenberg_marquardt.py), step for step.
@@ -596,7 +644,8 @@ class GaussNewtonStep : public Step
 {
 public:
   explicit GaussNewtonStep(const StepContext & context)
-  : context_(context), spec_(context.spec), m_(spec_.m), gradient_(VectorXd::Zero(m_)),
+  : context_(context), spec_(context.spec), m_(spec_.m),
+    minimum_norm_(spec_.n, spec_.m, spec_.constants), gradient_(VectorXd::Zero(m_)),
     newton_(VectorXd::Zero(m_)), cauchy_(VectorXd::Zero(m_)), step_(VectorXd::Zero(m_))
   {
   }
@@ -668,7 +717,8 @@ private:
     along_.noalias() = state.J * gradient_;
     const double curvature = along_.dot(along_);
     const double squared = gradient_.dot(gradient_);
-    newton_ = -minimum_norm_solution(qr_, state.J, state.e, spec_.constants.qr_rcond);
+    minimum_norm_.solve(state.J, state.e, newton_);
+    newton_ = -newton_;
     cauchy_ = -(curvature > 0.0 ? squared / curvature : 0.0) * gradient_;
     stale_ = false;
   }
@@ -676,7 +726,7 @@ private:
   const StepContext & context_;
   const SearchSpec & spec_;
   Index m_;
-  Eigen::HouseholderQR<MatrixXd> qr_;
+  MinimumNorm minimum_norm_;
   VectorXd gradient_, newton_, cauchy_, step_, direction_, between_, along_, moved_;
   double radius_ = 0.0, length_ = 0.0;
   bool stale_ = true;
