@@ -842,7 +842,9 @@ public:
   explicit NewtonStep(const StepContext & context)
   : context_(context), spec_(context.spec), m_(spec_.m), cholesky_(m_), hold_(context),
     hessian_(MatrixXd::Zero(m_, m_)), gradient_(VectorXd::Zero(m_)), step_(VectorXd::Zero(m_)),
-    term_(MatrixXd::Zero(m_, m_)), u_(VectorXd::Zero(6 * spec_.k))
+    term_(MatrixXd::Zero(m_, m_)), lower_(MatrixXd::Zero(m_, m_)),
+    upper_(MatrixXd::Zero(m_, m_)), left_angular_(3, m_), contracted_left_(3, m_),
+    position_cross_(3, m_), both_cross_(3, m_), u_(VectorXd::Zero(6 * spec_.k))
   {
     for (Index r = 0; r < spec_.n; ++r) {  // W of u = W raw: the squares of the row scales
       weights_.push_back({spec_.rows[r], spec_.row_scale[r] * spec_.row_scale[r]});
@@ -914,7 +916,10 @@ private:
 
   // Target t's part of S into term_ (unsymmetrised), from its geometric Jacobian: with
   // v_j, w_j the linear and angular parts of column j, d col_j / d theta_l is
-  // [w_l x v_j; w_l x w_j] for l <= j and [w_j x v_l; 0] for l > j.
+  // [w_l x v_j; w_l x w_j] for l <= j and [w_j x v_l; 0] for l > j. Contracted with u_p and
+  // the turned u_r = L^T u_r: w_l . (v_j x u_p + w_j x L^T u_r) for l <= j (the lower
+  // triangle of A^T W, A's columns those crosses) and w_j . (v_l x u_p) for l > j (the
+  // upper triangle of W^T B, B's columns v_l x u_p): two (m, 3) (3, m) products.
   void add_target_term(const State & state, Index t)
   {
     auto linear = state.geometric.middleRows<3>(6 * t);
@@ -936,21 +941,21 @@ private:
           cd.first * (unit * cross + cross * unit);
         contracted.col(axis) = derivative.transpose() * ur;
       }
-      MatrixXd turned_angular = inverse_left * angular;
-      term_.noalias() += angular.transpose() * contracted * turned_angular;
+      left_angular_.noalias() = inverse_left * angular;
+      contracted_left_.noalias() = contracted * left_angular_;
+      term_.noalias() += angular.transpose() * contracted_left_;
     }
     for (Index j = 0; j < m_; ++j) {
-      Eigen::Vector3d vj = linear.col(j), wj = angular.col(j);
-      for (Index l = 0; l < m_; ++l) {
-        Eigen::Vector3d vl = linear.col(l), wl = angular.col(l);
-        if (l <= j) {
-          term_(j, l) += up.dot(wl.cross(vj));
-          if (rotation) {
-            term_(j, l) += turned.dot(wl.cross(wj));
-          }
-        } else {
-          term_(j, l) += up.dot(wj.cross(vl));
-        }
+      Eigen::Vector3d position = linear.col(j).cross(up);
+      position_cross_.col(j) = position;
+      both_cross_.col(j) = rotation ? Eigen::Vector3d(position + angular.col(j).cross(turned)) :
+        position;
+    }
+    lower_.noalias() = both_cross_.transpose() * angular;
+    upper_.noalias() = angular.transpose() * position_cross_;
+    for (Index l = 0; l < m_; ++l) {
+      for (Index j = 0; j < m_; ++j) {
+        term_(j, l) += l <= j ? lower_(j, l) : upper_(j, l);
       }
     }
   }
@@ -962,7 +967,9 @@ private:
   LimitHold hold_;
   MatrixXd hessian_;
   VectorXd gradient_, step_;
-  MatrixXd term_;
+  MatrixXd term_, lower_, upper_;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> left_angular_, contracted_left_, position_cross_,
+    both_cross_;
   VectorXd u_;
   std::vector<std::pair<Index, double>> weights_;
   double shift_ = 0.0, floor_ = 0.0, scale_ = 1.0;
