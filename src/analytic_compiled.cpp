@@ -534,7 +534,23 @@ PyObject * candidates(PyObject *, PyObject * args)
   return Py_BuildValue("NNd", bytes, meta, worst);
 }
 
-// The equivalent of angle (mod 2 pi) within [low, high] nearest seed; false if none.
+// The in-limit equivalents of one joint's angle: angle + 2 pi n for n in [first, last];
+// closed_form.turns_within's rule (a ratio's rounding corrected both ways, in its order).
+void turns_within(double angle, double low, double high, double * first, double * last)
+{
+  const double turn = 2.0 * kPi;
+  double n = std::ceil((low - angle) / turn);
+  n -= (angle + turn * (n - 1.0) >= low) ? 1.0 : 0.0;
+  n += (angle + turn * n < low) ? 1.0 : 0.0;
+  double m = std::floor((high - angle) / turn);
+  m += (angle + turn * (m + 1.0) <= high) ? 1.0 : 0.0;
+  m -= (angle + turn * m > high) ? 1.0 : 0.0;
+  *first = n;
+  *last = m;
+}
+
+// The equivalent of angle (mod 2 pi) within [low, high] nearest seed (ClosedForm._nearest:
+// the first of the nearest, by `turns_within`); false if none.
 bool nearest_in_limits(double angle, double seed, double low, double high, double * out)
 {
   const double near = seed + wrap(angle - seed);
@@ -542,12 +558,13 @@ bool nearest_in_limits(double angle, double seed, double low, double high, doubl
     *out = near;
     return true;
   }
+  double first, last;
+  turns_within(near, low, high, &first, &last);
   bool found = false;
   double best = 0.0;
-  for (double value = near + 2.0 * kPi * std::ceil((low - near) / (2.0 * kPi));
-    value <= high; value += 2.0 * kPi)
-  {
-    if (value >= low && (!found || std::fabs(value - seed) < std::fabs(best - seed))) {
+  for (double n = first; n <= last; n += 1.0) {
+    const double value = near + 2.0 * kPi * n;
+    if (!found || std::fabs(value - seed) < std::fabs(best - seed)) {
       best = value;
       found = true;
     }
@@ -601,20 +618,6 @@ PyObject * ranked(PyObject *, PyObject * args)
   return result;
 }
 
-// The in-limit equivalents of one joint's angle: angle + 2 pi n for n in [first, last];
-// ClosedForm._equivalents' rule (a ratio's rounding corrected both ways, in its order).
-void turns_within(double angle, double low, double high, double * first, double * last)
-{
-  const double turn = 2.0 * kPi;
-  double n = std::ceil((low - angle) / turn);
-  n -= (angle + turn * (n - 1.0) >= low) ? 1.0 : 0.0;
-  n += (angle + turn * n < low) ? 1.0 : 0.0;
-  double m = std::floor((high - angle) / turn);
-  m += (angle + turn * (m + 1.0) <= high) ? 1.0 : 0.0;
-  m -= (angle + turn * m > high) ? 1.0 : 0.0;
-  *first = n;
-  *last = m;
-}
 
 // equivalents(capsule, thetas, seed) -> (rows, origin): the compiled
 // ClosedForm._equivalents. thetas: k x 6 float64 bytes; seed: 6 floats or None. Every

@@ -359,19 +359,13 @@ class ClosedForm:
         for i in np.flatnonzero(self._continuous_column):
             centre = 0.0 if seed is None else seed[i]
             values[:, i] = [centre + wrap(angle - centre) for angle in values[:, i].tolist()]
-        lower, upper, turns = self._lower_bound, self._upper_bound, TWO_PI
-        first = np.ceil((lower - values) / turns)
-        first -= values + turns * (first - 1.0) >= lower     # a ratio rounded above n
-        first += values + turns * first < lower
-        last = np.floor((upper - values) / turns)
-        last += values + turns * (last + 1.0) <= upper
-        last -= values + turns * last > upper
+        first, last = turns_within(values, self._lower_bound, self._upper_bound)
         counts = np.where(self._bounded_column, last - first + 1.0, 1.0).astype(np.int64)
         first = np.where(self._bounded_column, first, 0.0)
         offsets = self._grid(tuple(counts.max(axis=0, initial=0).tolist()))
         inside = np.all(offsets[None, :, :] < counts[:, None, :], axis=2)   # (c, g)
         origin, combination = np.nonzero(inside)
-        rows = values[origin] + turns * (first[origin] + offsets[combination])
+        rows = values[origin] + TWO_PI * (first[origin] + offsets[combination])
         if seed is not None:
             order = np.argsort(np.sum((rows - seed) ** 2, axis=1), kind='stable')
             rows, origin = rows[order], origin[order]
@@ -392,17 +386,9 @@ class ClosedForm:
         return grid
 
     def _in_limits(self, i, angle):
-        """Return the angles angle + 2 pi k within joint i's limits, ascending."""
-        lower, upper = self._lower[i], self._upper[i]
-        first = angle + TWO_PI * math.ceil((lower - angle) / TWO_PI)
-        if first - TWO_PI >= lower:  # the ceiling of a ratio a rounding put just above k
-            first -= TWO_PI
-        values = []
-        while first <= upper:
-            if first >= lower:
-                values.append(first)
-            first += TWO_PI
-        return tuple(values)
+        """Return the angles angle + 2 pi n within joint i's limits, ascending (`turns_within`)."""
+        first, last = turns_within(angle, self._lower[i], self._upper[i])
+        return tuple(angle + TWO_PI * n for n in np.arange(first, last + 1.0).tolist())
 
     def _nearest(self, theta, seed):
         """Return the in-limit equivalent of theta nearest the seed (list), or None."""
@@ -421,6 +407,26 @@ class ClosedForm:
                 return None
             nearest.append(min(values, key=lambda value: abs(value - seed[i])))
         return nearest
+
+
+def turns_within(angles, lower, upper):
+    """
+    Return (first, last): angles + 2 pi n lie within [lower, upper] for n in [first, last].
+
+    angles, lower, upper: floats or arrays (broadcast) [rad], finite; first and last are
+    floats (arrays) of whole numbers, last < first where no turn fits. The ratios' rounding
+    is corrected both ways, so an equivalent exactly on a limit is kept. The one in-limit
+    rule of the closed form: its equivalents (`ClosedForm._equivalents`) and the nearest
+    in-limit angle (`ClosedForm._nearest`); src/analytic_compiled.cpp's `turns_within` is
+    this rule, in the same order of operations.
+    """
+    first = np.ceil((lower - angles) / TWO_PI)
+    first -= angles + TWO_PI * (first - 1.0) >= lower     # a ratio rounded above n
+    first += angles + TWO_PI * first < lower
+    last = np.floor((upper - angles) / TWO_PI)
+    last += angles + TWO_PI * (last + 1.0) <= upper
+    last -= angles + TWO_PI * last > upper
+    return first, last
 
 
 def closed_form_for(model, locked=None, tolerance=GEOMETRY_TOLERANCE, compiled=True):
