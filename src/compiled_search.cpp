@@ -256,6 +256,13 @@ public:
   void solve(const MatrixXd & a, const VectorXd & rhs, VectorXd & x)
   {
     const bool wide = a.rows() <= a.cols();
+    const Index size = std::min(a.rows(), a.cols());
+    if (gram_.rows() != size) {  // the rest pull's rows came or went
+      cholesky_ = Cholesky(size);
+      gram_.resize(size, size);
+      projected_.resize(size);
+      solved_.resize(size);
+    }
     if (wide) {
       gram_.noalias() = a * a.transpose();
     } else {
@@ -1041,6 +1048,10 @@ Search::Search(const pinocchio::Model & model, SearchSpec spec)
   const Eigen::Matrix4d & h = spec_.world_in_base;
   world_in_base_ = pinocchio::SE3(h.topLeftCorner<3, 3>(), h.topRightCorner<3, 1>());
   norm_tolerance2_ = spec_.norm_tolerance.cwiseProduct(spec_.norm_tolerance);
+  if (spec_.has_rest_posture && spec_.rest_posture.size() != m) {
+    throw std::invalid_argument("rest_posture must have one value per joint");
+  }
+  rest_sqrt_ = std::sqrt(spec_.rest_weight);
   step_ = make_step(context_);
   second_order_ = step_->second_order();
   positions_.assign(k, Eigen::Vector3d::Zero());
@@ -1136,23 +1147,37 @@ void Search::kinematics(const VectorXd & theta, VectorXd & raw, MatrixXd & stack
 
 void Search::evaluate(State & state)
 {
+  const Index n = spec_.n, m = spec_.m;
+  const Index rows = rest_active_ ? n + m : n;
+  if (state.J.rows() != rows) {  // the rest pull's rows come or go: twice an attempt
+    state.J.resize(rows, m);
+    state.e.resize(rows);
+  }
   if (second_order_) {
     geometric_ = &state.geometric;
     jlog_ = &state.jlog;
   }
-  if (spec_.unit_weights) {
+  if (spec_.unit_weights) {  // J's first 6k rows
     kinematics(state.theta, state.raw, state.J);
-    state.e = state.raw;
+    state.e.head(n) = state.raw;
   } else {
     kinematics(state.theta, state.raw, stacked_);
-    for (Index r = 0; r < spec_.n; ++r) {
+    for (Index r = 0; r < n; ++r) {
       state.e[r] = state.raw[spec_.rows[r]] * spec_.row_scale[r];
       state.J.row(r) = stacked_.row(spec_.rows[r]) * spec_.row_scale[r];
     }
   }
   geometric_ = nullptr;
   jlog_ = nullptr;
-  state.energy = 0.5 * state.e.squaredNorm();
+  state.task_energy = 0.5 * state.e.head(n).squaredNorm();
+  state.energy = state.task_energy;
+  if (rest_active_) {  // Search.evaluate's pull rows sqrt(r) (theta - rest), J rows sqrt(r) I
+    auto pull = state.e.tail(m);
+    pull = rest_sqrt_ * (state.theta - rest_posture_);
+    state.J.bottomRows(m).setZero();
+    state.J.bottomRows(m).diagonal().setConstant(rest_sqrt_);
+    state.energy += 0.5 * pull.squaredNorm();
+  }
 }
 
 bool Search::meets(const VectorXd & raw, Index t, double & position2, double & rotation2) const
@@ -1181,6 +1206,7 @@ bool Search::converged(const VectorXd & raw) const
 
 std::pair<bool, bool> Search::attempt(Clock::time_point deadline, long & iterations)
 {
+  rest_active_ = spec_.rest_weight > 0.0;
   evaluate(current_);
   step_->reset(current_);
   iterations = 0;
@@ -1202,18 +1228,25 @@ std::pair<bool, bool> Search::attempt(Clock::time_point deadline, long & iterati
         long_search_ = nullptr;
       }
     }
-    if (!step_->propose(current_, trial_.theta)) {
-      return {false, false};
+    bool stalled = !step_->propose(current_, trial_.theta);
+    if (!stalled) {
+      ++iterations;
+      evaluate(trial_);
+      if (step_->accept(current_, trial_)) {
+        std::swap(current_, trial_);
+      }
+      if (iterations % spec_.stall_window == 0) {
+        stalled = current_.energy > spec_.stall_ratio * window_energy;
+        window_energy = current_.energy;
+      }
     }
-    ++iterations;
-    evaluate(trial_);
-    if (step_->accept(current_, trial_)) {
-      std::swap(current_, trial_);
-    }
-    if (iterations % spec_.stall_window == 0) {
-      if (current_.energy > spec_.stall_ratio * window_energy) {
+    if (stalled) {  // the step gave up or the attempt stalled: drop the pull, else end
+      if (!rest_active_) {
         return {false, false};
       }
+      rest_active_ = false;
+      evaluate(current_);
+      step_->reset(current_);
       window_energy = current_.energy;
     }
   }
@@ -1347,9 +1380,9 @@ SearchOutcome Search::attempts_from(
     long attempt_iterations = 0;
     std::pair<bool, bool> ended = attempt(deadline, attempt_iterations);
     iterations_ += attempt_iterations;
-    if (!has_best_ || current_.energy < best_energy_) {
+    if (!has_best_ || current_.task_energy < best_energy_) {
       has_best_ = true;
-      best_energy_ = current_.energy;
+      best_energy_ = current_.task_energy;
       best_ = current_.theta;
     }
     if (ended.first && keep_solution(current_.theta)) {
@@ -1384,6 +1417,7 @@ void Search::aim(const double * poses, const double * seed, long attempts)
     rotations_t_[t] = pose.topLeftCorner<3, 3>().transpose();
   }
   seed_ = Eigen::Map<const VectorXd>(seed, spec_.m).cwiseMax(spec_.lower).cwiseMin(spec_.upper);
+  rest_posture_ = spec_.has_rest_posture ? spec_.rest_posture : seed_;
   attempts_ = attempts;
   started_ = 0;
   iterations_ = 0;

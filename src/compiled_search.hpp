@@ -111,6 +111,11 @@ struct SearchSpec
   long max_iterations = 0, stall_window = 1;
   double stall_ratio = 1.0;
   bool closest = false;  // solution_choice 'closest'
+  // the rest pull 1/2 rest_weight |theta - rest_posture|^2 while an attempt has it (0: none);
+  // rest_posture (m,) [rad | m] where has_rest_posture, else the clamped seed
+  double rest_weight = 0.0;
+  bool has_rest_posture = false;
+  VectorXd rest_posture;
   StepConstants constants;
 };
 
@@ -131,13 +136,15 @@ struct SearchOutcome
 };
 
 // One evaluated configuration: theta (m,), raw stacked error (6k,), weighted residual e
-// (n,) and its Jacobian J (n, m), energy 1/2 |e|^2; for a second-order step also the tips'
-// geometric Jacobians (6k, m, base axes) and each target's Jlog3 (3k, 3).
+// (n,) and its Jacobian J (n, m), each with the rest pull's m rows below while it is on
+// (n + m rows); energy 1/2 |e|^2 and task_energy, the targets' part of it; for a
+// second-order step also the tips' geometric Jacobians (6k, m, base axes) and each
+// target's Jlog3 (3k, 3).
 struct State
 {
   VectorXd theta, raw, e;
   MatrixXd J, geometric, jlog;
-  double energy = 0.0;
+  double energy = 0.0, task_energy = 0.0;
 };
 
 // What a Step sees of its search: sizes, limits and the constants.
@@ -244,6 +251,9 @@ private:
   pinocchio::SE3 world_in_base_;
   std::vector<Eigen::Vector3d> positions_;
   std::vector<Eigen::Matrix3d> rotations_t_;
+  bool rest_active_ = false;  // the attempt still has the rest pull
+  double rest_sqrt_ = 0.0;  // sqrt(rest_weight)
+  VectorXd rest_posture_;
   VectorXd q_;
   MatrixXd frame_jacobian_, stacked_;
   State current_, trial_;

@@ -170,6 +170,12 @@ SearchSpec spec_of(const bp::object & spec)
   s.stall_window = field<long>(spec, "stall_window");
   s.stall_ratio = field<double>(spec, "stall_ratio");
   s.closest = field<bool>(spec, "closest");
+  s.rest_weight = field<double>(spec, "rest_weight");
+  bp::object rest_posture = spec.attr("rest_posture");
+  s.has_rest_posture = !rest_posture.is_none();
+  if (s.has_rest_posture) {
+    s.rest_posture = to_vector(rest_posture, s.m, "rest_posture");
+  }
   if (s.stall_window < 1) {
     throw std::invalid_argument("stall_window must be at least 1");
   }

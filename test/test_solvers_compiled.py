@@ -161,13 +161,73 @@ def test_each_method_answers_as_the_python_search(method, robot):
         assert same >= successes // 3
 
 
-def test_features_not_ported_run_in_python():
+@pytest.mark.parametrize('method', STEP_METHODS)
+@pytest.mark.parametrize('robot,position_only,posture', [('panda', False, True),
+                                                         ('ur5', False, False),
+                                                         ('two_link', True, True)])
+def test_a_rest_pull_iterates_as_the_python_search(method, robot, position_only, posture,
+                                                   monkeypatch):
+    """
+    With a rest pull, the compiled loop appends and drops its rows as the Python loop does.
+
+    The pull 1/2 r |theta - rest|^2 (rest: a posture given, or the seed) is on while an
+    attempt runs and dropped once it stalls; a single attempt that cannot converge
+    (tolerances 1e-12) runs with it, drops it and polishes alone. The first 1, 5, 15 and 40
+    trials land on the same theta, to rounding (1e-8), after the same count; whole solves
+    with restarts give the same successes, and the same answers for EXACT_METHODS.
+    """
+    monkeypatch.setattr(method_class(method), 'iteration_factor', 1)
+    backend = backend_of(robot)
+    model = backend.model
+    rng = np.random.default_rng(5)
+    weight = 0.0 if position_only else 1.0
+    for _ in range(3):
+        targets = targets_at(backend, model.random_configuration(rng), position_only)
+        seed = model.random_configuration(rng)
+        rest = tuple(model.random_configuration(rng).tolist()) if posture else None
+        for count in (1, 5, 15, 40):
+            native, python = pair(backend, method=method, max_restarts=0, timeout=60.0,
+                                  max_iterations=count, position_tolerance=1e-12,
+                                  orientation_tolerance=1e-12, orientation_weight=weight,
+                                  rest_weight=1e-2, rest_posture=rest)
+            assert is_compiled(native, targets) and not is_compiled(python, targets)
+            a, b = native.solve(targets, seed), python.solve(targets, seed)
+            assert a.iterations == b.iterations <= count
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-8)
+        native, python = pair(backend, method=method, max_restarts=3, timeout=60.0,
+                              max_iterations=20 if method == 'jacobian_transpose' else 100,
+                              orientation_weight=weight, rest_weight=1e-2, rest_posture=rest)
+        a, b = native.solve(targets, seed), python.solve(targets, seed)
+        assert a.success == b.success
+        if method in EXACT_METHODS and a.iterations == b.iterations:
+            np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-8)
+
+
+def test_a_rest_pull_moves_a_redundant_arm_toward_its_posture_compiled():
+    """On the 7-joint Panda the pull picks, among exact answers, one nearer its posture."""
+    backend = backend_of('panda')
+    model = backend.model
+    rng = np.random.default_rng(8)
+    nearer = 0
+    for _ in range(10):
+        theta = model.random_configuration(rng)
+        target = targets_at(backend, theta)
+        rest = np.clip(theta + rng.normal(0.0, 0.3, model.m), model.lower, model.upper)
+        seed = model.random_configuration(rng)
+        pulled = Solver(backend, SolverOptions(rest_weight=1e-2, rest_posture=tuple(rest)))
+        plain = Solver(backend, SolverOptions())
+        assert is_compiled(pulled, target)
+        a, b = pulled.solve(target, seed), plain.solve(target, seed)
+        assert a.success and a.position_error < 1e-5 and a.orientation_error < 1e-5
+        if b.success:
+            nearer += np.linalg.norm(a.theta - rest) < np.linalg.norm(b.theta - rest)
+    assert nearer >= 7
+
+
+def test_a_numpy_backend_runs_the_python_search():
     backend = backend_of('ur5')
     model = backend.model
     target = targets_at(backend, model.mid_configuration() + 0.2)
-    rest = Solver(backend, SolverOptions(rest_weight=1e-3))
-    assert rest.solve(target).success
-    assert not is_compiled(rest, target)
     numpy_solver = Solver(NumpyBackend(model), SolverOptions())
     assert numpy_solver.solve(target).success
     assert not is_compiled(numpy_solver, target)
@@ -428,8 +488,7 @@ def test_bad_buffers_raise_value_error():
     assert (outcome['attempts_started'], outcome['complete']) == (3, False)  # 2 rows, 5 tries
     assert not outcome['found'] and np.isnan(outcome['position_error'])  # nothing written yet
     outcome = dict(zip(fields, native.resume(rows, 1.0, theta, errors)))
-    assert (outcome['attempts_started'], outcome['complete'], outcome['found']) == (5, True,
-                                                                                   False)
+    assert outcome['attempts_started'] == 5 and outcome['complete'] and not outcome['found']
     assert not outcome['success'] and outcome['position_error'] > 1.0
     with pytest.raises(ValueError, match='resume needs a search'):
         native.resume(rows, 1.0, theta, errors)

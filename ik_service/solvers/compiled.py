@@ -17,8 +17,8 @@ Its interface is named on both sides: the C++ kernel (src/compiled_search.hpp, n
 it) runs on a plain spec struct, which the bindings (src/compiled_search_bindings.cpp) fill
 field by field from a `CompiledSearchSpec`; the answer is the tuple of the C++
 `SearchOutcome`'s fields, in the order their names (`OUTCOME_FIELDS`) give; a batch answers
-with one row of those fields per target. Every constant of a step (`StepConstants`) is read from the
-Python step classes, so each is written once.
+with one row of those fields per target. Every constant of a step (`StepConstants`) is read
+from the Python step classes, so each is written once.
 """
 
 import dataclasses
@@ -128,8 +128,9 @@ class CompiledSearchSpec:
     norm_tolerance (k, 2), axis_tolerance (6k,): the `Criterion`. method: the step's
     registry name; damping: the options'; max_iterations: the attempt's budget of trials
     (`attempt_budget`); stall_window, stall_ratio: the method's step class's; closest:
-    solution_choice is 'closest'; constants: the `StepConstants`. Arrays are C-contiguous
-    float64; index tuples are ints.
+    solution_choice is 'closest'; rest_weight: the options' rest pull (0: none),
+    rest_posture: its (m,) posture [rad | m], or None for the seed; constants: the
+    `StepConstants`. Arrays are C-contiguous float64; index tuples are ints.
     """
 
     m: int
@@ -155,6 +156,8 @@ class CompiledSearchSpec:
     stall_window: int
     stall_ratio: float
     closest: bool
+    rest_weight: float
+    rest_posture: np.ndarray
     constants: StepConstants
 
     @classmethod
@@ -180,7 +183,11 @@ class CompiledSearchSpec:
             method=options.method, damping=float(damping_of(step, options)),
             max_iterations=int(attempt_budget(step, options)),
             stall_window=int(step.stall_window), stall_ratio=float(step.stall_ratio),
-            closest=options.solution_choice == 'closest', constants=StepConstants.of_steps())
+            closest=options.solution_choice == 'closest',
+            rest_weight=float(options.rest_weight),
+            rest_posture=(None if options.rest_posture is None
+                          else _floats(options.rest_posture)),
+            constants=StepConstants.of_steps())
 
 
 class CompiledSearch:
@@ -198,7 +205,7 @@ class CompiledSearch:
     def supports(backend, options):
         """Return whether the compiled search can run `options` on `backend`."""
         return (_compiled is not None and options.compiled and backend.compiled
-                and options.method in _compiled.METHODS and options.rest_weight == 0)
+                and options.method in _compiled.METHODS)
 
     def __init__(self, problem, options):
         """Build the spec and the C++ search on a copy of the reduced Pinocchio model."""

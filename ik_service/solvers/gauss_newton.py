@@ -58,8 +58,9 @@ class GaussNewton(Step):
 
     At a state, the Gauss-Newton step d_gn = -J^+ e (`minimum_norm_solution`: the normal
     equations where J is well conditioned, a QR where it has full rank, else an SVD, so it
-    stays finite and minimal-norm at singularities; never a plain inverse) and the Cauchy step d_c = -(|g|^2 / |J g|^2) g (the minimiser of the
-    linearised energy along the gradient g = J^T e). The trial is clamp(theta + d) with
+    stays finite and minimal-norm at singularities; never a plain inverse) and the Cauchy
+    step d_c = -(|g|^2 / |J g|^2) g (the minimiser of the linearised energy along the
+    gradient g = J^T e). The trial is clamp(theta + d) with
         d = d_gn                       where |d_gn| <= radius (the plain Gauss-Newton step),
         d = radius d_c / |d_c|         where |d_c| >= radius,
         d = d_c + tau (d_gn - d_c)     otherwise, tau in [0, 1] so that |d| = radius.

@@ -159,8 +159,8 @@ OPTIONS = (
            'the posture the rest pull goes toward, (m,) [rad | m]; None = the seed (its '
            'length is checked against the model at solve time)', parameter=False),
     Option('compiled', bool, True,
-           'whether an iterative method runs the compiled search (the default; not with a '
-           'rest pull); False forces the Python reference search (the same algorithm)',
+           'whether an iterative method runs the compiled search (the default); False '
+           'forces the Python reference search (the same algorithm)',
            parameter=False),
 )
 
