@@ -55,8 +55,8 @@ mu and r are in the units of J^T J (m^2/rad^2 for a revolute arm with unit weigh
 damped_least_squares' lambda in their square root, and levenberg_marquardt's damping is
 relative to its matrix's scale.
 
-Every iterative method runs the compiled search by default (`SolverOptions(compiled=False)`
-or a rest-posture pull run the reference search, with the same step).
+Every iterative method runs the compiled search by default, a rest-posture pull included
+(`SolverOptions(compiled=False)` runs the reference search, with the same step).
 Either way, success is decided by `verify`'s rule on a fresh forward-kinematics pass on
 scratch data no iteration uses: in Python (`ik_service.solvers.result.verify`) or, for the
 compiled search, in C++ on a Pinocchio Data of its own, which the tests hold to `verify`.

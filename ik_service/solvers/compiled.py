@@ -2,7 +2,7 @@
 The compiled search: `Search` with any iterative method's step, in C++ (src/compiled_search*).
 
 A second implementation of the reference search of `ik_service.solvers.search`, for the five
-iterative methods without a rest pull (`CompiledSearch.supports`): the attempts, the
+iterative methods (`CompiledSearch.supports`): the attempts, the rest pull, the
 method's step (src/compiled_search.cpp mirrors each named Python step), the stall rule, the
 unwrapping of continuous joints toward the seed, the verification of every candidate by a
 fresh FK on a Pinocchio Data of its own (`verify`'s rule) and the solution choice all run in
