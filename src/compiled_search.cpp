@@ -227,20 +227,27 @@ void normal_equations(
 // largest: the same solution where the numerical rank is the same (numpy decides it on the
 // singular values), at a fraction of an SVD's cost (measured: the SVD took 16 % of
 // gauss_newton's time on the UR5, whose mid seed is a wrist singularity).
-VectorXd least_squares(const MatrixXd & a, const VectorXd & b)
+class LeastSquares
 {
-  Eigen::CompleteOrthogonalDecomposition<MatrixXd> cod;
-  cod.setThreshold(
-    std::numeric_limits<double>::epsilon() * static_cast<double>(std::max(a.rows(), a.cols())));
-  cod.compute(a);
-  return cod.solve(b);
-}
+public:
+  // x (columns,) for a (rows, columns) and b (rows,); the decomposition is kept from call
+  // to call (allocated again only when the sizes change).
+  void solve(const MatrixXd & a, const VectorXd & b, VectorXd & x)
+  {
+    decomposition_.setThreshold(
+      std::numeric_limits<double>::epsilon() * static_cast<double>(std::max(a.rows(), a.cols())));
+    decomposition_.compute(a);
+    x = decomposition_.solve(b);
+  }
+
+private:
+  Eigen::CompleteOrthogonalDecomposition<MatrixXd> decomposition_;
+};
 
 // gauss_newton.py's minimum_norm_solution: the minimal-norm least-squares solution x of
 // a (n, m) x = rhs. By the LDL^T factor of the Gram matrix G (a a^T for n <= m, x = a^T
 // G^-1 rhs; a^T a for n > m, x = G^-1 a^T rhs) where its pivots stay above gram_rcond times
-// the largest; else by a Householder QR (of a^T for n <= m, of a for n > m) where R's
-// diagonal stays above qr_rcond times its largest entry; else by `least_squares`.
+// the largest; else (near a singularity) by `LeastSquares`.
 class MinimumNorm
 {
 public:
@@ -278,39 +285,15 @@ public:
       }
       return;
     }
-    x = by_qr(a, rhs);
+    least_squares_.solve(a, rhs, x);
   }
 
 private:
-  VectorXd by_qr(const MatrixXd & a, const VectorXd & rhs)
-  {
-    const Index rows = a.rows(), columns = a.cols();
-    const bool wide = rows <= columns;
-    if (wide) {
-      qr_.compute(a.transpose());
-    } else {
-      qr_.compute(a);
-    }
-    const Index k = std::min(rows, columns);
-    const auto r = qr_.matrixQR().topLeftCorner(k, k);
-    const VectorXd diagonal = r.diagonal().cwiseAbs();
-    if (k > 0 && diagonal.minCoeff() > constants_.qr_rcond * diagonal.maxCoeff()) {
-      if (wide) {
-        VectorXd x = VectorXd::Zero(columns);
-        x.head(k) = r.transpose().template triangularView<Eigen::Lower>().solve(rhs);
-        return qr_.householderQ() * x;
-      }
-      VectorXd turned = qr_.householderQ().transpose() * rhs;
-      return r.template triangularView<Eigen::Upper>().solve(turned.head(k));
-    }
-    return least_squares(a, rhs);
-  }
-
   const StepConstants & constants_;
   Cholesky cholesky_;
   MatrixXd gram_;
   VectorXd projected_, solved_;
-  Eigen::HouseholderQR<MatrixXd> qr_;
+  LeastSquares least_squares_;
 };
 
 // Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
@@ -757,7 +740,8 @@ protected:
       cholesky_.solve(gradient_, solved_);
       d = -solved_;
     } else {
-      d = -least_squares(state.J, state.e);
+      least_squares_.solve(state.J, state.e, d);
+      d = -d;
     }
   }
 
@@ -810,9 +794,12 @@ private:
       cholesky.solve(rhs, solved);
       return -solved;
     }
-    return least_squares(damped, -rhs);
+    VectorXd solved;
+    least_squares_.solve(damped, -rhs, solved);
+    return solved;
   }
 
+  LeastSquares least_squares_;
   Cholesky cholesky_;
   MatrixXd normal_;
   VectorXd gradient_, solved_;

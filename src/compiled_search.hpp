@@ -68,8 +68,7 @@ struct StepConstants
   double armijo_c = 0.0;  // backtracking: sufficient-decrease constant
   double smallest_step = 0.0;  // backtracking: the attempt gives up below this length
   double backtrack_factor = 0.0;  // backtracking: the length's factor on a rejection
-  double qr_rcond = 0.0;  // gauss_newton: the QR's rank test (else the SVD)
-  double gram_rcond = 0.0;  // gauss_newton: the Gram matrix's pivot test (else the QR)
+  double gram_rcond = 0.0;  // gauss_newton: the Gram matrix's pivot test (else the SVD)
   double radius_initial = 0.0;  // gauss_newton: the trust radius at an attempt's start
   double radius_floor = 0.0;  // gauss_newton: the attempt gives up below this radius
   double radius_shrink = 0.0;  // gauss_newton: the radius' factor after a poor step

@@ -191,7 +191,6 @@ SearchSpec spec_of(const bp::object & spec)
   c.armijo_c = field<double>(constants, "armijo_c");
   c.smallest_step = field<double>(constants, "smallest_step");
   c.backtrack_factor = field<double>(constants, "backtrack_factor");
-  c.qr_rcond = field<double>(constants, "qr_rcond");
   c.gram_rcond = field<double>(constants, "gram_rcond");
   c.radius_initial = field<double>(constants, "radius_initial");
   c.radius_floor = field<double>(constants, "radius_floor");

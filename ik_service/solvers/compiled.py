@@ -25,7 +25,7 @@ import dataclasses
 import functools
 import time
 
-from ik_service.solvers.gauss_newton import GaussNewton, GRAM_RCOND, QR_RCOND
+from ik_service.solvers.gauss_newton import GaussNewton, GRAM_RCOND
 from ik_service.solvers.jacobian_transpose import JacobianTranspose
 from ik_service.solvers.levenberg_marquardt import LevenbergMarquardt
 from ik_service.solvers.line_search import BacktrackingMethod
@@ -56,7 +56,7 @@ class StepConstants:
     lambda_floor, lambda_ceiling, lambda_least_factor, lambda_failed_factor, nu_initial,
     nu_growth: `LevenbergMarquardt`'s; armijo_c, smallest_step, backtrack_factor,
     largest_step: `BacktrackingMethod`'s (`JacobianTranspose` uses the first three);
-    qr_rcond, gram_rcond: `gauss_newton.QR_RCOND` and `GRAM_RCOND`; radius_initial,
+    gram_rcond: `gauss_newton.GRAM_RCOND`; radius_initial,
     radius_floor, radius_shrink, radius_growth, poor_ratio, good_ratio, accept_ratio:
     `GaussNewton`'s;
     shift_floor, shift_ceiling, shift_up, shift_down: `Newton`'s; memory, bb_floor,
@@ -73,7 +73,6 @@ class StepConstants:
     armijo_c: float
     smallest_step: float
     backtrack_factor: float
-    qr_rcond: float
     gram_rcond: float
     radius_initial: float
     radius_floor: float
@@ -102,7 +101,7 @@ class StepConstants:
                    lambda_failed_factor=lm.lambda_failed_factor, nu_initial=lm.nu_initial,
                    nu_growth=lm.nu_growth, armijo_c=line.armijo_c,
                    smallest_step=line.smallest_step, backtrack_factor=line.backtrack_factor,
-                   qr_rcond=QR_RCOND, gram_rcond=GRAM_RCOND, radius_initial=gn.radius_initial,
+                   gram_rcond=GRAM_RCOND, radius_initial=gn.radius_initial,
                    radius_floor=gn.radius_floor, radius_shrink=gn.radius_shrink,
                    radius_growth=gn.radius_growth, poor_ratio=gn.poor_ratio,
                    good_ratio=gn.good_ratio, accept_ratio=gn.accept_ratio,

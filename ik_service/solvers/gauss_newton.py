@@ -7,10 +7,8 @@ import numpy as np
 
 # The Gram matrix's test: its Cholesky pivots within this factor of the largest (the
 # matrix's condition number below about 1e3, where the normal equations lose at most
-# 1e-10 of the step), else the QR
+# 1e-10 of the step), else the SVD
 GRAM_RCOND = 1e-6
-# The QR's rank test: R's diagonal within this factor of its largest entry, else the SVD
-QR_RCOND = 1e-10
 
 
 def minimum_norm_solution(matrix, rhs):
@@ -20,15 +18,14 @@ def minimum_norm_solution(matrix, rhs):
     Where the matrix is well conditioned, by the Cholesky factor L of its Gram matrix G
     (matrix matrix^T for n <= m, x = matrix^T G^-1 rhs; matrix^T matrix for n > m,
     x = G^-1 matrix^T rhs): every pivot L_ii^2 above GRAM_RCOND times the largest. This is
-    the common case, at a third of a QR's cost. Else by a Householder QR where it has full
-    rank: of matrix^T for n <= m (x = Q R^-T rhs), of matrix for n > m
-    (x = R^-1 Q^T rhs). Where R's diagonal has an entry at most QR_RCOND times its largest
-    (rank deficient or nearly), by np.linalg.lstsq: an SVD that drops the singular values
-    below machine precision * max(n, m) * the largest. The compiled search's
-    `MinimumNorm` (src/compiled_search.cpp) is the same rule. Its Cholesky is an L D L^T,
-    whose pivots D_i are the L_ii^2 here. Its rank-deficient branch takes a complete
-    orthogonal decomposition with that cut-off on the pivots: the same solution of the
-    same numerical rank, at less cost.
+    nearly every step (on the benchmark's arms all but those near a singularity, where the
+    mid seed of a UR5 is). Else by np.linalg.lstsq: an SVD that drops the singular values
+    below machine precision * max(n, m) * the largest, so the step stays finite and
+    minimal-norm at a singularity. The compiled search's `MinimumNorm`
+    (src/compiled_search.cpp) is the same rule. Its Cholesky is an L D L^T, whose pivots
+    D_i are the L_ii^2 here. Its other branch takes a complete orthogonal decomposition
+    with that cut-off on the pivots: the same solution of the same numerical rank, at less
+    cost.
     """
     rows, columns = matrix.shape
     wide = rows <= columns
@@ -43,12 +40,6 @@ def minimum_norm_solution(matrix, rhs):
             right = rhs if wide else matrix.T @ rhs
             solved = np.linalg.solve(lower.T, np.linalg.solve(lower, right))
             return matrix.T @ solved if wide else solved
-    q, r = np.linalg.qr(matrix.T if wide else matrix)
-    diagonal = np.abs(np.diagonal(r))
-    if diagonal.size and diagonal.min() > QR_RCOND * diagonal.max():
-        if rows <= columns:
-            return q @ np.linalg.solve(r.T, rhs)
-        return np.linalg.solve(r, q.T @ rhs)
     return np.linalg.lstsq(matrix, rhs, rcond=None)[0]
 
 
@@ -57,8 +48,8 @@ class GaussNewton(Step):
     Gauss-Newton in a trust region: the pseudo-inverse step, Powell's dogleg its safeguard.
 
     At a state, the Gauss-Newton step d_gn = -J^+ e (`minimum_norm_solution`: the normal
-    equations where J is well conditioned, a QR where it has full rank, else an SVD, so it
-    stays finite and minimal-norm at singularities; never a plain inverse) and the Cauchy
+    equations where J is well conditioned, else an SVD, so it stays finite and
+    minimal-norm at singularities; never a plain inverse) and the Cauchy
     step d_c = -(|g|^2 / |J g|^2) g (the minimiser of the linearised energy along the
     gradient g = J^T e). The trial is clamp(theta + d) with
         d = d_gn                       where |d_gn| <= radius (the plain Gauss-Newton step),
