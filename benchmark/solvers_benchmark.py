@@ -10,7 +10,8 @@ here, on the returned joints, with a fresh Pinocchio FK: no solver's own verdict
 Time is wall-clock around each call, median and p95 over all queries. Our methods (each on
 the compiled search) and the peers take turns, chunk by chunk of 100 targets, in a rotating
 order (`measure`), so that the load of a shared machine falls on all of them alike and
-their ratios hold within one run; the pure-Python levenberg_marquardt runs after them.
+their ratios hold within one run; each chunk runs back to back and is checked after it;
+the pure-Python levenberg_marquardt runs after them.
 Every method runs with the options' defaults but for the protocol's timeout, tolerances
 and unbounded restarts (jacobian_transpose's attempts take up to 50 x max_iterations
 trials, 5000, by the method's own rule).
@@ -274,7 +275,8 @@ def markdown(results, args):
              'by numpy, the result); `levenberg_marquardt (python)` is the same '
              'method on its pure-Python loop (`SolverOptions(compiled=False)`); analytic is '
              'the closed form where the arm has one (else levenberg_marquardt); the peers are '
-             'C++. '
+             'C++. The solvers take turns chunk by chunk (100 targets), each chunk timed '
+             'back to back and its answers checked after it. '
              'Command: `.venv/bin/python benchmark/solvers_benchmark.py --n '
              f'{args.n}`.', '',
              '| robot | solver | success | strict | median [us] | p95 [us] | mean iterations |',
