@@ -42,10 +42,29 @@ class CallingClient:
         self.node = rclpy.create_node(name, context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._closing = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
         self._reply_qos = {} if reply_qos is None else {'qos_profile': reply_qos}
         self._clients = {}
+
+    def _spin(self):
+        """
+        Spin until `close`; an entity destroyed from another thread mid-wait is waited past.
+
+        Tests make and destroy publishers and clients on this node from their own thread
+        while it spins; one destroyed as rclpy adds it to its wait set raises InvalidHandle
+        there, which ended the thread (and every later call of the session timed out, once
+        in a full run). The next spin builds its wait set anew, without it.
+        """
+        from rclpy.exceptions import InvalidHandle
+
+        while not self._closing.is_set():
+            try:
+                self.executor.spin()
+                return
+            except InvalidHandle:
+                continue
 
     def client(self, service_type, name):
         """Return the cached service client of `name`, with this client's reply QoS."""
@@ -82,6 +101,7 @@ class CallingClient:
 
     def close(self):
         """Stop spinning and destroy the node."""
+        self._closing.set()
         self.executor.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
         self._thread.join(timeout=5.0)

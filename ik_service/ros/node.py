@@ -428,8 +428,10 @@ class Spinner:
     itself, on the main thread, and stops the executors by shutting them down (which wakes
     them), so a signal is acted on at once whatever an executor was waiting for. That
     shutdown destroys the executor's guard condition, which a callback still running
-    triggers as it ends (rclpy's InvalidHandle, raised on the spinning thread): after
-    `stop`, that is the end of spinning, not an error.
+    triggers as it ends (rclpy's InvalidHandle, raised on the spinning thread), and then
+    drops it, which a wait being set up meets as None (an AttributeError there, seen when a
+    lifecycle transition stopped a session): after `stop`, either is the end of spinning,
+    not an error.
     """
 
     def __init__(self, executor, name):
@@ -463,7 +465,7 @@ class Spinner:
             self.executor.spin()
         except ExternalShutdownException:
             pass
-        except InvalidHandle:
+        except (InvalidHandle, AttributeError):
             if not self._stopping.is_set():
                 raise
 
