@@ -618,7 +618,6 @@ PyObject * ranked(PyObject *, PyObject * args)
   return result;
 }
 
-
 // equivalents(capsule, thetas, seed) -> (rows, origin): the compiled
 // ClosedForm._equivalents. thetas: k x 6 float64 bytes; seed: 6 floats or None. Every
 // in-limit equivalent of each row (a continuous joint's nearest the seed, or 0), per row in

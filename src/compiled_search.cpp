@@ -26,7 +26,9 @@
 //   LevenbergMarquardtStep      levenberg_marquardt.py (its Cholesky as L D L^T)
 //   BacktrackingStep            line_search.py (BacktrackingMethod)
 //   JacobianTransposeStep       jacobian_transpose.py
-//   GaussNewtonStep             gauss_newton.py (a QR; numpy's lstsq as an SVD with its cut-off)
+//   GaussNewtonStep             gauss_newton.py (the Gram matrix's L D L^T; numpy's lstsq
+//                               as a complete orthogonal decomposition with its cut-off)
+//   LimitHold                   Step.hold_limits (step.py), of LM's and newton's steps
 //   DampedLeastSquaresStep      damped_least_squares.py
 //   NewtonStep                  newton.py, its Hessian second_order.py's
 //                               energy_hessian_term and backend.py's
@@ -296,8 +298,6 @@ private:
   LeastSquares least_squares_;
 };
 
-// Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
-// (levenberg_marquardt.py), step for step.
 // Step.hold_limits (step.py): a trial theta + d of a step that solves a d = -g, re-solved
 // with the joints it moves past a limit held on that limit by a penalty hold_penalty *
 // scale on their diagonal: (a + shift I + P) d = P (clamped - theta) - g, clamped again.
@@ -340,6 +340,8 @@ private:
   VectorXd clamped_, penalty_, rhs_, step_;
 };
 
+// Levenberg-Marquardt with Nielsen's adaptive damping: LevenbergMarquardt
+// (levenberg_marquardt.py), step for step.
 class LevenbergMarquardtStep : public Step
 {
 public:
@@ -1139,6 +1141,10 @@ void Search::evaluate(State & state)
   if (state.J.rows() != rows) {  // the rest pull's rows come or go: twice an attempt
     state.J.resize(rows, m);
     state.e.resize(rows);
+    if (rest_active_) {  // Search.evaluate's pull rows of J, sqrt(r) I, kept from here on
+      state.J.bottomRows(m).setZero();
+      state.J.bottomRows(m).diagonal().setConstant(rest_sqrt_);
+    }
   }
   if (second_order_) {
     geometric_ = &state.geometric;
@@ -1158,11 +1164,9 @@ void Search::evaluate(State & state)
   jlog_ = nullptr;
   state.task_energy = 0.5 * state.e.head(n).squaredNorm();
   state.energy = state.task_energy;
-  if (rest_active_) {  // Search.evaluate's pull rows sqrt(r) (theta - rest), J rows sqrt(r) I
+  if (rest_active_) {  // Search.evaluate's pull rows of e, sqrt(r) (theta - rest)
     auto pull = state.e.tail(m);
     pull = rest_sqrt_ * (state.theta - rest_posture_);
-    state.J.bottomRows(m).setZero();
-    state.J.bottomRows(m).diagonal().setConstant(rest_sqrt_);
     state.energy += 0.5 * pull.squaredNorm();
   }
 }
