@@ -53,17 +53,20 @@ class CallingClient:
         Spin until `close`; an entity destroyed from another thread mid-wait is waited past.
 
         Tests make and destroy publishers and clients on this node from their own thread
-        while it spins; one destroyed as rclpy adds it to its wait set raises InvalidHandle
-        there, which ended the thread (and every later call of the session timed out, once
-        in a full run). The next spin builds its wait set anew, without it.
+        while it spins; one destroyed as rclpy adds it to its wait set raises there:
+        InvalidHandle (a publisher, a service client), or an RCLError "action client pointer
+        is invalid" (an ActionClient). Either ended the thread, and every later call of the
+        session timed out (twice in full runs). The next spin builds its wait set anew,
+        without it.
         """
-        from rclpy.exceptions import InvalidHandle
+        from rclpy.impl.implementation_singleton import rclpy_implementation
 
+        destroyed_mid_wait = (rclpy_implementation.InvalidHandle, rclpy_implementation.RCLError)
         while not self._closing.is_set():
             try:
                 self.executor.spin()
                 return
-            except InvalidHandle:
+            except destroyed_mid_wait:
                 continue
 
     def client(self, service_type, name):
