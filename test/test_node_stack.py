@@ -431,10 +431,17 @@ def test_following_figures_count_the_targets(ros_client):
             received = len(states.messages)
             publisher.publish(target(1.0 + 0.1 * count))
             assert wait_for(lambda received=received: len(states.messages) > received)
-        followed = len(states.messages)
-        assert followed >= joined + 5
-        following = figures(lambda found: int(found['targets_total']) >= followed)
-        assert int(following['targets_total']) == followed
+        assert len(states.messages) >= joined + 5
+        # a late joint state of a retry can satisfy one of the waits above, so the last
+        # target's joint state may still be on its way: every followed target publishes one,
+        # so the newest figures and the joint states received come to agree
+
+        def agreed():
+            found = figures()
+            return found if int(found['targets_total']) == len(states.messages) else None
+        following = wait_for(agreed)
+        assert following, (figures(), len(states.messages))
+        assert int(following['targets_total']) >= joined + 5
         assert float(following['success_rate_percent']) == 100.0
         assert int(following['targets_dropped']) == int(before['targets_dropped'])
         assert level(inbox.wait_for(lambda a: name in statuses(a)), name) == ord(
