@@ -114,11 +114,18 @@ class RosClient(CallingClient):
     """A CallingClient on rclpy's default context whose calls fail the test if unanswered."""
 
     def __init__(self, name='ik_test_client'):
-        """Initialise rclpy's default context if needed and start spinning a client node."""
+        """
+        Initialise rclpy's default context if needed and start spinning a client node.
+
+        rclpy installs no signal handlers here: its SIGINT and SIGTERM handlers shut the
+        context down and return, so an interrupted test run went on with every later call
+        failing, and left the nodes of the failed tests running.
+        """
         import rclpy
+        from rclpy.signals import SignalHandlerOptions
 
         if not rclpy.ok():
-            rclpy.init()
+            rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         super().__init__(name)
         self._answered = set()
 

@@ -2,9 +2,13 @@
 Child processes of the tests and benchmarks: any command, or a real ik_node.
 
 A process's output (stdout and stderr together) is read by a thread into memory, so the
-child never blocks on a full pipe and `output` is everything it printed so far.
+child never blocks on a full pipe and `output` is everything it printed so far. A child
+still running when this process exits is stopped then (SIGTERM, then SIGKILL): a test that
+fails before it stops its node, or a run interrupted by Ctrl-C or SIGTERM, leaves no node
+behind.
 """
 
+import atexit
 import os
 import signal
 import subprocess
@@ -15,6 +19,22 @@ from ik_testing.robots import CONFIG
 
 IK_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_node')
 IK_LIFECYCLE_NODE = os.path.join(os.path.dirname(sys.executable), 'ik_lifecycle_node')
+
+_RUNNING = set()  # the Popen of every ChildProcess started and not yet waited for
+
+
+@atexit.register
+def _stop_survivors(grace=5.0):
+    """Stop the children still running at exit: SIGTERM, and SIGKILL after `grace` [s]."""
+    survivors = [process for process in _RUNNING if process.poll() is None]
+    for process in survivors:
+        process.terminate()
+    for process in survivors:
+        try:
+            process.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 class ChildProcess:
@@ -32,6 +52,9 @@ class ChildProcess:
                            PYTHONUNBUFFERED='1')
         self.process = subprocess.Popen(self.command, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True, env=environment)
+        _RUNNING.difference_update([process for process in _RUNNING
+                                    if process.poll() is not None])
+        _RUNNING.add(self.process)
         self._lines = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -60,6 +83,7 @@ class ChildProcess:
                 self.process.kill()
             self.process.wait()
             code = 'hung'
+        _RUNNING.discard(self.process)
         self._reader.join(timeout=5.0)
         return code
 

@@ -8,6 +8,7 @@ ik_testing at the repository root, which pytest puts on the path (setup.cfg: pyt
 
 import os
 import random
+import signal
 
 from ik_testing.clients import RosClient
 from ik_testing.robots import backend_of
@@ -15,6 +16,9 @@ import pytest
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(1, 100)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# SIGTERM interrupts the run as Ctrl-C does: the running test's clean-up runs, pytest reports
+# the interruption, and ik_testing.processes stops the node processes still running at exit
+signal.signal(signal.SIGTERM, signal.default_int_handler)
 
 
 @pytest.fixture(scope='session')
